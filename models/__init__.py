@@ -1,0 +1,1 @@
+"""What is simulated: module topology, jigsaw curves, lattice, materials, SMA, effects."""

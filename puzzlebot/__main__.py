@@ -1,0 +1,5 @@
+import sys
+
+from puzzlebot.cli import main
+
+sys.exit(main())

@@ -1,0 +1,95 @@
+"""The `puzzlebot` command line.
+
+Every sub-command lives in its own module under `puzzlebot.commands` and
+exposes `HELP`, `add_arguments(parser)` and `run(args) -> dict`. Commands that
+compute something get `--out DIR` and `--json` from here: with `--json`, the
+dict that `run` returns is the only thing printed on stdout; logs and progress
+bars go to stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+from pathlib import Path
+
+from puzzlebot import __version__
+from puzzlebot.io import dumps, setup_logging
+
+log = logging.getLogger("puzzlebot")
+
+# name -> module; the order is the order of `puzzlebot --help`.
+COMMANDS = {
+    "bench": "puzzlebot.commands.bench",
+}
+
+
+class UsageError(Exception):
+    """Bad input from the user: printed as one line, exit code 2."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="puzzlebot", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"puzzlebot {__version__}")
+    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging on stderr")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name, module_name in COMMANDS.items():
+        module = importlib.import_module(module_name)
+        p = sub.add_parser(name, help=module.HELP, description=module.HELP)
+        module.add_arguments(p)
+        p.set_defaults(_run=module.run)
+    return parser
+
+
+def add_output_arguments(parser: argparse.ArgumentParser, default_out: str) -> None:
+    """The `--out DIR` and `--json` pair shared by every computing command."""
+    parser.add_argument("--out", type=Path, default=Path(default_out),
+                        help=f"directory for the files written (default: {default_out})")
+    parser.add_argument("--json", action="store_true",
+                        help="print one JSON object on stdout and nothing else there")
+
+
+def print_summary(result: dict) -> None:
+    """Human-readable key: value lines for the scalar entries of a result."""
+    for key, value in result.items():
+        if isinstance(value, (str, int, float, bool)) or value is None:
+            print(f"{key}: {value}")
+        elif isinstance(value, list) and key == "files":
+            for f in value:
+                print(f"wrote {f}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    setup_logging(args.verbose)
+    # Nothing but the JSON object may reach stdout: send stray prints to stderr.
+    real_stdout = sys.stdout
+    if getattr(args, "json", False):
+        sys.stdout = sys.stderr
+    try:
+        result = args._run(args)
+    except UsageError as exc:
+        sys.stdout = real_stdout
+        print(f"puzzlebot {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except ValueError as exc:
+        # Input validation at the library boundary raises ValueError with the
+        # parameter, its value and the valid range; show that, not a traceback.
+        sys.stdout = real_stdout
+        print(f"puzzlebot {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        sys.stdout = real_stdout
+    exit_code = int(result.pop("_exit_code", 0)) if isinstance(result, dict) else 0
+    if getattr(args, "json", False):
+        print(dumps(result))
+    elif isinstance(result, dict):
+        print_summary(result)
+    return exit_code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""MuJoCo scenes, gaits, metrics, the Gymnasium environment and the hardware bridge."""

@@ -1,0 +1,37 @@
+"""The project's contracts with its users and with CI."""
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _quick_start_commands() -> list[str]:
+    text = (ROOT / "README.md").read_text()
+    section = text.split("## Quick start", 1)[1].split("\n## ", 1)[0]
+    return re.findall(r"```\n(.*?)\n```", section, flags=re.S)
+
+
+def test_readme_has_exactly_two_setup_commands_each_self_contained():
+    commands = _quick_start_commands()
+    assert len(commands) == 2, commands
+    for cmd in commands:
+        assert "\n" not in cmd.strip()
+        assert "python3 -m venv --clear .venv" in cmd, "each command makes its own fresh environment"
+        assert "pip install" in cmd
+    assert "puzzlebot demo" in commands[0]
+    assert "pytest" in commands[1]
+
+
+def test_ci_runs_the_readme_test_command_verbatim():
+    test_cmd = _quick_start_commands()[1].strip()
+    ci = (ROOT / ".ci" / "run").read_text()
+    assert test_cmd in ci.splitlines()
+
+
+def test_cli_help_lists_commands():
+    out = subprocess.run([sys.executable, "-m", "puzzlebot", "--help"], cwd=ROOT,
+                         capture_output=True, text=True, check=True).stdout
+    assert "bench" in out
