@@ -22,7 +22,9 @@ log = logging.getLogger("puzzlebot")
 
 # name -> module; the order is the order of `puzzlebot --help`.
 COMMANDS = {
+    "topology": "puzzlebot.commands.topology",
     "bench": "puzzlebot.commands.bench",
+    "demo": "puzzlebot.commands.demo",
 }
 
 

@@ -35,3 +35,17 @@ def test_cli_help_lists_commands():
     out = subprocess.run([sys.executable, "-m", "puzzlebot", "--help"], cwd=ROOT,
                          capture_output=True, text=True, check=True).stdout
     assert "bench" in out
+
+
+def test_demo_quick_reports_every_stage(tmp_path):
+    import json
+
+    proc = subprocess.run([sys.executable, "-m", "puzzlebot", "demo", "--quick", "--json", "--out", str(tmp_path)],
+                          cwd=ROOT, capture_output=True, text=True)
+    summary = json.loads(proc.stdout)
+    assert proc.returncode == (0 if summary["ok"] else 1)
+    names = [s["name"] for s in summary["stages"]]
+    assert "topology" in names
+    for s in summary["stages"]:
+        assert {"name", "ok", "seconds"} <= set(s) and (s["ok"] or s["error"])
+    assert (tmp_path / "summary.json").exists()

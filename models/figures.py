@@ -1,0 +1,79 @@
+"""Figures of the module topology (the paper's Fig. 3), drawn with matplotlib off-screen."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
+
+from models.export import spherical_module_mesh  # noqa: E402
+from models.topology import Topology  # noqa: E402
+
+_KIND_COLOUR = {"male": "tab:red", "female": "tab:blue"}
+
+
+def plot_topology(topo: Topology, path: Path) -> Path:
+    """Edge curve with its critical points, one planar module per type, and the assembled sphere."""
+    types = {}
+    for m in topo.modules:
+        types.setdefault(m.n_limbs, m)
+    fig = plt.figure(figsize=(5 * (2 + len(types)) * 0.8, 4.4))
+    n_cols = 2 + len(types)
+
+    ax = fig.add_subplot(1, n_cols, 1)
+    xy = topo.curve.polyline()
+    ax.plot(xy[:, 0], xy[:, 1], "k-", lw=1.2)
+    for site in topo.curve.sites():
+        for i in (*site.neck, *site.bottom):
+            ax.plot(*xy[i], "o", color="red", ms=3)
+        c = xy[list(site.bottom)].mean(axis=0)
+        ax.annotate(f"{site.k}\n{site.row}\n{site.side}", c, ha="center", va="center", fontsize=6)
+    ax.axhline(0, color="0.7", lw=0.5)
+    ax.set_aspect("equal")
+    ax.set_title(f"{type(topo.curve).__name__} on one edge (a = {topo.solid.edge:g} mm)", fontsize=9)
+    ax.set_xlabel("x (mm)")
+    ax.set_ylabel("y (mm), toward the face centre")
+
+    for j, (n_limbs, m) in enumerate(sorted(types.items())):
+        ax = fig.add_subplot(1, n_cols, 2 + j)
+        p = np.vstack([m.planar, m.planar[:1]])
+        ax.fill(p[:, 0], p[:, 1], color="0.85")
+        ax.plot(p[:, 0], p[:, 1], "k-", lw=0.8)
+        for f in m.features:
+            o = np.vstack([f.outline, f.outline[:1]])
+            ax.plot(o[:, 0], o[:, 1], color=_KIND_COLOUR[f.kind], lw=1.2)
+        ax.set_aspect("equal")
+        ax.set_title(f"planar module, {n_limbs} limbs\n(red: male tabs, blue: female slots)", fontsize=9)
+        ax.set_xlabel("mm")
+
+    ax = fig.add_subplot(1, n_cols, n_cols, projection="3d")
+    elev, azim = 25.0, -60.0
+    ax.view_init(elev=elev, azim=azim)
+    # matplotlib does not depth-sort across collections: draw the near hemisphere only.
+    el, az = np.radians(elev), np.radians(azim)
+    view = np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+    cmap = plt.get_cmap("tab20")
+    for m in topo.modules:
+        mesh = spherical_module_mesh(m, thickness=topo.radius * 1e-3, max_area=m.polygon.area / 25)
+        tris = mesh.vertices[mesh.faces]
+        front = (tris.mean(axis=1) @ view > 0) & (mesh.face_normals @ view > 0)
+        ax.add_collection3d(Poly3DCollection(tris[front], facecolor=cmap(m.index % 20), edgecolor="none"))
+        s = np.vstack([m.spherical, m.spherical[:1]]) * 1.002
+        s[s @ view < 0] = np.nan
+        ax.plot(s[:, 0], s[:, 1], s[:, 2], "k-", lw=0.5)
+    r = topo.radius
+    ax.set_xlim(-r, r), ax.set_ylim(-r, r), ax.set_zlim(-r, r)
+    ax.set_box_aspect((1, 1, 1))
+    ax.set_axis_off()
+    ax.set_title(f"{len(topo.modules)} modules on the {topo.solid.name}'s sphere (R = {r:.1f} mm)", fontsize=9)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path
