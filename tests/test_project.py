@@ -49,3 +49,13 @@ def test_demo_quick_reports_every_stage(tmp_path):
     for s in summary["stages"]:
         assert {"name", "ok", "seconds"} <= set(s) and (s["ok"] or s["error"])
     assert (tmp_path / "summary.json").exists()
+
+
+def test_every_package_directory_is_listed_for_the_wheel():
+    import tomllib
+
+    listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    found = {str(p.parent.relative_to(ROOT)).replace("/", ".")
+             for top in ("fem", "models", "optimizer", "sim_env", "puzzlebot")
+             for p in (ROOT / top).rglob("__init__.py")}
+    assert found == listed

@@ -264,3 +264,14 @@ def test_unknown_solid_and_curve():
 def test_self_intersecting_outline_is_rejected():
     with pytest.raises(ParameterError, match="intersects itself"):
         build_topology(make_solid("cube", A_EDGE), JigsawCurve(A_EDGE, A=0.05, C=0.5, theta=85.0))
+
+
+def test_module_outline_is_one_edge_rotated_about_the_face_centre(cube):
+    """NOTES.md: the full outline is the one-edge curve rotated by 2 pi k / n_e about the face centre."""
+    from scipy.spatial.transform import Rotation
+
+    m = cube.modules[1]
+    first = m.edge_points(0)
+    for k in range(1, m.n_limbs):
+        rot = Rotation.from_rotvec(2 * np.pi * k / m.n_limbs * m.chart.f)
+        np.testing.assert_allclose(rot.apply(first), m.edge_points(k), atol=1e-9 * cube.radius)
