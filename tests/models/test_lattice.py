@@ -1,0 +1,74 @@
+"""The re-entrant honeycomb array: constraints of Eq. 5, one valid region, beam widths, locality."""
+
+import numpy as np
+import pytest
+from shapely.geometry import LineString, box
+
+from models.lattice import (Design, DesignError, LatticeSpec, cell_holes, centrelines, check_design,
+                            lattice_region, row_edges)
+
+SPEC = LatticeSpec()
+
+
+def test_uniform_design_is_accepted_and_is_five_mm_everywhere():
+    d = Design.uniform()
+    assert d.vector.tolist() == [5.0] * 8
+    check_design(d)
+    assert str(d) == "5,5,5:5,5,5,5,5" and Design.parse(str(d)) == d
+
+
+@pytest.mark.parametrize("text, constraint, values", [
+    ("5,5,6:5,5,5,5,5", "sum of heights", "= 16 mm"),
+    ("5,5,5:5,5,5,5,6", "sum of widths", "= 26 mm"),
+    ("3,6,6:5,5,5,5,5", "bounds of heights", "h1 = 3 mm is outside [3.5, 8]"),
+    ("5,5,5:3,5.5,5.5,5.5,5.5", "bounds of widths", "w1 = 3 mm is outside [3.5, 11]"),
+    ("8,3.5,3.5:3.5,3.5,3.5,3.5,11", "overlapping beams", "cell (row 1, column 1)"),
+    ("5,5:5,5,5,5,5", "shape", "2 heights"),
+])
+def test_violations_name_the_constraint_and_values(text, constraint, values):
+    with pytest.raises(DesignError) as err:
+        check_design(Design.parse(text))
+    assert err.value.constraint == constraint
+    assert values in str(err.value)
+
+
+def test_lattice_is_one_valid_region_with_a_void_per_cell_and_gap():
+    region = lattice_region(Design.uniform())
+    assert region.geom_type == "Polygon" and region.is_valid
+    # 15 bow-tie cells + 4 x 3 diamonds between columns are closed voids; 2 x 3 edge wedges are open.
+    assert len(region.interiors) == 15 + 12
+    assert len(cell_holes(Design.uniform())) == 15 + 12 + 6
+    assert region.area + sum(h.area for h in cell_holes(Design.uniform())) == pytest.approx(SPEC.L * SPEC.H)
+
+
+@pytest.mark.parametrize("text", ["5,5,5:5,5,5,5,5", "4,5,6:4.5,6,5,5,4.5", "6,5,4:9,4,4,4,4"])
+def test_every_beam_is_at_least_t_wide(text):
+    """Every centre-line point has material within t/2 all round, except where the box clips it."""
+    d = Design.parse(text)
+    region = lattice_region(d)
+    eroded = region.buffer(-SPEC.t / 2 * (1 - 1e-3))
+    inner = box(0, 0, SPEC.L, SPEC.H).buffer(-SPEC.t / 2)
+    for line in centrelines(d).geoms:
+        probe = line.intersection(inner)
+        for s in np.linspace(0, 1, 40):
+            p = probe.interpolate(s, normalized=True) if not probe.is_empty else None
+            if p is not None:
+                assert eroded.buffer(1e-6).contains(p)
+
+
+def test_changing_one_width_moves_only_its_columns():
+    a = Design.parse("5,5,5:5,5,5,5,5")
+    b = Design.parse("5,5,5:6,4,5,5,5")  # column 1 wider, column 2 narrower
+    diff = lattice_region(a).symmetric_difference(lattice_region(b))
+    x0, _, x1, _ = diff.bounds
+    assert x0 >= 0.0 - 1e-9 and x1 <= 10.0 + SPEC.t / 2 + 1e-9  # columns 3-5 (x > 10) untouched
+    assert diff.area > 1.0
+
+
+def test_changing_one_height_moves_only_its_rows():
+    a = Design.parse("5,5,5:5,5,5,5,5")
+    b = Design.parse("5,5.5,4.5:5,5,5,5,5")  # rows 2 and 3 change, row 1 (y < 5) does not
+    diff = lattice_region(a).symmetric_difference(lattice_region(b))
+    assert diff.bounds[1] >= 5.0 - SPEC.t / 2 - 1e-9
+    assert diff.area > 1.0
+    np.testing.assert_allclose(row_edges(b), [0, 5, 10.5, 15])
