@@ -1,0 +1,287 @@
+"""Triangle meshes of planar bodies: quality meshing of polygons with holes, node and element sets.
+
+Lengths are in mm. A `Mesh` is immutable and validated on construction: every
+triangle is counter-clockwise with a positive area, so a kernel can trust it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Mapping, Sequence
+
+import numpy as np
+import shapely
+import shapely.validation
+import triangle as _triangle
+from shapely.geometry import LinearRing, LineString, MultiPolygon, Polygon
+from shapely.geometry.base import BaseGeometry
+from shapely.ops import unary_union
+
+# Relative to the squared mean edge length: a triangle this flat (or flatter)
+# is degenerate; relative to the bounding-box size: points this close coincide.
+_TOLERANCE = 1e-10
+
+
+class MeshError(ValueError):
+    """A mesh or a geometry that cannot be meshed; the message names the input."""
+
+
+@dataclass(frozen=True, eq=False)
+class Mesh:
+    """A 2D triangle mesh with named node and element sets.
+
+    points: (n, 2) float64 node coordinates, mm.
+    triangles: (m, 3) int32 node indices, counter-clockwise.
+    boundary_edges: (k, 2) int32 node indices of the edges used by one
+        triangle only, oriented so that the body lies on the left.
+    node_sets: name -> sorted int32 node indices ("boundary" always present).
+    element_sets: name -> sorted int32 triangle indices.
+    """
+
+    points: np.ndarray
+    triangles: np.ndarray
+    boundary_edges: np.ndarray = None
+    node_sets: Mapping[str, np.ndarray] = field(default_factory=dict)
+    element_sets: Mapping[str, np.ndarray] = field(default_factory=dict)
+
+    def __post_init__(self):
+        pts = np.ascontiguousarray(self.points, dtype=np.float64)
+        tri = np.asarray(self.triangles)
+        if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 3:
+            raise MeshError(f"points has shape {pts.shape}; expected (n >= 3, 2)")
+        if not np.all(np.isfinite(pts)):
+            raise MeshError("points contains non-finite coordinates; all must be finite")
+        if tri.ndim != 2 or tri.shape[1] != 3 or len(tri) < 1:
+            raise MeshError(f"triangles has shape {tri.shape}; expected (m >= 1, 3)")
+        if not np.issubdtype(tri.dtype, np.integer):
+            raise MeshError(f"triangles has dtype {tri.dtype}; expected integers")
+        if tri.min() < 0 or tri.max() >= len(pts):
+            raise MeshError(f"triangles refers to node {tri.min() if tri.min() < 0 else tri.max()}; "
+                            f"valid node indices are [0, {len(pts) - 1}]")
+        tri = np.ascontiguousarray(tri, dtype=np.int32)
+        area = signed_areas(pts, tri)
+        e = pts[tri[:, [1, 2, 0]]] - pts[tri]
+        scale = np.mean(np.sum(e * e, axis=2), axis=1)
+        bad = np.abs(area) <= _TOLERANCE * scale
+        if bad.any():
+            k = int(np.flatnonzero(bad)[0])
+            raise MeshError(f"triangle {k} (nodes {tri[k].tolist()}) is degenerate: area {area[k]:.3g} mm^2; "
+                            f"valid range is area > {_TOLERANCE * scale[k]:.3g} mm^2 (counter-clockwise)")
+        if (area < 0).any():
+            k = int(np.flatnonzero(area < 0)[0])
+            raise MeshError(f"triangle {k} (nodes {tri[k].tolist()}) is inverted: signed area {area[k]:.3g} mm^2; "
+                            f"valid range is area > 0 (counter-clockwise node order)")
+        edges = _boundary_edges(tri) if self.boundary_edges is None else np.asarray(self.boundary_edges, np.int32)
+        node_sets = {k: np.unique(np.asarray(v, dtype=np.int32)) for k, v in self.node_sets.items()}
+        node_sets.setdefault("boundary", np.unique(edges).astype(np.int32))
+        element_sets = {k: np.unique(np.asarray(v, dtype=np.int32)) for k, v in self.element_sets.items()}
+        for name, idx in node_sets.items():
+            if len(idx) and (idx[0] < 0 or idx[-1] >= len(pts)):
+                raise MeshError(f"node_sets[{name!r}] holds node {idx[0] if idx[0] < 0 else idx[-1]}; "
+                                f"valid range is [0, {len(pts) - 1}]")
+        for name, idx in element_sets.items():
+            if len(idx) and (idx[0] < 0 or idx[-1] >= len(tri)):
+                raise MeshError(f"element_sets[{name!r}] holds element {idx[0] if idx[0] < 0 else idx[-1]}; "
+                                f"valid range is [0, {len(tri) - 1}]")
+        for arr in (pts, tri, edges, *node_sets.values(), *element_sets.values()):
+            arr.flags.writeable = False
+        object.__setattr__(self, "points", pts)
+        object.__setattr__(self, "triangles", tri)
+        object.__setattr__(self, "boundary_edges", edges)
+        object.__setattr__(self, "node_sets", node_sets)
+        object.__setattr__(self, "element_sets", element_sets)
+
+    @property
+    def n_nodes(self) -> int:
+        """Number of nodes."""
+        return len(self.points)
+
+    @property
+    def n_elements(self) -> int:
+        """Number of triangles."""
+        return len(self.triangles)
+
+    def nodes(self, name: str) -> np.ndarray:
+        """The node set `name`; the error lists the names that exist."""
+        if name not in self.node_sets:
+            raise MeshError(f"node set {name!r} does not exist; valid names are {sorted(self.node_sets)}")
+        return self.node_sets[name]
+
+    def nodes_where(self, predicate) -> np.ndarray:
+        """Indices of the nodes whose coordinates satisfy `predicate(x, y) -> bool array`."""
+        return np.flatnonzero(predicate(self.points[:, 0], self.points[:, 1])).astype(np.int32)
+
+    def with_sets(self, node_sets: Mapping[str, np.ndarray] | None = None,
+                  element_sets: Mapping[str, np.ndarray] | None = None) -> "Mesh":
+        """A copy with more (or replaced) named sets."""
+        return Mesh(self.points, self.triangles, self.boundary_edges,
+                    {**self.node_sets, **(node_sets or {})}, {**self.element_sets, **(element_sets or {})})
+
+
+def signed_areas(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """Signed area of each triangle, mm^2 (positive when counter-clockwise)."""
+    a, b, c = (points[triangles[:, i]] for i in range(3))
+    return 0.5 * ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
+
+
+def _boundary_edges(tri: np.ndarray) -> np.ndarray:
+    # Edges of CCW triangles taken in their own order have the triangle on the
+    # left; an edge used by one triangle only is a boundary edge.
+    e = np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]])
+    key = np.sort(e, axis=1)
+    _, inv, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    return np.ascontiguousarray(e[counts[inv.ravel()] == 1], dtype=np.int32)
+
+
+def as_polygon(geometry, name: str = "geometry") -> Polygon | MultiPolygon:
+    """A valid shapely (Multi)Polygon from a polygon, a closed ring or an (k, 2) array of a closed outline.
+
+    An outline given as vertices must close: its last vertex equals its first.
+    """
+    if isinstance(geometry, (Polygon, MultiPolygon)):
+        poly = geometry
+    elif isinstance(geometry, BaseGeometry):
+        if not isinstance(geometry, (LineString, LinearRing)):
+            raise MeshError(f"{name} is a {geometry.geom_type}; expected Polygon, MultiPolygon or a closed ring")
+        if not geometry.is_closed:
+            c = np.asarray(geometry.coords)
+            raise MeshError(f"{name} does not close: first vertex {c[0].tolist()} != last vertex {c[-1].tolist()}; "
+                            f"a polygon outline must end where it starts")
+        poly = Polygon(geometry.coords)
+    else:
+        c = np.asarray(geometry, dtype=np.float64)
+        if c.ndim != 2 or c.shape[1] != 2 or len(c) < 4:
+            raise MeshError(f"{name} has shape {c.shape}; expected a closed outline of (k >= 4, 2) vertices")
+        if not np.allclose(c[0], c[-1], rtol=0, atol=_TOLERANCE * max(1.0, np.ptp(c))):
+            raise MeshError(f"{name} does not close: first vertex {c[0].tolist()} != last vertex {c[-1].tolist()}; "
+                            f"a polygon outline must end where it starts")
+        poly = Polygon(c)
+    if not poly.is_valid:
+        raise MeshError(f"{name} is not a valid polygon: {shapely.validation.explain_validity(poly)}")
+    if poly.is_empty or poly.area <= 0:
+        raise MeshError(f"{name} has area {poly.area}; valid range is area > 0")
+    return poly
+
+
+def mesh_polygon(geometry, size: float, regions: Mapping[str, BaseGeometry] | None = None,
+                 min_angle: float = 30.0) -> Mesh:
+    """Mesh a polygon with holes (or several) into quality triangles of edge length about `size` mm.
+
+    geometry: shapely Polygon / MultiPolygon, a closed ring, or a closed (k, 2) outline.
+    size: target edge length, mm; triangles are no larger than an equilateral one of this edge.
+    regions: name -> shapely geometry. Areal regions (polygons) put their
+        boundaries into the mesh as element edges and give an element set
+        (triangles whose centroid lies inside) and a node set (nodes of those
+        triangles). Line or point regions (load patches on the boundary) give a
+        node set of the nodes within a tolerance of the geometry.
+    min_angle: smallest triangle angle, degrees, in (0, 34].
+    """
+    poly = as_polygon(geometry)
+    if not (np.isfinite(size) and size > 0):
+        raise MeshError(f"size = {size} is outside the valid range (0, inf) mm")
+    if not 0 < min_angle <= 34:
+        raise MeshError(f"min_angle = {min_angle} is outside the valid range (0, 34] degrees")
+    regions = dict(regions or {})
+    lines = [poly.boundary]
+    for name, geom in regions.items():
+        if not isinstance(geom, BaseGeometry) or geom.is_empty:
+            raise MeshError(f"regions[{name!r}] is {geom!r}; expected a non-empty shapely geometry")
+        if geom.geom_type in ("Polygon", "MultiPolygon"):
+            lines.append(geom.boundary.intersection(poly))
+        elif geom.geom_type in ("LineString", "MultiLineString", "LinearRing"):
+            lines.append(geom.intersection(poly))
+    # unary_union nodes the linework: crossing lines are split at their intersection.
+    linework = unary_union([g for g in lines if not g.is_empty and g.length > 0])
+    vertices, segments = _pslg(linework, tol=_TOLERANCE * max(1.0, max(np.ptp(np.asarray(poly.bounds).reshape(2, 2), axis=0))))
+    holes = [np.asarray(Polygon(r).representative_point().coords[0])
+             for p in getattr(poly, "geoms", [poly]) for r in p.interiors]
+    spec = {"vertices": vertices, "segments": segments}
+    if holes:
+        spec["holes"] = np.array(holes)
+    max_area = np.sqrt(3.0) / 4.0 * size**2
+    out = _triangle.triangulate(spec, f"pq{min_angle:g}a{max_area:.17g}Q")
+    pts = np.asarray(out["vertices"], dtype=np.float64)
+    tri = np.asarray(out["triangles"], dtype=np.int32)
+    # Triangle (the program) eats triangles outside the segments from the convex
+    # hull; drop any left outside the polygon (e.g. a gap between two polygons
+    # closed off by another region's lines) and any unused node.
+    cen = pts[tri].mean(axis=1)
+    tri = tri[shapely.contains_xy(poly, cen[:, 0], cen[:, 1])]
+    used = np.unique(tri)
+    remap = np.full(len(pts), -1, np.int64)
+    remap[used] = np.arange(len(used))
+    pts, tri = pts[used], remap[tri].astype(np.int32)
+    flip = signed_areas(pts, tri) < 0
+    tri[flip] = tri[flip][:, [0, 2, 1]]
+    node_sets, element_sets = {}, {}
+    cen = pts[tri].mean(axis=1)
+    tol = 1e-6 * size
+    for name, geom in regions.items():
+        if geom.geom_type in ("Polygon", "MultiPolygon"):
+            el = np.flatnonzero(shapely.contains_xy(geom, cen[:, 0], cen[:, 1]))
+            element_sets[name] = el
+            node_sets[name] = np.unique(tri[el])
+        else:
+            d = shapely.distance(geom, shapely.points(pts))
+            node_sets[name] = np.flatnonzero(d <= tol)
+        if not len(node_sets[name]):
+            raise MeshError(f"regions[{name!r}] touches no node of the mesh; it must overlap the geometry")
+    return Mesh(pts, tri, None, node_sets, element_sets)
+
+
+def _pslg(linework: BaseGeometry, tol: float) -> tuple[np.ndarray, np.ndarray]:
+    # Vertices (merged within tol) and segments of noded linework.
+    parts = getattr(linework, "geoms", [linework])
+    coords, segs = [], []
+    for part in parts:
+        if part.geom_type not in ("LineString", "LinearRing"):
+            continue
+        c = np.asarray(part.coords)
+        start = sum(len(x) for x in coords)
+        coords.append(c)
+        idx = np.arange(start, start + len(c))
+        segs.append(np.stack([idx[:-1], idx[1:]], axis=1))
+    allc = np.concatenate(coords)
+    key = np.round(allc / tol).astype(np.int64)
+    _, first, inv = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    vertices = allc[first]
+    seg = inv.ravel()[np.concatenate(segs)]
+    seg = seg[seg[:, 0] != seg[:, 1]]
+    seg = np.unique(np.sort(seg, axis=1), axis=0)
+    return vertices, seg.astype(np.int32)
+
+
+def rectangle_mesh(length: float, height: float, nx: int, ny: int, diagonal: str = "alternate") -> Mesh:
+    """A structured mesh of the rectangle [0, length] x [0, height] with nx x ny cells, two triangles each.
+
+    diagonal: "right" (every cell split along the same diagonal) or
+        "alternate" (the split alternates like a chessboard, so the mesh has no
+        preferred direction).
+    """
+    if not (length > 0 and height > 0):
+        raise MeshError(f"length, height = {length}, {height}; valid range is > 0 mm each")
+    if nx < 1 or ny < 1:
+        raise MeshError(f"nx, ny = {nx}, {ny}; valid range is >= 1 each")
+    if diagonal not in ("right", "alternate"):
+        raise MeshError(f"diagonal = {diagonal!r}; valid values are 'right', 'alternate'")
+    x, y = np.meshgrid(np.linspace(0, length, nx + 1), np.linspace(0, height, ny + 1))
+    pts = np.stack([x.ravel(), y.ravel()], axis=1)
+    i, j = np.meshgrid(np.arange(nx), np.arange(ny))
+    i, j = i.ravel(), j.ravel()
+    n0 = j * (nx + 1) + i
+    n1, n2, n3 = n0 + 1, n0 + nx + 2, n0 + nx + 1
+    alt = ((i + j) % 2 == 1) if diagonal == "alternate" else np.zeros_like(i, bool)
+    t1 = np.where(alt[:, None], np.stack([n0, n1, n3], 1), np.stack([n0, n1, n2], 1))
+    t2 = np.where(alt[:, None], np.stack([n1, n2, n3], 1), np.stack([n0, n2, n3], 1))
+    return Mesh(pts, np.concatenate([t1, t2]).astype(np.int32))
+
+
+def map_mesh(mesh: Mesh, corners: Sequence[Sequence[float]]) -> Mesh:
+    """Map a mesh of the unit square [0, 1]^2 bilinearly onto the quadrilateral `corners` (CCW from (0,0))."""
+    c = np.asarray(corners, dtype=np.float64)
+    if c.shape != (4, 2):
+        raise MeshError(f"corners has shape {c.shape}; expected (4, 2)")
+    s, t = mesh.points[:, 0:1], mesh.points[:, 1:2]
+    p = (1 - s) * (1 - t) * c[0] + s * (1 - t) * c[1] + s * t * c[2] + (1 - s) * t * c[3]
+    return Mesh(p, mesh.triangles, None, {k: v for k, v in mesh.node_sets.items() if k != "boundary"},
+                mesh.element_sets)

@@ -1,0 +1,90 @@
+"""Meshing: quality, orientation, holes, named regions, and errors that name the input."""
+
+import numpy as np
+import pytest
+from shapely.geometry import LineString, MultiPolygon, Point, Polygon, box
+
+from fem.mesh import Mesh, MeshError, map_mesh, mesh_polygon, rectangle_mesh, signed_areas
+
+
+def _angles(mesh):
+    p = mesh.points[mesh.triangles]
+    out = []
+    for i in range(3):
+        a, b, c = p[:, i], p[:, (i + 1) % 3], p[:, (i + 2) % 3]
+        u, v = b - a, c - a
+        cos = np.sum(u * v, 1) / np.linalg.norm(u, axis=1) / np.linalg.norm(v, axis=1)
+        out.append(np.degrees(np.arccos(np.clip(cos, -1, 1))))
+    return np.concatenate(out)
+
+
+def test_square_with_hole_area_orientation_quality():
+    outer = box(0, 0, 10, 10)
+    poly = outer.difference(Polygon([(3, 3), (7, 3), (7, 7), (3, 7)]))
+    mesh = mesh_polygon(poly, size=0.5)
+    area = signed_areas(mesh.points, mesh.triangles)
+    assert np.all(area > 0)
+    assert area.sum() == pytest.approx(100 - 16, rel=1e-12)
+    assert _angles(mesh).min() >= 30 - 1e-6
+    # target size: no triangle larger than an equilateral one of edge 0.5
+    assert area.max() <= np.sqrt(3) / 4 * 0.25 * (1 + 1e-9)
+    # boundary: outer perimeter 40 plus hole perimeter 16, body on the left
+    e = mesh.points[mesh.boundary_edges]
+    d = e[:, 1] - e[:, 0]
+    assert np.linalg.norm(d, axis=1).sum() == pytest.approx(56, rel=1e-12)
+    mid = e.mean(axis=1)
+    left = mid + 1e-3 * np.stack([-d[:, 1], d[:, 0]], 1) / np.linalg.norm(d, axis=1)[:, None]
+    assert all(poly.contains(Point(q)) for q in left)
+    nodes = mesh.nodes("boundary")
+    assert np.all(np.isin(np.unique(mesh.boundary_edges), nodes))
+
+
+def test_multipolygon_and_named_regions_conform():
+    lattice = box(0, 0, 4, 2)
+    shell = box(0, 2, 4, 3)
+    patch = LineString([(1, 3), (3, 3)])
+    body = lattice.union(shell)
+    mesh = mesh_polygon(body, size=0.4, regions={"lattice": lattice, "shell": shell, "patch": patch})
+    a = signed_areas(mesh.points, mesh.triangles)
+    assert a[mesh.element_sets["lattice"]].sum() == pytest.approx(8, rel=1e-12)
+    assert a[mesh.element_sets["shell"]].sum() == pytest.approx(4, rel=1e-12)
+    interface = np.intersect1d(mesh.nodes("lattice"), mesh.nodes("shell"))
+    assert np.allclose(mesh.points[interface, 1], 2)
+    pn = mesh.points[mesh.nodes("patch")]
+    assert np.allclose(pn[:, 1], 3) and pn[:, 0].min() == pytest.approx(1) and pn[:, 0].max() == pytest.approx(3)
+    two = MultiPolygon([box(0, 0, 1, 1), box(2, 0, 3, 1)])
+    m2 = mesh_polygon(two, size=0.3)
+    assert signed_areas(m2.points, m2.triangles).sum() == pytest.approx(2, rel=1e-12)
+
+
+def test_structured_meshes():
+    m = rectangle_mesh(2, 1, 4, 3)
+    assert m.n_elements == 24 and m.n_nodes == 20
+    assert signed_areas(m.points, m.triangles).sum() == pytest.approx(2)
+    q = map_mesh(rectangle_mesh(1, 1, 3, 3), [(0, 0), (48, 44), (48, 60), (0, 44)])
+    assert signed_areas(q.points, q.triangles).sum() == pytest.approx(0.5 * (44 + 16) * 48)
+
+
+def test_bad_meshes_name_the_input():
+    pts = np.array([[0, 0], [1, 0], [0, 1], [1, 1]], float)
+    with pytest.raises(MeshError, match=r"triangle 0 .*inverted"):
+        Mesh(pts, np.array([[0, 2, 1]]))
+    with pytest.raises(MeshError, match=r"triangle 1 .*degenerate"):
+        Mesh(np.vstack([pts, [2, 2]]), np.array([[0, 1, 2], [0, 3, 4]]))
+    with pytest.raises(MeshError, match=r"triangles refers to node 7.*\[0, 3\]"):
+        Mesh(pts, np.array([[0, 1, 7]]))
+    with pytest.raises(MeshError, match="does not close"):
+        mesh_polygon(np.array([[0, 0], [1, 0], [1, 1], [0, 1]]), size=0.2)
+    with pytest.raises(MeshError, match="does not close"):
+        mesh_polygon(LineString([(0, 0), (1, 0), (1, 1)]), size=0.2)
+    with pytest.raises(MeshError, match=r"size = -1 .*\(0, inf\)"):
+        mesh_polygon(box(0, 0, 1, 1), size=-1)
+    with pytest.raises(MeshError, match="not a valid polygon"):
+        mesh_polygon(Polygon([(0, 0), (1, 1), (1, 0), (0, 1)]), size=0.2)
+    with pytest.raises(MeshError, match="node set 'nope'.*valid names"):
+        rectangle_mesh(1, 1, 1, 1).nodes("nope")
+
+
+def test_closed_outline_array_is_accepted():
+    m = mesh_polygon(np.array([[0, 0], [1, 0], [1, 1], [0, 1], [0, 0]]), size=0.25)
+    assert signed_areas(m.points, m.triangles).sum() == pytest.approx(1)
