@@ -1,0 +1,424 @@
+"""Self-contact of 2D boundaries: the IPC log barrier, a collision-free step and lagged friction.
+
+Every boundary vertex is paired with every boundary edge it is not incident
+to, across bodies and within one body (a lattice folding onto itself). A pair
+closer than ``dhat`` adds ``kappa * b(s, dhat^2)`` to the total potential, with
+``s`` the squared unsigned point-edge distance and
+``b(s, t) = -(s - t)^2 ln(s / t)``; this is ipctk's ``BarrierPotential`` on an
+IPC-type ``NormalCollisions`` set (there a pair whose closest point is an edge
+end becomes a weighted vertex-vertex collision with the same value). The
+barrier alone cannot see a crossing, so the solver must cap every step with
+:meth:`BarrierContact.max_step`.
+
+Units follow the FEM (mm, N, MPa): ``dhat`` in mm and ``kappa`` in N/mm^3, so
+that ``kappa * b`` (b in mm^4) is an energy in N mm.
+"""
+
+import dataclasses
+
+import ipctk
+import numpy as np
+import scipy.sparse as sp
+import warp as wp
+from scipy.spatial import cKDTree
+
+from fem import _contact_kernels as _k
+
+_DEVICE = "cpu"
+
+
+def barrier_stiffness(mu: float, dhat: float, thickness: float = 1.0, scale: float = 1.0) -> float:
+    """Barrier stiffness ``kappa`` (N/mm^3) scaled by the material's shear modulus.
+
+    ``kappa = scale * mu * thickness / dhat^2``: at a gap of ``dhat / 2`` a pair
+    then pushes with ``4.33 * scale * mu * thickness * dhat`` (N), the force of a
+    pressure of about ``scale * mu`` on a boundary edge of length ``2 dhat``.
+
+    Args:
+        mu: shear modulus of the softest body in contact, MPa (> 0).
+        dhat: barrier activation distance, mm (> 0).
+        thickness: out-of-plane thickness the FEM energy is integrated over, mm (> 0).
+        scale: dimensionless multiplier (> 0).
+    """
+    for name, value in (("mu", mu), ("dhat", dhat), ("thickness", thickness), ("scale", scale)):
+        if not value > 0:
+            raise ValueError(f"barrier_stiffness: {name}={value!r} must be > 0")
+    return scale * mu * thickness / dhat**2
+
+
+@dataclasses.dataclass(frozen=True)
+class _Pairs:
+    """Point-edge candidates at one configuration and their evaluations."""
+
+    nodes: np.ndarray  # (m, 3) int32: vertex, edge start, edge end (global node ids)
+    x: np.ndarray  # configuration they were found at, (n_nodes, 2)
+
+
+class BarrierContact:
+    """IPC barrier between all boundary vertices and non-incident boundary edges.
+
+    Implements the solver's potential interface: ``energy``, ``gradient``,
+    ``hessian`` (PSD-projected), ``max_step`` and ``update``. Candidate pairs
+    are rebuilt at every new configuration, so line-search trial states never
+    miss a pair. With ``friction > 0`` the energy also holds lagged smoothed
+    Coulomb friction (see :class:`Friction`).
+
+    Args:
+        rest_points: rest node positions, (n_nodes, 2), mm.
+        boundary_edges: (k, 2) node ids of the boundary segments taking part.
+        dhat: activation distance, mm; pairs closer than this repel. ``None``
+            picks half the median boundary edge length (capped below the
+            smallest rest gap). Must be below the smallest rest distance of a
+            vertex to a non-incident edge, or the rest state would be loaded.
+        kappa: barrier stiffness, N/mm^3 (see :func:`barrier_stiffness`).
+        friction: Coulomb coefficient (0 = frictionless; the paper uses 1.0).
+        slip_eps: slip length, mm, below which friction is a smooth stick
+            (the ``f1`` mollifier); ``None`` = ``0.01 * dhat``.
+    """
+
+    def __init__(
+        self,
+        rest_points: np.ndarray,
+        boundary_edges: np.ndarray,
+        dhat: float | None = None,
+        kappa: float = 1.0,
+        friction: float = 0.0,
+        slip_eps: float | None = None,
+    ):
+        points = np.ascontiguousarray(rest_points, dtype=np.float64)
+        edges = np.ascontiguousarray(boundary_edges, dtype=np.int64)
+        if points.ndim != 2 or points.shape[1] != 2:
+            raise ValueError(f"rest_points: shape {points.shape}, expected (n_nodes, 2)")
+        if edges.ndim != 2 or edges.shape[1] != 2 or len(edges) == 0:
+            raise ValueError(f"boundary_edges: shape {edges.shape}, expected (k >= 1, 2)")
+        if edges.min() < 0 or edges.max() >= len(points):
+            raise ValueError(
+                f"boundary_edges: node ids span [{edges.min()}, {edges.max()}], valid range [0, {len(points) - 1}]"
+            )
+        if np.any(edges[:, 0] == edges[:, 1]):
+            raise ValueError("boundary_edges: an edge joins a node to itself")
+        if not kappa > 0:
+            raise ValueError(f"kappa={kappa!r} must be > 0 (N/mm^3)")
+        if not friction >= 0:
+            raise ValueError(f"friction={friction!r} must be >= 0")
+        self._n = len(points)
+        self._edges = edges
+        self._verts = np.unique(edges)
+        lengths = np.linalg.norm(points[edges[:, 1]] - points[edges[:, 0]], axis=1)
+        if lengths.min() <= 0:
+            raise ValueError("boundary_edges: an edge has zero length at rest")
+        self._kappa = float(kappa)
+        gap = self._min_rest_gap(points, lengths)
+        if dhat is None:
+            dhat = min(0.5 * float(np.median(lengths)), 0.5 * gap)
+        elif not 0 < dhat < gap:
+            raise ValueError(
+                f"dhat={dhat!r} mm: must lie in (0, {gap:.6g}), the smallest rest distance "
+                "between a boundary vertex and a non-incident boundary edge"
+            )
+        self._dhat = float(dhat)
+        self._rest = points
+        self._ipc_mesh = ipctk.CollisionMesh.build_from_full_mesh(
+            np.asfortranarray(points), np.asfortranarray(edges.astype(np.int32))
+        )
+        self._cache_key = None
+        self._cache = None
+        self.friction = None
+        if friction > 0:
+            self.friction = Friction(self, friction, 0.01 * self._dhat if slip_eps is None else slip_eps)
+
+    @classmethod
+    def from_mesh(cls, mesh, dhat=None, kappa=1.0, friction=0.0, slip_eps=None, parts=None):
+        """Contact on a :class:`fem.mesh.Mesh`'s boundary.
+
+        ``parts``: names in ``mesh.node_sets``; only boundary edges with both
+        ends in their union take part (``None`` = the whole boundary).
+        """
+        edges = np.asarray(mesh.boundary_edges)
+        if parts is not None:
+            missing = [p for p in parts if p not in mesh.node_sets]
+            if missing:
+                raise ValueError(f"parts: {missing} not in mesh.node_sets {sorted(mesh.node_sets)}")
+            nodes = np.unique(np.concatenate([np.asarray(mesh.node_sets[p]) for p in parts]))
+            edges = edges[np.isin(edges, nodes).all(axis=1)]
+        return cls(mesh.points, edges, dhat=dhat, kappa=kappa, friction=friction, slip_eps=slip_eps)
+
+    # -- parameters --------------------------------------------------------
+
+    @property
+    def dhat(self) -> float:
+        """Activation distance, mm."""
+        return self._dhat
+
+    @property
+    def kappa(self) -> float:
+        """Barrier stiffness, N/mm^3."""
+        return self._kappa
+
+    @property
+    def boundary_edges(self) -> np.ndarray:
+        """(k, 2) node ids of the edges in contact."""
+        return self._edges
+
+    # -- candidates --------------------------------------------------------
+
+    def _candidates(self, x: np.ndarray, radius: float) -> np.ndarray:
+        """(m, 3) [vertex, a, b] of pairs whose distance may be below ``radius``."""
+        xv = x[self._verts]
+        a = x[self._edges[:, 0]]
+        b = x[self._edges[:, 1]]
+        half = 0.5 * np.linalg.norm(b - a, axis=1)
+        hits = cKDTree(xv).query_ball_point(0.5 * (a + b), half + radius, return_sorted=False)
+        counts = np.fromiter((len(h) for h in hits), dtype=np.int64, count=len(hits))
+        if counts.sum() == 0:
+            return np.zeros((0, 3), dtype=np.int32)
+        v = self._verts[np.concatenate([np.asarray(h, dtype=np.int64) for h in hits if h])]
+        e = np.repeat(np.arange(len(self._edges)), counts)
+        keep = (v != self._edges[e, 0]) & (v != self._edges[e, 1])
+        return np.column_stack([v[keep], self._edges[e[keep]]]).astype(np.int32)
+
+    def _min_rest_gap(self, points: np.ndarray, lengths: np.ndarray) -> float:
+        # Grow the search radius until some non-incident pair is found.
+        radius = float(np.median(lengths))
+        span = float(np.ptp(points[self._verts], axis=0).max())
+        while True:
+            pairs = self._candidates(points, radius)
+            if len(pairs):
+                s = self._sq_distances(points, pairs)
+                if s.size and np.sqrt(s.min()) <= radius:
+                    return float(np.sqrt(s.min()))
+            if radius > 2 * span:
+                return np.inf
+            radius *= 2.0
+
+    def _sq_distances(self, x: np.ndarray, pairs: np.ndarray) -> np.ndarray:
+        out = wp.zeros(len(pairs), dtype=wp.float64, device=_DEVICE)
+        if len(pairs):
+            wp.launch(
+                _k._pair_sq_distance, dim=len(pairs), device=_DEVICE,
+                inputs=[_vec2(x), wp.array(pairs, dtype=wp.vec3i, device=_DEVICE)], outputs=[out],
+            )
+        return out.numpy()
+
+    def _active(self, x: np.ndarray) -> np.ndarray:
+        return self._candidates(x, self._dhat)
+
+    # -- potential interface -----------------------------------------------
+
+    def energy(self, x: np.ndarray) -> float:
+        """Barrier (and friction) energy at node positions ``x`` (n_nodes, 2), N mm; inf on contact."""
+        x = self._check(x)
+        pairs = self._active(x)
+        total = 0.0
+        if len(pairs):
+            out = wp.zeros(len(pairs), dtype=wp.float64, device=_DEVICE)
+            wp.launch(
+                _k._barrier_energy, dim=len(pairs), device=_DEVICE,
+                inputs=[_vec2(x), wp.array(pairs, dtype=wp.vec3i, device=_DEVICE), self._dhat**2, self._kappa],
+                outputs=[out],
+            )
+            total = float(np.sum(out.numpy()))
+        if self.friction is not None:
+            total += self.friction.energy(x)
+        return total
+
+    def gradient(self, x: np.ndarray) -> np.ndarray:
+        """Gradient of :meth:`energy`, (n_nodes, 2), N."""
+        x = self._check(x)
+        g = self._derivatives(x, project=True)[1].copy()
+        if self.friction is not None:
+            g += self.friction.gradient(x)
+        return g
+
+    def hessian(self, x: np.ndarray, project: bool = True) -> sp.csr_matrix:
+        """Hessian of :meth:`energy`, (2 n_nodes, 2 n_nodes), DOFs [x0, y0, x1, ...], N/mm.
+
+        Each pair's 6x6 block is projected to PSD (negative eigenvalues
+        clamped to zero) unless ``project`` is False.
+        """
+        x = self._check(x)
+        pairs, _, blocks = self._derivatives(x, project)
+        H = _assemble(pairs, blocks, self._n)
+        if self.friction is not None:
+            H = H + self.friction.hessian(x)
+        return H
+
+    def max_step(self, x: np.ndarray, dx: np.ndarray) -> float:
+        """Largest fraction in (0, 1] of step ``dx`` along which no vertex crosses an edge.
+
+        Conservative continuous collision detection of the linear trajectory
+        ``x + t dx`` (ipctk's Tight-Inclusion CCD); ``x`` must be intersection-free.
+        """
+        x = self._check(x)
+        dx = self._check(dx, "dx")
+        m = self._ipc_mesh
+        t = ipctk.compute_collision_free_stepsize(
+            m, np.asfortranarray(m.vertices(x)), np.asfortranarray(m.vertices(x + dx))
+        )
+        # A zero step would stall the solver silently; the smallest positive
+        # double tells it the step is blocked while staying in (0, 1].
+        return float(max(t, np.finfo(np.float64).tiny))
+
+    def update(self, x: np.ndarray) -> None:
+        """Refresh lagged state at an accepted iterate: friction normal forces and tangents.
+
+        The friction slip origin stays where :meth:`begin_step` put it (the
+        first ``update`` if ``begin_step`` was never called).
+        """
+        x = self._check(x)
+        if self.friction is not None:
+            self.friction.update(x)
+
+    def begin_step(self, x: np.ndarray) -> None:
+        """Start a load step at the converged state ``x``: friction slip is measured from here."""
+        x = self._check(x)
+        if self.friction is not None:
+            self.friction.begin_step(x)
+
+    # -- diagnostics -------------------------------------------------------
+
+    def min_distance(self, x: np.ndarray) -> float:
+        """Smallest vertex-edge distance below ``dhat`` at ``x`` (mm), or inf if none."""
+        x = self._check(x)
+        pairs = self._active(x)
+        s = self._sq_distances(x, pairs)
+        return float(np.sqrt(s.min())) if s.size else np.inf
+
+    def has_intersections(self, x: np.ndarray) -> bool:
+        """True if two boundary edges cross at ``x`` (ipctk's exact test)."""
+        x = self._check(x)
+        return bool(ipctk.has_intersections(self._ipc_mesh, np.asfortranarray(self._ipc_mesh.vertices(x))))
+
+    # -- internals ---------------------------------------------------------
+
+    def _check(self, x, name="x") -> np.ndarray:
+        x = np.asarray(x, dtype=np.float64)
+        if x.shape != (self._n, 2):
+            raise ValueError(f"{name}: shape {x.shape}, expected ({self._n}, 2)")
+        return x
+
+    def _derivatives(self, x: np.ndarray, project: bool):
+        """(pairs, gradient (n, 2), blocks (m, 6, 6)) at ``x``, cached for the last x."""
+        key = (x.tobytes(), project)
+        if self._cache_key == key:
+            return self._cache
+        pairs = self._active(x)
+        grad = wp.zeros(self._n, dtype=wp.vec2d, device=_DEVICE)
+        blocks = np.zeros((0, 6, 6))
+        if len(pairs):
+            energy = wp.zeros(len(pairs), dtype=wp.float64, device=_DEVICE)
+            hess = wp.zeros(len(pairs), dtype=_k.mat66d, device=_DEVICE)
+            wp.launch(
+                _k._barrier_derivatives, dim=len(pairs), device=_DEVICE,
+                inputs=[
+                    _vec2(x), wp.array(pairs, dtype=wp.vec3i, device=_DEVICE),
+                    self._dhat**2, self._kappa, int(project),
+                ],
+                outputs=[energy, grad, hess],
+            )
+            e = energy.numpy()
+            active = (e > 0) & np.isfinite(e)
+            pairs, blocks = pairs[active], hess.numpy()[active]
+        self._cache_key, self._cache = key, (pairs, grad.numpy(), blocks)
+        return self._cache
+
+
+class Friction:
+    """Lagged smoothed Coulomb friction between the pairs of a :class:`BarrierContact`.
+
+    ``D(x) = sum_k mu lambda_k f0(|T_k . (x - x_ref)|)`` with the normal force
+    ``lambda_k`` and the slip map ``T_k`` (tangent and closest-point weights)
+    frozen at the last :meth:`update`, and ``x_ref`` the start of the load
+    step (:meth:`begin_step`); ``f0`` is IPC's C1 mollifier (``f0' = f1``, slip length ``eps``).
+    Usually built through ``BarrierContact(..., friction=mu)``.
+
+    Args:
+        contact: the barrier whose pairs and normal forces are lagged.
+        mu: Coulomb coefficient (> 0).
+        eps: slip length, mm (> 0), below which friction acts as a stiff stick.
+    """
+
+    def __init__(self, contact: BarrierContact, mu: float, eps: float):
+        if not mu > 0:
+            raise ValueError(f"Friction: mu={mu!r} must be > 0")
+        if not eps > 0:
+            raise ValueError(f"Friction: eps={eps!r} mm must be > 0")
+        self._contact = contact
+        self.mu = float(mu)
+        self.eps = float(eps)
+        self._pairs = np.zeros((0, 3), dtype=np.int32)
+        self._weight = np.zeros(0)
+        self._basis = np.zeros((0, 6))
+        self._x_ref = None
+
+    def begin_step(self, x: np.ndarray) -> None:
+        """Set the slip origin to ``x`` and lag normal forces and bases there."""
+        self._x_ref = np.array(x, dtype=np.float64)
+        self.update(x)
+
+    def update(self, x: np.ndarray) -> None:
+        """Lag normal forces and tangent bases at ``x`` (the slip origin is kept)."""
+        if self._x_ref is None:
+            self._x_ref = np.array(x, dtype=np.float64)
+        c = self._contact
+        pairs = c._active(x)
+        weight = wp.zeros(len(pairs), dtype=wp.float64, device=_DEVICE)
+        basis = wp.zeros(len(pairs), dtype=_k.vec6d, device=_DEVICE)
+        if len(pairs):
+            wp.launch(
+                _k._friction_basis, dim=len(pairs), device=_DEVICE,
+                inputs=[_vec2(x), wp.array(pairs, dtype=wp.vec3i, device=_DEVICE), c.dhat**2, c.kappa, self.mu],
+                outputs=[weight, basis],
+            )
+        keep = weight.numpy() > 0
+        self._pairs = pairs[keep]
+        self._weight = weight.numpy()[keep]
+        self._basis = basis.numpy()[keep]
+
+    def _eval(self, x):
+        if self._x_ref is None:
+            raise RuntimeError("Friction: call begin_step(x) or update(x) before evaluating")
+        n = self._contact._n
+        grad = wp.zeros(n, dtype=wp.vec2d, device=_DEVICE)
+        m = len(self._pairs)
+        if m == 0:
+            return 0.0, grad.numpy(), np.zeros((0, 6, 6))
+        energy = wp.zeros(m, dtype=wp.float64, device=_DEVICE)
+        hess = wp.zeros(m, dtype=_k.mat66d, device=_DEVICE)
+        wp.launch(
+            _k._friction_derivatives, dim=m, device=_DEVICE,
+            inputs=[
+                _vec2(x), _vec2(self._x_ref), wp.array(self._pairs, dtype=wp.vec3i, device=_DEVICE),
+                wp.array(self._weight, dtype=wp.float64, device=_DEVICE),
+                wp.array(self._basis, dtype=_k.vec6d, device=_DEVICE), self.eps,
+            ],
+            outputs=[energy, grad, hess],
+        )
+        return float(np.sum(energy.numpy())), grad.numpy(), hess.numpy()
+
+    def energy(self, x: np.ndarray) -> float:
+        """Friction dissipation potential, N mm."""
+        return self._eval(x)[0]
+
+    def gradient(self, x: np.ndarray) -> np.ndarray:
+        """Friction force (negated), (n_nodes, 2), N."""
+        return self._eval(x)[1]
+
+    def hessian(self, x: np.ndarray) -> sp.csr_matrix:
+        """Friction Hessian (PSD by construction in 2D), N/mm."""
+        return _assemble(self._pairs, self._eval(x)[2], self._contact._n)
+
+
+def _vec2(x: np.ndarray) -> wp.array:
+    return wp.array(np.ascontiguousarray(x, dtype=np.float64), dtype=wp.vec2d, device=_DEVICE)
+
+
+def _assemble(pairs: np.ndarray, blocks: np.ndarray, n_nodes: int) -> sp.csr_matrix:
+    """Sum (m, 6, 6) pair blocks into the (2n, 2n) matrix, DOF 2*node + axis."""
+    size = 2 * n_nodes
+    if len(pairs) == 0:
+        return sp.csr_matrix((size, size))
+    dofs = (2 * pairs[:, :, None] + np.arange(2)).reshape(len(pairs), 6)
+    rows = np.broadcast_to(dofs[:, :, None], blocks.shape).ravel()
+    cols = np.broadcast_to(dofs[:, None, :], blocks.shape).ravel()
+    return sp.csr_matrix((blocks.ravel(), (rows, cols)), shape=(size, size))

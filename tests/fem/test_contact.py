@@ -1,0 +1,322 @@
+"""IPC barrier contact: derivatives, agreement with ipctk, collision-free steps, friction."""
+
+import ipctk
+import numpy as np
+import pytest
+
+from fem.contact import BarrierContact, barrier_stiffness
+
+# Relative tolerance of float64 sums of O(100) barrier terms against ipctk.
+_MATCH = 1e-10
+
+
+def _loop(corners, n):
+    """Closed CCW polyline through ``corners`` with ``n`` segments per side."""
+    pts = []
+    for a, b in zip(corners, np.roll(corners, -1, axis=0)):
+        t = np.linspace(0.0, 1.0, n, endpoint=False)[:, None]
+        pts.append(a + t * (b - a))
+    pts = np.concatenate(pts)
+    m = len(pts)
+    return pts, np.column_stack([np.arange(m), (np.arange(m) + 1) % m])
+
+
+def _boxes(gap, n=8, shift=0.3):
+    """Two unit squares, the second above the first by ``gap`` and shifted right."""
+    sq = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    p1, e1 = _loop(sq, n)
+    p2, e2 = _loop(sq + [shift, 1.0 + gap], n)
+    return np.vstack([p1, p2]), np.vstack([e1, e2 + len(p1)]), len(p1)
+
+
+def _comb():
+    """One body shaped like a U whose arms' inner faces are 0.2 apart: self-contact."""
+    corners = np.array([[0, 0], [3, 0], [3, 2], [1.6, 2], [1.6, 0.5], [1.4, 0.5], [1.4, 2], [0, 2]], float)
+    pts, edges = [], []
+    for a, b in zip(corners, np.roll(corners, -1, axis=0)):
+        k = max(1, int(round(np.linalg.norm(b - a) / 0.1)))
+        t = np.linspace(0.0, 1.0, k, endpoint=False)[:, None]
+        pts.append(a + t * (b - a))
+    pts = np.concatenate(pts)
+    m = len(pts)
+    return pts, np.column_stack([np.arange(m), (np.arange(m) + 1) % m])
+
+
+def _squeezed_comb(rng, close):
+    """Comb with its right arm moved left by ``close`` (no crossing) and jittered."""
+    pts, edges = _comb()
+    x = pts.copy()
+    x[pts[:, 0] > 1.5, 0] -= close * np.clip(pts[pts[:, 0] > 1.5, 1] / 2.0, 0, 1)
+    x += rng.normal(scale=0.003, size=x.shape)
+    return pts, edges, x
+
+
+def _ipctk(points, edges, x, dhat, kappa):
+    mesh = ipctk.CollisionMesh.build_from_full_mesh(np.asfortranarray(points), np.asfortranarray(edges.astype(np.int32)))
+    xv = np.asfortranarray(mesh.vertices(x))
+    col = ipctk.NormalCollisions()
+    col.build(mesh, xv, dhat)
+    pot = ipctk.BarrierPotential(dhat, kappa)
+    grad = mesh.to_full_dof(pot.gradient(col, mesh, xv))
+    hess = mesh.to_full_dof(pot.hessian(col, mesh, xv, project_hessian_to_psd=ipctk.PSDProjectionMethod.CLAMP))
+    return pot(col, mesh, xv), grad.reshape(-1, 2), hess, len(col)
+
+
+def _configs():
+    rng = np.random.default_rng(7)
+    out = []
+    for k in range(3):
+        pts, edges, n1 = _boxes(0.2)
+        x = pts + rng.normal(scale=0.01, size=pts.shape)
+        x[n1:, 1] -= 0.2 - 0.01 - 0.01 * k  # 0.01-0.03 apart, dhat 0.05
+        out.append((pts, edges, x, 0.05))
+    pts, edges, x = _squeezed_comb(rng, 0.18)
+    out.append((pts, edges, x, 0.05))
+    return out
+
+
+@pytest.mark.parametrize("case", range(4))
+def test_energy_gradient_and_hessian_match_ipctk(case):
+    pts, edges, x, dhat = _configs()[case]
+    kappa = 3.7
+    c = BarrierContact(pts, edges, dhat=dhat, kappa=kappa)
+    e_ref, g_ref, h_ref, n_col = _ipctk(pts, edges, x, dhat, kappa)
+    assert n_col >= 5, "configuration must have active contacts"
+    assert e_ref > 0
+    assert c.energy(x) == pytest.approx(e_ref, rel=_MATCH)
+    g = c.gradient(x)
+    assert np.abs(g - g_ref).max() <= _MATCH * np.abs(g_ref).max()
+    h = c.hessian(x)
+    assert abs(h - h_ref).max() <= 1e-9 * abs(h_ref).max()
+
+
+def _fd_gradient(f, x, h):
+    g = np.zeros_like(x)
+    for i in np.ndindex(x.shape):
+        xp, xm = x.copy(), x.copy()
+        xp[i] += h
+        xm[i] -= h
+        g[i] = (f(xp) - f(xm)) / (2 * h)
+    return g
+
+
+def _single_pair(kind):
+    """A vertex (node 0 on a short edge 0-3) near edge 1-2, closest to its end a, its end b, or its interior."""
+    p = {"a": [-0.02, 0.03], "b": [1.03, 0.02], "edge": [0.4, 0.03]}[kind]
+    pts = np.array([p, [0.0, 0.0], [1.0, 0.0], [p[0] - 0.3, p[1] + 0.5]])
+    return pts, np.array([[1, 2], [0, 3]])
+
+
+@pytest.mark.parametrize("kind", ["a", "b", "edge"])
+def test_gradient_and_hessian_match_finite_differences_per_distance_type(kind):
+    pts, edges = _single_pair(kind)
+    c = BarrierContact(pts + [[0.0, 0.1], [0, 0], [0, 0], [0, 0.1]], edges, dhat=0.06, kappa=2.0)
+    x = pts
+    assert 0 < c.min_distance(x) < c.dhat
+    g = c.gradient(x)
+    g_fd = _fd_gradient(c.energy, x, 1e-7)
+    assert np.abs(g - g_fd).max() <= 1e-6 * np.abs(g).max()
+    H = c.hessian(x, project=False).toarray()
+    H_fd = np.stack([_fd_gradient(lambda y, i=i: c.gradient(y).ravel()[i], x, 1e-7).ravel() for i in range(x.size)])
+    assert np.abs(H - H_fd).max() <= 1e-5 * np.abs(H).max()
+    assert np.allclose(H, H.T, rtol=0, atol=1e-12 * np.abs(H).max())
+
+
+def test_gradient_and_hessian_match_finite_differences_on_self_contact():
+    pts, edges, x, dhat = _configs()[3]
+    c = BarrierContact(pts, edges, dhat=dhat, kappa=1.0)
+    rng = np.random.default_rng(3)
+    v = rng.normal(size=x.shape)
+    h = 1e-7
+    slope = (c.energy(x + h * v) - c.energy(x - h * v)) / (2 * h)
+    assert slope == pytest.approx(np.sum(c.gradient(x) * v), rel=1e-6)
+    Hv = c.hessian(x, project=False) @ v.ravel()
+    Hv_fd = ((c.gradient(x + h * v) - c.gradient(x - h * v)) / (2 * h)).ravel()
+    assert np.abs(Hv - Hv_fd).max() <= 1e-5 * np.abs(Hv).max()
+
+
+def test_projected_hessian_is_psd_and_changes_only_indefinite_blocks():
+    pts, edges, x, dhat = _configs()[0]
+    c = BarrierContact(pts, edges, dhat=dhat, kappa=1.0)
+    H = c.hessian(x).toarray()
+    Hraw = c.hessian(x, project=False).toarray()
+    scale = np.abs(Hraw).max()
+    assert np.linalg.eigvalsh(Hraw).min() < -1e-6 * scale, "raw barrier Hessian is indefinite here"
+    assert np.linalg.eigvalsh(H).min() >= -1e-10 * scale
+    assert np.allclose(H, H.T, atol=1e-12 * scale)
+
+
+def test_no_energy_beyond_dhat_and_infinite_at_contact():
+    pts, edges, n1 = _boxes(0.2)
+    c = BarrierContact(pts, edges, dhat=0.05, kappa=1.0)
+    x = pts.copy()
+    x[n1:, 1] -= 0.2 - 0.0501
+    assert c.energy(x) == 0.0
+    assert not c.gradient(x).any()
+    assert c.hessian(x).nnz == 0
+    x[n1:, 1] -= 0.0501
+    assert c.energy(x) == np.inf
+
+
+def _first_crossing(x0, x1, edges, verts, t_max):
+    """Exact earliest time in [0, t_max] a vertex lies on a non-incident edge, or None."""
+    first = None
+    for e in edges:
+        for v in verts:
+            if v in e:
+                continue
+            p0, a0, b0 = x0[v], x0[e[0]], x0[e[1]]
+            dp, da, db = x1[v] - p0, x1[e[0]] - a0, x1[e[1]] - b0
+            # cross(b - a, p - a) is quadratic in t.
+            u0, du = b0 - a0, db - da
+            w0, dw = p0 - a0, dp - da
+            c2 = du[0] * dw[1] - du[1] * dw[0]
+            c1 = u0[0] * dw[1] - u0[1] * dw[0] + du[0] * w0[1] - du[1] * w0[0]
+            c0 = u0[0] * w0[1] - u0[1] * w0[0]
+            roots = np.roots([c2, c1, c0]) if abs(c2) > 1e-300 else ([-c0 / c1] if c1 else [])
+            for t in np.real(roots[np.isreal(roots)] if len(roots) else roots):
+                if 0 <= t <= t_max:
+                    u, w = u0 + t * du, w0 + t * dw
+                    alpha = np.dot(w, u) / np.dot(u, u)
+                    if -1e-12 <= alpha <= 1 + 1e-12:
+                        first = t if first is None else min(first, t)
+    return first
+
+
+def test_max_step_never_lets_a_vertex_cross_an_edge():
+    rng = np.random.default_rng(11)
+    sq = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    blocked = 0
+    for trial in range(12):
+        p1, e1 = _loop(sq, 3)
+        p2, e2 = _loop(sq * 0.6 + [rng.uniform(-0.3, 0.7), 1.1], 3)
+        pts, edges = np.vstack([p1, p2]), np.vstack([e1, e2 + len(p1)])
+        c = BarrierContact(pts, edges, dhat=0.02, kappa=1.0)
+        dx = rng.normal(scale=0.1, size=pts.shape)
+        dx[len(p1):] += [rng.uniform(-0.5, 0.5), -rng.uniform(0.3, 2.5)]
+        verts = np.unique(edges)
+        t = c.max_step(pts, dx)
+        assert 0 < t <= 1
+        assert _first_crossing(pts, pts + dx, edges, verts, t) is None
+        assert not c.has_intersections(pts + t * dx)
+        hit = _first_crossing(pts, pts + dx, edges, verts, 1.0)
+        if hit is not None:
+            blocked += 1
+            assert t < hit
+    assert blocked >= 6, "most trajectories must cross without the step limit"
+
+
+def test_max_step_is_one_for_a_free_step():
+    pts, edges, n1 = _boxes(0.5)
+    c = BarrierContact(pts, edges, dhat=0.05, kappa=1.0)
+    dx = np.zeros_like(pts)
+    dx[n1:, 1] = -0.2
+    assert c.max_step(pts, dx) == 1.0
+
+
+def test_default_dhat_and_stiffness():
+    pts, edges, _ = _boxes(0.5, n=10)
+    c = BarrierContact(pts, edges, kappa=barrier_stiffness(mu=0.1556, dhat=0.05))
+    assert c.dhat == pytest.approx(0.05)  # half the 0.1 mm edge
+    assert c.kappa == pytest.approx(0.1556 / 0.05**2)
+    tight, edges2, _ = _boxes(0.04, n=10)
+    assert BarrierContact(tight, edges2).dhat == pytest.approx(0.02)  # half the rest gap
+
+
+def test_bad_input_names_the_argument():
+    pts, edges, _ = _boxes(0.04, n=10)
+    with pytest.raises(ValueError, match="dhat=0.05"):
+        BarrierContact(pts, edges, dhat=0.05)
+    with pytest.raises(ValueError, match="kappa"):
+        BarrierContact(pts, edges, kappa=-1.0)
+    with pytest.raises(ValueError, match="boundary_edges"):
+        BarrierContact(pts, edges + len(pts))
+    c = BarrierContact(pts, edges)
+    with pytest.raises(ValueError, match="x: shape"):
+        c.energy(pts[:-1])
+    with pytest.raises(ValueError, match="mu"):
+        barrier_stiffness(mu=0.0, dhat=0.1)
+
+
+def test_friction_derivatives_match_finite_differences():
+    pts, edges, x, dhat = _configs()[0]
+    c = BarrierContact(pts, edges, dhat=dhat, kappa=1.0, friction=1.0, slip_eps=0.01)
+    c.begin_step(x)
+    rng = np.random.default_rng(5)
+    # Slips both inside and beyond the stick zone.
+    y = x + rng.normal(scale=0.006, size=x.shape)
+    f = c.friction
+    assert f.energy(y) > 0
+    v = rng.normal(size=x.shape)
+    h = 1e-7
+    slope = (f.energy(y + h * v) - f.energy(y - h * v)) / (2 * h)
+    assert slope == pytest.approx(np.sum(f.gradient(y) * v), rel=1e-6)
+    Hv = f.hessian(y) @ v.ravel()
+    Hv_fd = ((f.gradient(y + h * v) - f.gradient(y - h * v)) / (2 * h)).ravel()
+    assert np.abs(Hv - Hv_fd).max() <= 1e-5 * np.abs(Hv).max()
+
+
+def _newton_rigid(c, x, force, moving, tol):
+    """Minimise c.energy - force . x over translations of the nodes ``moving`` (damped Newton)."""
+    P = np.kron(np.ones((len(moving), 1)), np.eye(2))
+    dofs = (2 * moving[:, None] + np.arange(2)).ravel()
+
+    x_in = x.copy()
+
+    def total(y):
+        return c.energy(y) - np.sum(force * (y - x_in))
+
+    for it in range(100):
+        g = P.T @ (c.gradient(x) - force).ravel()[dofs]
+        if np.abs(g).max() < tol:
+            return x, it
+        K = P.T @ c.hessian(x).toarray()[np.ix_(dofs, dofs)] @ P
+        dx = np.zeros_like(x)
+        dx[moving] = -np.linalg.solve(K + 1e-9 * np.trace(K) * np.eye(2), g)
+        t = c.max_step(x, dx)
+        e0 = total(x)
+        while total(x + t * dx) > e0 + 1e-14 * abs(e0):
+            t *= 0.5
+        x = x + t * dx
+    raise AssertionError("Newton did not converge")
+
+
+def _press_and_push(normal, tangential, mu, eps):
+    """A small free triangle pressed onto a fixed edge, then pushed sideways: translations only."""
+    pts = np.array([[-5.0, 0.0], [5.0, 0.0], [0.0, 0.04], [0.0, 1.0], [-1.0, 1.0]])
+    edges = np.array([[0, 1], [2, 3], [3, 4], [4, 2]])
+    moving = np.array([2, 3, 4])
+    force = np.zeros_like(pts)
+    force[moving] = [0.0, -normal / 3]
+    x = pts.copy()
+    x[moving, 1] -= 0.02  # inside the barrier band, so the press has a stiffness
+    press = BarrierContact(pts, edges, dhat=0.03, kappa=100.0)
+    x, _ = _newton_rigid(press, x, force, moving, 1e-12)
+    c = BarrierContact(pts, edges, dhat=0.03, kappa=100.0, friction=mu, slip_eps=eps)
+    c.begin_step(x)
+    x_start = x.copy()
+    force[moving, 0] = tangential / 3
+    for _lag in range(3):
+        x, _ = _newton_rigid(c, x, force, moving, 1e-12)
+        c.update(x)
+    return x, x[2] - x_start[2], c
+
+
+def test_friction_sticks_below_coulomb_limit_with_the_mollifier_slip():
+    mu, eps, N = 1.0, 1e-3, 0.5
+    for F in (0.1, 0.3, 0.45):
+        _, slip, c = _press_and_push(N, F, mu, eps)
+        # f1(y) = F / (mu N) at equilibrium => y = eps (1 - sqrt(1 - F / (mu N))).
+        assert slip[0] == pytest.approx(eps * (1 - np.sqrt(1 - F / (mu * N))), rel=1e-6)
+        assert abs(slip[1]) < 1e-9
+
+
+def test_friction_resists_sliding_with_exactly_mu_times_the_normal_force():
+    mu, eps, N = 0.7, 1e-3, 0.5
+    x0, _, c = _press_and_push(N, 0.0, mu, eps)  # pressed, lagged at equilibrium: lambda = N
+    shift = np.zeros_like(x0)
+    shift[2:, 0] = 1.0
+    slips = np.array([0.01, 0.1, 1.0])
+    work = np.array([c.friction.energy(x0 + u * shift) for u in slips])
+    # Beyond the stick zone the dissipation grows as mu N |u| (+ eps / 3 - eps).
+    assert np.allclose(np.diff(work) / np.diff(slips), mu * N, rtol=1e-9)
