@@ -1,0 +1,140 @@
+"""Assembly of the elastic energy, gradient and Hessian on a fixed sparsity pattern.
+
+`ElasticModel` holds what is fixed per mesh and material (reference shape
+gradients, element volumes, material parameters, the CSR pattern and the slot
+of each element-matrix entry in it) and Warp arrays allocated once; `energy`
+and `assemble` only copy the current positions in and launch a kernel.
+Degrees of freedom are interleaved: [x0, y0, x1, y1, ...].
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Mapping
+
+import numpy as np
+import scipy.sparse as sp
+import warp as wp
+
+from fem import kernels
+from fem.materials import Material, MaterialError
+from fem.mesh import Mesh, MeshError
+
+_DEVICE = "cpu"
+
+
+def element_dofs(triangles: np.ndarray) -> np.ndarray:
+    """(m, 6) global DOF indices of each triangle in the local order (x0, y0, x1, y1, x2, y2)."""
+    return (2 * triangles[:, :, None] + np.arange(2)[None, None, :]).reshape(-1, 6)
+
+
+def sparsity(triangles: np.ndarray, n_nodes: int) -> tuple[sp.csr_matrix, np.ndarray]:
+    """The CSR pattern of the stiffness matrix (data zero) and, per element, the 36 slots of its entries."""
+    dofs = element_dofs(triangles)
+    rows = np.repeat(dofs, 6, axis=1).ravel()
+    cols = np.tile(dofs, (1, 6)).ravel()
+    n = 2 * n_nodes
+    key = rows.astype(np.int64) * n + cols
+    uniq, inv = np.unique(key, return_inverse=True)
+    r, c = uniq // n, uniq % n
+    indptr = np.zeros(n + 1, np.int64)
+    np.add.at(indptr, r + 1, 1)
+    indptr = np.cumsum(indptr)
+    pattern = sp.csr_matrix((np.zeros(len(uniq)), c.astype(np.int32), indptr.astype(np.int32)), shape=(n, n))
+    return pattern, inv.reshape(-1, 36).astype(np.int32)
+
+
+@dataclass(frozen=True, eq=False)
+class ElasticModel:
+    """A mesh, its materials and section, ready for kernel launches.
+
+    mesh: the reference configuration.
+    material: one material, or element-set name -> material (every element
+        covered exactly once).
+    thickness: out-of-plane thickness, mm (for plane strain, the depth).
+    """
+
+    mesh: Mesh
+    material: Material | Mapping[str, Material]
+    thickness: float = 1.0
+
+    def __post_init__(self):
+        if not (np.isfinite(self.thickness) and self.thickness > 0):
+            raise MaterialError(f"thickness = {self.thickness} is outside the valid range (0, inf) mm")
+        mesh = self.mesh
+        m = mesh.n_elements
+        mode = np.full(m, -1, np.int32)
+        prm = np.zeros((m, 5))
+        density = np.zeros(m)
+        mats = self.material if isinstance(self.material, Mapping) else None
+        for name, mat in (mats.items() if mats is not None else [(None, self.material)]):
+            idx = np.arange(m) if name is None else mesh.element_sets.get(name)
+            if idx is None:
+                raise MeshError(f"material element set {name!r} does not exist; "
+                                f"valid names are {sorted(mesh.element_sets)}")
+            if (mode[idx] >= 0).any():
+                raise MeshError(f"material element set {name!r} overlaps another material's set")
+            mode[idx], prm[idx] = mat.kernel_params()
+            density[idx] = mat.density
+        if (mode < 0).any():
+            raise MeshError(f"{int((mode < 0).sum())} elements have no material; valid: every element in one set")
+        p = mesh.points
+        t = mesh.triangles
+        dm = np.stack([p[t[:, 1]] - p[t[:, 0]], p[t[:, 2]] - p[t[:, 0]]], axis=2)
+        area = 0.5 * np.linalg.det(dm)
+        pattern, slots = sparsity(t, mesh.n_nodes)
+        mass = np.zeros(mesh.n_nodes)
+        np.add.at(mass, t.ravel(), np.repeat(density * area * self.thickness / 3.0, 3))
+        put = object.__setattr__
+        put(self, "area", area)
+        put(self, "pattern", pattern)
+        put(self, "lumped_mass", mass)
+        put(self, "_x", wp.zeros(mesh.n_nodes, dtype=wp.vec2d, device=_DEVICE))
+        put(self, "_tri", wp.array(t, dtype=wp.vec3i, device=_DEVICE))
+        put(self, "_dm_inv", wp.array(np.linalg.inv(dm), dtype=wp.mat22d, device=_DEVICE))
+        put(self, "_vol", wp.array(area * self.thickness, dtype=wp.float64, device=_DEVICE))
+        put(self, "_mode", wp.array(mode, dtype=wp.int32, device=_DEVICE))
+        put(self, "_prm", wp.array(prm, dtype=kernels.vec5d, device=_DEVICE))
+        put(self, "_slots", wp.array(slots, dtype=wp.int32, device=_DEVICE))
+        put(self, "_energy", wp.zeros(m, dtype=wp.float64, device=_DEVICE))
+        put(self, "_inverted", wp.zeros(m, dtype=wp.int32, device=_DEVICE))
+        put(self, "_grad", wp.zeros(mesh.n_nodes, dtype=wp.vec2d, device=_DEVICE))
+        put(self, "_hess", wp.zeros(pattern.nnz, dtype=wp.float64, device=_DEVICE))
+
+    def _load(self, x: np.ndarray) -> None:
+        # Copy into the preallocated array: no allocation per call.
+        self._x.numpy()[:] = x
+
+    def energy(self, x: np.ndarray) -> float:
+        """Strain energy, N mm, at node positions x (n, 2); inf if any element is inverted."""
+        self._load(x)
+        wp.launch(kernels._energy, dim=self.mesh.n_elements,
+                  inputs=[self._x, self._tri, self._dm_inv, self._vol, self._mode, self._prm],
+                  outputs=[self._energy, self._inverted], device=_DEVICE)
+        if self._inverted.numpy().any():
+            return np.inf
+        return float(self._energy.numpy().sum())
+
+    def inverted(self, x: np.ndarray) -> np.ndarray:
+        """Indices of the elements with det F <= 0 at positions x."""
+        self.energy(x)
+        return np.flatnonzero(self._inverted.numpy())
+
+    def assemble(self, x: np.ndarray, project: bool = False) -> tuple[float, np.ndarray, sp.csr_matrix]:
+        """Energy, gradient (n, 2) and Hessian (2n, 2n) CSR at positions x.
+
+        project: replace each element's stress derivative dP/dF by its nearest
+            positive semi-definite matrix (a descent direction past a bifurcation).
+        The energy is inf (and gradient, Hessian meaningless) if an element is inverted.
+        """
+        self._load(x)
+        self._grad.zero_()
+        self._hess.zero_()
+        wp.launch(kernels._assemble, dim=self.mesh.n_elements,
+                  inputs=[self._x, self._tri, self._dm_inv, self._vol, self._mode, self._prm,
+                          self._slots, int(project)],
+                  outputs=[self._energy, self._inverted, self._grad, self._hess], device=_DEVICE)
+        e = np.inf if self._inverted.numpy().any() else float(self._energy.numpy().sum())
+        h = sp.csr_matrix((self._hess.numpy().copy(), self.pattern.indices, self.pattern.indptr),
+                          shape=self.pattern.shape)
+        return e, self._grad.numpy().copy(), h

@@ -1,0 +1,356 @@
+"""Quasi-static load stepping: Newton with a backtracking line search on the total potential.
+
+The total potential at pseudo-time t is
+
+    Pi(x) = E(x) - f(t) . u + sum_wires F(t) l(x) + sum_p p.energy(x) [+ (x - x~)' M (x - x~) / (2 h^2)],
+
+with E the strain energy (Warp kernels), f the dead loads, the SMA wires'
+constant tension times their length, the extra potentials (e.g. the contact
+barrier) and, optionally, an inertia term that makes each step an
+incremental potential of implicit Euler. Each Newton step solves with the
+exact tangent; when that is not a descent direction (past a bifurcation) it
+is re-solved with every element's stress derivative projected to PSD. The
+line search starts at the largest collision-free fraction the potentials
+allow and rejects any state with an inverted element. A step that fails is
+cut in half, a few times, before the solve gives up and reports why.
+
+Units: mm, N, MPa, s, tonne.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Protocol, Sequence
+
+import numpy as np
+import qdldl
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from fem.assembly import ElasticModel
+from fem.loads import Load, LoadError, build_loads
+from fem.result import Result
+
+# Relative size of the energy change treated as round-off in the line search.
+_TOLERANCE = 64 * np.finfo(np.float64).eps
+
+LINEAR_SOLVERS = ("qdldl", "splu")
+
+
+class Potential(Protocol):
+    """An extra energy term, evaluated at the current node positions x (n, 2), mm."""
+
+    def energy(self, x: np.ndarray) -> float: ...
+    def gradient(self, x: np.ndarray) -> np.ndarray: ...
+    def hessian(self, x: np.ndarray) -> sp.spmatrix: ...
+    def max_step(self, x: np.ndarray, dx: np.ndarray) -> float: ...
+    def update(self, x: np.ndarray) -> None: ...
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    """Settings of `solve`.
+
+    steps: load steps, equal in pseudo-time, over t in [0, 1].
+    max_iterations: Newton iterations per (sub)step.
+    rtol: convergence when the residual norm (N) is below rtol times the
+        larger of the residual at the start of the step and the dead load.
+    max_cuts: how many times a failing step may be halved.
+    linear_solver: "qdldl" (LDL', symbolic analysis reused) or "splu".
+    time_step: s per load step; adds the inertia term (lumped mass) when set.
+    projection: "auto" (exact tangent, PSD projection when not a descent
+        direction), "always" or "never".
+    line_search_min: smallest step fraction tried before giving up.
+    collision_safety: fraction of the collision-free step taken when it is < 1.
+    """
+
+    steps: int = 10
+    max_iterations: int = 40
+    rtol: float = 1e-9
+    max_cuts: int = 8
+    linear_solver: str = "qdldl"
+    time_step: float | None = None
+    projection: str = "auto"
+    line_search_min: float = 1e-8
+    collision_safety: float = 0.9
+
+    def __post_init__(self):
+        checks = [
+            ("steps", self.steps, self.steps >= 1, "[1, inf)"),
+            ("max_iterations", self.max_iterations, self.max_iterations >= 1, "[1, inf)"),
+            ("rtol", self.rtol, 0 < self.rtol < 1, "(0, 1)"),
+            ("max_cuts", self.max_cuts, self.max_cuts >= 0, "[0, inf)"),
+            ("linear_solver", self.linear_solver, self.linear_solver in LINEAR_SOLVERS, str(LINEAR_SOLVERS)),
+            ("time_step", self.time_step, self.time_step is None or self.time_step > 0, "None or (0, inf) s"),
+            ("projection", self.projection, self.projection in ("auto", "always", "never"),
+             "('auto', 'always', 'never')"),
+            ("line_search_min", self.line_search_min, 0 < self.line_search_min < 1, "(0, 1)"),
+            ("collision_safety", self.collision_safety, 0 < self.collision_safety <= 1, "(0, 1]"),
+        ]
+        for name, value, ok, rng in checks:
+            if not ok:
+                raise ValueError(f"SolverOptions.{name} = {value!r} is outside the valid range {rng}")
+
+
+class _Factorization:
+    # Sparse symmetric solves; qdldl keeps its symbolic analysis while the pattern stays.
+    def __init__(self, kind: str):
+        self.kind = kind
+        self._solver = None
+        self._pattern = None
+
+    def solve(self, a: sp.csr_matrix, b: np.ndarray) -> np.ndarray:
+        if self.kind == "splu":
+            lu = spla.splu(a.tocsc(), permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True})
+            return lu.solve(b)
+        upper = sp.triu(a, format="csc")
+        key = (upper.indptr.tobytes(), upper.indices.tobytes())
+        if self._solver is not None and key == self._pattern:
+            self._solver.update(upper, upper=True)
+        else:
+            self._solver = qdldl.Solver(upper, upper=True)
+            self._pattern = key
+        return self._solver.solve(b)
+
+
+class _Reducer:
+    # Maps the fixed full pattern to the pattern of P' H P once; each call is then one bincount.
+    def __init__(self, pattern: sp.csr_matrix, dof_map: np.ndarray, n: int):
+        rows = np.repeat(np.arange(pattern.shape[0]), np.diff(pattern.indptr))
+        r, c = dof_map[rows], dof_map[pattern.indices]
+        keep = (r >= 0) & (c >= 0)
+        key = r[keep] * n + c[keep]
+        uniq, inv = np.unique(key, return_inverse=True)
+        self.keep = np.flatnonzero(keep)
+        self.target = inv.ravel()
+        rr, cc = uniq // n, uniq % n
+        indptr = np.concatenate([[0], np.cumsum(np.bincount(rr, minlength=n))])
+        self.indices = cc.astype(np.int32)
+        self.indptr = indptr.astype(np.int32)
+        self.n = n
+        self.diag = np.flatnonzero(pattern.indices == rows)
+        self.diag_rows = rows[self.diag]
+
+    def __call__(self, data: np.ndarray) -> sp.csr_matrix:
+        vals = np.bincount(self.target, weights=data[self.keep], minlength=len(self.indices))
+        return sp.csr_matrix((vals, self.indices, self.indptr), shape=(self.n, self.n))
+
+
+def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Potential] = (),
+          options: SolverOptions = SolverOptions()) -> Result:
+    """Solve the quasi-static load ramp t = 0 -> 1 in `options.steps` steps.
+
+    model: mesh, materials and thickness. loads: constraints and loads (`fem.loads`).
+    potentials: extra energy terms of the `Potential` protocol (e.g. contact).
+    Returns a `Result` holding the converged steps; a load the structure cannot
+    carry gives `converged = False` with the reason, never an exception.
+    Raises `LoadError` (a ValueError) for loads that do not fit the mesh.
+    """
+    mesh = model.mesh
+    ls = build_loads(mesh, loads, model.thickness, model.lumped_mass, model.area * model.thickness)
+    red = ls.reduction
+    if red.n_unknowns == 0:
+        raise LoadError("loads constrain every DOF; valid: at least one free DOF")
+    n_dof = 2 * mesh.n_nodes
+    reducer = _Reducer(model.pattern, red.dof_map, red.n_unknowns)
+    factor = _Factorization(options.linear_solver)
+    mass = np.repeat(model.lumped_mass, 2)
+    x0 = mesh.points
+    mu = max(np.max(np.abs(model._prm.numpy()[:, :2]).sum(axis=1)) * 2.0, np.finfo(float).tiny)
+    size = np.sqrt(np.abs(model.area).sum())
+    # Residuals below this (N) are round-off for this mesh and material.
+    atol = 1e3 * np.finfo(np.float64).eps * mu * model.thickness * size
+    stats = {"assembly_seconds": 0.0, "linear_solve_seconds": 0.0, "line_search_seconds": 0.0,
+             "cuts": 0, "projected_steps": 0, "linear_solver": options.linear_solver}
+
+    def state(q, t):
+        u = red.displacement(q, t)
+        return x0 + u, u
+
+    def potential(q, t, inertia):
+        x, u = state(q, t)
+        e_el = model.energy(x)
+        if not np.isfinite(e_el):
+            return np.inf, e_el
+        total = e_el - ls.external_force(t) @ u.ravel() + ls.wire_terms(x, t, mesh)[0]
+        total += sum(p.energy(x) for p in potentials)
+        if inertia is not None:
+            xt, h = inertia
+            d = (x - xt).ravel()
+            total += 0.5 * d @ (mass * d) / h**2
+        return total, e_el
+
+    def full_gradient(x, u, t, inertia, project):
+        t0 = time.perf_counter()
+        e_el, g_el, h_el = model.assemble(x, project=project)
+        g = g_el.ravel() - ls.external_force(t)
+        e_w, g_w, trip = ls.wire_terms(x, t, mesh)
+        g += g_w
+        data = h_el.data
+        if inertia is not None:
+            xt, h = inertia
+            g += mass * (x - xt).ravel() / h**2
+            data = data.copy()
+            data[reducer.diag] += mass[reducer.diag_rows] / h**2
+        k = reducer(data)
+        extra = None
+        if trip is not None:
+            extra = sp.csr_matrix((trip[2], (trip[0], trip[1])), shape=(n_dof, n_dof))
+        for p in potentials:
+            g += np.asarray(p.gradient(x)).ravel()
+            hp = sp.csr_matrix(p.hessian(x))
+            extra = hp if extra is None else extra + hp
+        if extra is not None:
+            pr = red.prolongation
+            k = (k + (pr.T @ extra @ pr)).tocsr()
+        stats["assembly_seconds"] += time.perf_counter() - t0
+        return e_el, g, k
+
+    def predict(q, t_prev, t):
+        # Tangent predictor for a change of the prescribed displacements: the
+        # unknowns follow the boundary to first order, instead of starting the
+        # step from a state distorted next to the moved nodes.
+        du = red.prescribed_at(t) - red.prescribed_at(t_prev)
+        if not du.any():
+            return q, 0
+        x, _ = state(q, t_prev)
+        t0 = time.perf_counter()
+        _, _, h_full = model.assemble(x)
+        k = reducer(h_full.data)
+        rhs = red.restrict(h_full @ du - (ls.external_force(t) - ls.external_force(t_prev)))
+        stats["assembly_seconds"] += time.perf_counter() - t0
+        dq, _ = _direction(k, rhs, factor, stats)
+        if dq is None:
+            return q, 1
+        alpha = 1.0
+        while alpha >= options.line_search_min:
+            if np.isfinite(model.energy(state(q + alpha * dq, t)[0])):
+                return q + alpha * dq, 1
+            alpha *= 0.5
+        return q, 1
+
+    def newton(q, t, inertia, t_prev):
+        # Returns (q, iterations, reason or None).
+        q, spent = predict(q, t_prev, t)
+        x, u = state(q, t)
+        if not np.isfinite(model.energy(x)):
+            return q, spent, "inverted element"
+        for it in range(1, options.max_iterations + 1):
+            x, u = state(q, t)
+            project = options.projection == "always"
+            e_el, g, k = full_gradient(x, u, t, inertia, project)
+            gr = red.restrict(g)
+            gnorm = np.linalg.norm(gr)
+            # Force scale: the loads, or the internal forces including reactions.
+            ref = max(np.linalg.norm(g + ls.external_force(t)), np.linalg.norm(ls.external_force(t)), atol)
+            if gnorm <= max(options.rtol * ref, atol):
+                return q, spent + it - 1, None
+            dq, slope = _direction(k, gr, factor, stats)
+            if slope is None or slope >= 0:
+                if options.projection != "auto":
+                    return q, spent + it, "no descent" if slope is not None else "singular matrix"
+                stats["projected_steps"] += 1
+                e_el, g, k = full_gradient(x, u, t, inertia, True)
+                dq, slope = _direction(k, gr, factor, stats)
+                if slope is None:
+                    return q, spent + it, "singular matrix"
+                if slope >= 0:
+                    return q, spent + it, "no descent"
+            t0 = time.perf_counter()
+            alpha = 1.0
+            if potentials:
+                dx = red.prolongation @ dq
+                a_max = min(float(p.max_step(x, dx.reshape(-1, 2))) for p in potentials)
+                if a_max <= 0:
+                    return q, spent + it, "contact"
+                if a_max < 1:
+                    alpha = options.collision_safety * a_max
+            pi0, _ = potential(q, t, inertia)
+            any_finite = False
+            while alpha >= options.line_search_min:
+                pi, e_trial = potential(q + alpha * dq, t, inertia)
+                if np.isfinite(e_trial):
+                    any_finite = True
+                    if pi <= pi0 + 1e-4 * alpha * slope + _TOLERANCE * max(abs(pi0), abs(e_el)):
+                        break
+                alpha *= 0.5
+            stats["line_search_seconds"] += time.perf_counter() - t0
+            if alpha < options.line_search_min:
+                return q, spent + it, "line search" if any_finite else "inverted element"
+            q = q + alpha * dq
+            xn, _ = state(q, t)
+            for p in potentials:
+                p.update(xn)
+        x, u = state(q, t)
+        gr = red.restrict(full_gradient(x, u, t, inertia, False)[1])
+        if np.linalg.norm(gr) <= max(options.rtol * ref, atol):
+            return q, spent + options.max_iterations, None
+        return q, spent + options.max_iterations, "iteration limit"
+
+    q = np.zeros(red.n_unknowns)
+    times, disps, energies, strain, reactions, iters = [0.0], [], [], [], [], []
+
+    def record(q, t):
+        x, u = state(q, t)
+        pi, e_el = potential(q, t, None)
+        g = full_gradient(x, u, t, None, False)[1]
+        g[red.dof_map >= 0] = 0.0
+        disps.append(u)
+        energies.append(pi)
+        strain.append(e_el)
+        reactions.append(g.reshape(-1, 2))
+
+    record(q, 0.0)
+    velocity = np.zeros_like(x0)
+    dt = 1.0 / options.steps
+    t_cur, sub = 0.0, dt
+    reason, failed_time = None, None
+    for k in range(1, options.steps + 1):
+        t_target = k * dt
+        spent, cuts = 0, 0
+        while t_cur < t_target - 1e-14 and reason is None:
+            t_next = min(t_cur + sub, t_target)
+            x_prev, _ = state(q, t_cur)
+            inertia = None
+            if options.time_step is not None:
+                h = options.time_step * (t_next - t_cur) / dt
+                inertia = (x_prev + h * velocity, h)
+            q_new, it, why = newton(q.copy(), t_next, inertia, t_cur)
+            spent += it
+            if why is None:
+                if inertia is not None:
+                    velocity = (state(q_new, t_next)[0] - x_prev) / inertia[1]
+                q, t_cur = q_new, t_next
+                xn, _ = state(q, t_cur)
+                for p in potentials:
+                    p.update(xn)
+                sub = min(2 * sub, dt)
+            elif cuts < options.max_cuts:
+                cuts += 1
+                stats["cuts"] += 1
+                sub = 0.5 * (t_next - t_cur)
+            else:
+                reason, failed_time = why, t_next
+        if reason is not None:
+            break
+        t_cur = t_target
+        times.append(t_target)
+        iters.append(spent)
+        record(q, t_target)
+    return Result(mesh, np.array(times), np.array(disps), np.array(energies), np.array(strain),
+                  np.array(reactions), np.array(iters, dtype=np.int64), reason is None, reason, failed_time, stats)
+
+
+def _direction(k: sp.csr_matrix, gr: np.ndarray, factor: _Factorization, stats: dict):
+    # Newton direction and its slope g.dq; slope None when the tangent cannot be factorised.
+    t0 = time.perf_counter()
+    try:
+        dq = factor.solve(k, -gr)
+    except (RuntimeError, ValueError):
+        stats["linear_solve_seconds"] += time.perf_counter() - t0
+        return None, None
+    stats["linear_solve_seconds"] += time.perf_counter() - t0
+    if not np.all(np.isfinite(dq)):
+        return None, None
+    return dq, float(gr @ dq)
