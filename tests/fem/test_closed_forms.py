@@ -1,0 +1,88 @@
+"""Homogeneous large stretches against the closed forms of incompressible Neo-Hookean and Mooney-Rivlin."""
+
+import numpy as np
+import pytest
+
+from fem import Displacement, ElasticModel, Fixed, MooneyRivlin, NeoHookean, SolverOptions, rectangle_mesh, solve
+
+LENGTH, HEIGHT, THICKNESS = 10.0, 4.0, 2.0
+OPTIONS = SolverOptions(steps=4, rtol=1e-10)
+
+
+def _strip():
+    mesh = rectangle_mesh(LENGTH, HEIGHT, 10, 4)
+    left = mesh.nodes_where(lambda x, y: np.isclose(x, 0))
+    right = mesh.nodes_where(lambda x, y: np.isclose(x, LENGTH))
+    bottom = mesh.nodes_where(lambda x, y: np.isclose(y, 0))
+    top = mesh.nodes_where(lambda x, y: np.isclose(y, HEIGHT))
+    return mesh, left, right, bottom, top
+
+
+def _nominal_stress_x(res, nodes, area):
+    return res.reactions[-1][nodes, 0].sum() / area
+
+
+@pytest.mark.parametrize("stretch", [1.5, 2.0, 3.0])
+def test_uniaxial_tension_incompressible_plane_stress(stretch):
+    mesh, left, right, bottom, _ = _strip()
+    mat = NeoHookean()
+    loads = [Fixed(left, (0,)), Fixed(bottom[:1], (1,)), Displacement(right, ((stretch - 1) * LENGTH, 0.0), (0,))]
+    res = solve(ElasticModel(mesh, mat, THICKNESS), loads, options=OPTIONS)
+    assert res.converged, res.reason
+    mu = 2 * mat.c10
+    p = _nominal_stress_x(res, right, HEIGHT * THICKNESS)
+    assert p == pytest.approx(mu * (stretch - stretch**-2), rel=5e-3)
+    # free lateral contraction of an incompressible sheet: lambda2 = lambda^-1/2
+    width = np.ptp(mesh.points[:, 1] + res.displacement[:, 1])
+    assert width / HEIGHT == pytest.approx(stretch**-0.5, rel=5e-3)
+
+
+def test_dragon_skin_reference_value():
+    # TECH_NOTES: 0.2723 MPa at stretch 2 for C10 = 0.0778 MPa.
+    mesh, left, right, bottom, _ = _strip()
+    loads = [Fixed(left, (0,)), Fixed(bottom[:1], (1,)), Displacement(right, (LENGTH, 0.0), (0,))]
+    res = solve(ElasticModel(mesh, NeoHookean(), THICKNESS), loads, options=OPTIONS)
+    assert _nominal_stress_x(res, right, HEIGHT * THICKNESS) == pytest.approx(0.2723, rel=5e-4)
+
+
+@pytest.mark.parametrize("stretch", [1.5, 2.5])
+def test_plane_strain_tension(stretch):
+    # Pure shear of an incompressible sheet (lateral stretch held at 1) is plane-strain tension.
+    mesh, left, right, bottom, top = _strip()
+    mat = NeoHookean()
+    mu = 2 * mat.c10
+    loads = [Fixed(left, (0,)), Fixed(np.union1d(bottom, top), (1,)),
+             Displacement(right, ((stretch - 1) * LENGTH, 0.0), (0,))]
+    res = solve(ElasticModel(mesh, mat, THICKNESS), loads, options=OPTIONS)
+    assert res.converged, res.reason
+    assert _nominal_stress_x(res, right, HEIGHT * THICKNESS) == pytest.approx(mu * (stretch - stretch**-3), rel=5e-3)
+    # The same through the compressible plane-strain law, nearly incompressible (K = 5000 mu), laterally free.
+    near = NeoHookean(c10=mat.c10, d1=2.0 / (5000 * mu), plane="strain")
+    loads = [Fixed(left, (0,)), Fixed(bottom[:1], (1,)), Displacement(right, ((stretch - 1) * LENGTH, 0.0), (0,))]
+    res = solve(ElasticModel(mesh, near, THICKNESS), loads, options=OPTIONS)
+    assert res.converged, res.reason
+    assert _nominal_stress_x(res, right, HEIGHT * THICKNESS) == pytest.approx(mu * (stretch - stretch**-3), rel=5e-3)
+
+
+@pytest.mark.parametrize("stretch", [1.3, 2.0])
+def test_equibiaxial_tension(stretch):
+    mesh, left, right, bottom, top = _strip()
+    mat = NeoHookean()
+    mu = 2 * mat.c10
+    d = stretch - 1
+    loads = [Fixed(left, (0,)), Fixed(bottom, (1,)), Displacement(right, (d * LENGTH, 0.0), (0,)),
+             Displacement(top, (0.0, d * HEIGHT), (1,))]
+    res = solve(ElasticModel(mesh, mat, THICKNESS), loads, options=OPTIONS)
+    assert res.converged, res.reason
+    assert _nominal_stress_x(res, right, HEIGHT * THICKNESS) == pytest.approx(mu * (stretch - stretch**-5), rel=5e-3)
+
+
+def test_mooney_rivlin_uniaxial():
+    # P = 2 (l - l^-2) (C10 + C01 / l) for the incompressible Mooney-Rivlin solid.
+    mesh, left, right, bottom, _ = _strip()
+    mat = MooneyRivlin(c10=0.05, c01=0.02)
+    stretch = 2.0
+    loads = [Fixed(left, (0,)), Fixed(bottom[:1], (1,)), Displacement(right, ((stretch - 1) * LENGTH, 0.0), (0,))]
+    res = solve(ElasticModel(mesh, mat, THICKNESS), loads, options=OPTIONS)
+    exact = 2 * (stretch - stretch**-2) * (mat.c10 + mat.c01 / stretch)
+    assert _nominal_stress_x(res, right, HEIGHT * THICKNESS) == pytest.approx(exact, rel=5e-3)
