@@ -207,13 +207,13 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
         stats["assembly_seconds"] += time.perf_counter() - t0
         return e_el, g, k
 
-    def predict(q, t_prev, t):
+    def tangent(q, t_prev, t):
         # Tangent predictor for a change of the prescribed displacements: the
         # unknowns follow the boundary to first order, instead of starting the
         # step from a state distorted next to the moved nodes.
         du = red.prescribed_at(t) - red.prescribed_at(t_prev)
         if not du.any():
-            return q, 0
+            return None
         x, _ = state(q, t_prev)
         t0 = time.perf_counter()
         _, _, h_full = model.assemble(x)
@@ -221,21 +221,43 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
         rhs = red.restrict(h_full @ du - (ls.external_force(t) - ls.external_force(t_prev)))
         stats["assembly_seconds"] += time.perf_counter() - t0
         dq, _ = _direction(k, rhs, factor, stats)
-        if dq is None:
-            return q, 1
-        alpha = 1.0
-        while alpha >= options.line_search_min:
-            if np.isfinite(model.energy(state(q + alpha * dq, t)[0])):
-                return q + alpha * dq, 1
-            alpha *= 0.5
-        return q, 1
+        return None if dq is None else q + dq
 
-    def newton(q, t, inertia, t_prev):
+    def admissible(q_from, t_prev, q_to, t):
+        # A start state must be reachable without inverting or (with contact) colliding.
+        x_to = state(q_to, t)[0]
+        if not np.isfinite(model.energy(x_to)):
+            return False
+        if potentials:
+            x_from = state(q_from, t_prev)[0]
+            return min(float(p.max_step(x_from, x_to - x_from)) for p in potentials) >= 1.0
+        return True
+
+    def start(q, t, t_prev, history):
+        # First iterate of a step: the secant predictor along the last two
+        # converged states (for large rotations far closer than the last
+        # state, from which a Newton step stretches what should rotate), else
+        # the tangent predictor, else the last state; None if none is admissible.
+        spent = 0
+        if history is not None:
+            q_old, t_old = history
+            guess = q + (t - t_prev) / (t_prev - t_old) * (q - q_old)
+            if admissible(q, t_prev, guess, t):
+                return guess, spent
+        guess = tangent(q, t_prev, t)
+        if guess is not None:
+            spent = 1
+            if admissible(q, t_prev, guess, t):
+                return guess, spent
+        return (q, spent) if admissible(q, t_prev, q, t) else (None, spent)
+
+    def newton(q, t, inertia, t_prev, history):
         # Returns (q, iterations, reason or None).
-        q, spent = predict(q, t_prev, t)
-        x, u = state(q, t)
-        if not np.isfinite(model.energy(x)):
-            return q, spent, "inverted element"
+        q_start, spent = start(q, t, t_prev, history)
+        if q_start is None:
+            return q, spent, "contact" if potentials and np.isfinite(model.energy(state(q, t)[0])) \
+                else "inverted element"
+        q = q_start
         for it in range(1, options.max_iterations + 1):
             x, u = state(q, t)
             project = options.projection == "always"
@@ -267,12 +289,17 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
                 if a_max < 1:
                     alpha = options.collision_safety * a_max
             pi0, _ = potential(q, t, inertia)
+            roundoff = _TOLERANCE * max(abs(pi0), abs(e_el))
+            # When the predicted decrease is below the round-off of the energy,
+            # the energy cannot rank trial states: Newton is in its quadratic
+            # range, so take the step unless it inverts an element.
+            blind = -slope <= roundoff
             any_finite = False
             while alpha >= options.line_search_min:
                 pi, e_trial = potential(q + alpha * dq, t, inertia)
                 if np.isfinite(e_trial):
                     any_finite = True
-                    if pi <= pi0 + 1e-4 * alpha * slope + _TOLERANCE * max(abs(pi0), abs(e_el)):
+                    if blind or pi <= pi0 + 1e-4 * alpha * slope + roundoff:
                         break
                 alpha *= 0.5
             stats["line_search_seconds"] += time.perf_counter() - t0
@@ -303,6 +330,7 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
 
     record(q, 0.0)
     velocity = np.zeros_like(x0)
+    history = None
     dt = 1.0 / options.steps
     t_cur, sub = 0.0, dt
     reason, failed_time = None, None
@@ -316,11 +344,12 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
             if options.time_step is not None:
                 h = options.time_step * (t_next - t_cur) / dt
                 inertia = (x_prev + h * velocity, h)
-            q_new, it, why = newton(q.copy(), t_next, inertia, t_cur)
+            q_new, it, why = newton(q.copy(), t_next, inertia, t_cur, history)
             spent += it
             if why is None:
                 if inertia is not None:
                     velocity = (state(q_new, t_next)[0] - x_prev) / inertia[1]
+                history = (q, t_cur)
                 q, t_cur = q_new, t_next
                 xn, _ = state(q, t_cur)
                 for p in potentials:
