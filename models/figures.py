@@ -77,3 +77,43 @@ def plot_topology(topo: Topology, path: Path) -> Path:
     fig.savefig(path, dpi=130)
     plt.close(fig)
     return path
+
+
+def plot_mechanism(sim, path: Path) -> Path:
+    """The paper's Fig. 7 for one position: undeformed and deformed mechanism, target boundary, interface points."""
+    from matplotlib.collections import LineCollection
+
+    mesh, mech = sim.mesh, sim.mechanism
+    u = sim.result.displacement
+    x = mesh.points + u
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.8), sharey=True)
+    tab = mech.tab
+    top = tab.tip[:, 1].max() + 1.0
+    for ax, pts, title in ((axes[0], mesh.points, "undeformed"),
+                           (axes[1], x, f"deformed, load fraction {sim.result.times[-1]:.2f}")):
+        ax.tripcolor(pts[:, 0], pts[:, 1], mesh.triangles, np.zeros(mesh.n_elements), cmap="Greys", vmin=-1, vmax=3,
+                     edgecolors="0.55", linewidth=0.1)
+        ax.set_aspect("equal")
+        ax.set_title(title, fontsize=9)
+        ax.set_xlabel("x (mm)")
+        for (a, b) in mech.wire_ends:
+            ax.plot([a[0], b[0]], [a[1], b[1]], color="tab:orange", lw=0.8, ls="--")
+    axes[0].set_ylabel("y (mm), along the tab from its neck")
+    # Target boundary: both sides turned vertical, rising from the fixed neck corners.
+    for c in tab.neck:
+        axes[1].plot([c[0], c[0]], [0.0, top], color="tab:green", lw=1.4, label="target boundary" if c is tab.neck[0] else None)
+    axes[0].plot(*mech.markers.T, "o", color="tab:red", ms=4, label="interface points (Eq. 4)")
+    target = mech.markers + np.column_stack([mech.u_des, np.zeros(len(mech.u_des))])
+    axes[1].plot(*(mech.markers + sim.marker_u).T, "o", color="tab:red", ms=4, label="interface points")
+    axes[1].plot(*target.T, "x", color="tab:green", ms=6, label="desired (u_des)")
+    axes[1].add_collection(LineCollection(np.stack([mech.markers + sim.marker_u, target], axis=1), colors="tab:red", lw=0.8))
+    axes[0].legend(fontsize=7, loc="lower center")
+    axes[1].legend(fontsize=7, loc="lower center")
+    fig.suptitle(f"{tab.position} docking position, design {mech.design}: objective {sim.objective:.3g} mm^2, "
+                 f"clearance {sim.clearance:.2f} mm", fontsize=10)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path

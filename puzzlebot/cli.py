@@ -23,6 +23,7 @@ log = logging.getLogger("puzzlebot")
 # name -> module; the order is the order of `puzzlebot --help`.
 COMMANDS = {
     "topology": "puzzlebot.commands.topology",
+    "simulate": "puzzlebot.commands.simulate",
     "bench": "puzzlebot.commands.bench",
     "demo": "puzzlebot.commands.demo",
 }

@@ -1,0 +1,235 @@
+"""The docking mechanism's forward model: design -> FEM solve -> the objective of Eq. 4 and the clearance of Eq. 6.
+
+`simulate` builds the mechanism of a design at a docking position (the male
+tab of the topology generator with the lattice inside, `models.mechanism`),
+meshes it, fixes the neck line (the rest of the limb is rigid), pulls the
+SMA wires' rigid patches together with the smooth-step ramp, and solves the
+quasi-static problem with self-contact. `evaluate` wraps it for the
+optimizer: plain arguments in, a small dict out, failures as a status.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import shapely
+
+import fem
+from fem.contact import BarrierContact, barrier_stiffness
+from models.errors import ParameterError
+from models.lattice import Design, DesignError, check_design
+from models.mechanism import POSITIONS, Mechanism, MechanismParams, build_mechanism
+from models.sma import SMAParams, wire_forces
+
+_NODE_TOL = 1e-6  # mm: a node this close to a line lies on it
+
+
+@dataclass(frozen=True)
+class DockingParams:
+    """Everything the forward model needs besides the design and the position."""
+
+    mechanism: MechanismParams = field(default_factory=MechanismParams)
+    sma: SMAParams = field(default_factory=SMAParams)
+    current: float = 0.5
+    """Supply current shared by the parallel wires, A."""
+    wire_gains: tuple[float, ...] | None = None
+    """Per-wire force factors (1 = nominal): unequal wires, e.g. inconsistent lengths."""
+    thickness: float = 10.0
+    """Out-of-plane thickness of the plane-stress model, mm (the module's thickness; not in the paper)."""
+    material: object = field(default_factory=fem.NeoHookean)
+    """Dragon Skin 10, incompressible Neo-Hookean in plane stress, by default."""
+    mesh_size: float = 0.6
+    """Target element edge length, mm."""
+    contact: bool = True
+    """Self-contact of every boundary (IPC barrier)."""
+    dhat: float | None = None
+    """Barrier distance, mm; None picks it from the mesh (half the closest rest gap)."""
+    contact_scale: float = 1.0
+    """Barrier stiffness as a multiple of mu x thickness / dhat^2."""
+    friction: float = 0.0
+    """Self-contact friction coefficient (the paper's Abaqus model used 1.0)."""
+    steps: int = 10
+    """Load steps of the smooth-step ramp."""
+    load: str = "sma"
+    """'sma': the wires' tension on rigid patches; 'distributed': the same total force as a uniform
+    inward traction on the tab's two sides (docked operation, for comparison)."""
+
+    def __post_init__(self):
+        for name in ("current",):
+            if not getattr(self, name) >= 0:
+                raise ParameterError(name, getattr(self, name), "[0, inf) A")
+        for name in ("thickness", "mesh_size", "contact_scale"):
+            if not getattr(self, name) > 0:
+                raise ParameterError(name, getattr(self, name), "(0, inf)")
+        if self.load not in ("sma", "distributed"):
+            raise ParameterError("load", self.load, "'sma' or 'distributed'")
+        if self.friction < 0:
+            raise ParameterError("friction", self.friction, "[0, inf)")
+
+
+@dataclass(frozen=True, eq=False)
+class Simulation:
+    """One solved docking position: the geometry, the mesh, the FEM result and what Eq. 4 and 6 take from it."""
+
+    mechanism: Mechanism
+    mesh: fem.Mesh
+    result: fem.Result
+    forces: np.ndarray
+    """Tension of each wire at full load, N."""
+    marker_u: np.ndarray
+    """(6, 2) displacement of the Eq. 4 interface points at the last converged state, mm."""
+    tip_inward: np.ndarray
+    """Inward x-displacement of the left and right corners of the free end, mm."""
+    max_width: float
+    """Largest width across the deformed tab, mm."""
+    seconds: dict
+
+    @property
+    def objective(self) -> float:
+        """Eq. 4: sum over the interface points of (u_des - u_x)^2, mm^2."""
+        return objective(self.marker_u[:, 0], self.mechanism.u_des)
+
+    @property
+    def clearance(self) -> float:
+        """Eq. 6, with the neighbouring tabs deforming as this one (see `pair_clearances` for the pair)."""
+        adjacent = self.tip_inward.sum() if self.mechanism.tab.position == "upper" else self.tip_inward[1]
+        return self.mechanism.tab.female_neck_width + adjacent - self.max_width
+
+
+def objective(u_x: np.ndarray, u_des: np.ndarray) -> float:
+    """Eq. 4: sum of squared differences between desired and computed x-displacements, mm^2."""
+    return float(np.sum((np.asarray(u_des) - np.asarray(u_x)) ** 2))
+
+
+def pair_clearances(upper: Simulation, lower: Simulation) -> dict[str, float]:
+    """Eq. 6 for the two docks of a shared edge, w_def = w_undef + the adjacent tabs' inward corner motion.
+
+    The lower female slot lies between a lower male (its right corner) and an
+    upper male (its left corner); the upper female slot between an upper male
+    (its right corner) and the edge's rigid end piece.
+    """
+    up_w = upper.mechanism.tab.female_neck_width + lower.tip_inward[1] + upper.tip_inward[0]
+    low_w = lower.mechanism.tab.female_neck_width + upper.tip_inward[1]
+    return {"upper_into_lower_mm": up_w - upper.max_width, "lower_into_upper_mm": low_w - lower.max_width}
+
+
+def mesh_mechanism(mech: Mechanism, size: float) -> fem.Mesh:
+    """Mesh the mechanism and name its parts: neck, the wires' patches, lattice and shell, exterior."""
+    mesh = fem.mesh_polygon(mech.region, size)
+    pts = shapely.points(mesh.points)
+    bnd = mesh.nodes("boundary")
+    on = lambda geom: bnd[shapely.distance(geom, pts[bnd]) < _NODE_TOL]  # noqa: E731
+    nodes = {"neck": on(shapely.LineString(mech.tab.neck)), "exterior": on(mech.region.exterior)}
+    for i, (a, b) in enumerate(mech.patches):
+        nodes[f"wire{i}_left"], nodes[f"wire{i}_right"] = on(a), on(b)
+    for side, (p, q) in (("left", (mech.tab.neck[0], mech.tab.tip[0])), ("right", (mech.tab.neck[1], mech.tab.tip[1]))):
+        nodes[f"side_{side}"] = on(shapely.LineString([p, q]))
+    for name, idx in nodes.items():
+        if len(idx) < 2:
+            raise ParameterError("mesh_size", size, "a size that puts two or more nodes on every patch",
+                                 why=f"node set {name!r} has {len(idx)} node(s)")
+    cen = mesh.points[mesh.triangles].mean(axis=1)
+    in_box = shapely.contains_xy(mech.lattice_box, cen[:, 0], cen[:, 1])
+    return mesh.with_sets(nodes, {"lattice": np.flatnonzero(in_box), "shell": np.flatnonzero(~in_box)})
+
+
+def _loads(mech: Mechanism, mesh: fem.Mesh, params: DockingParams, forces: np.ndarray) -> list:
+    loads = [fem.Fixed(mesh.nodes("neck"))]
+    if params.load == "sma":
+        loads += [fem.SMAWire(mesh.nodes(f"wire{i}_left"), mesh.nodes(f"wire{i}_right"), float(f))
+                  for i, f in enumerate(forces)]
+    else:
+        # The same total inward force on each side, spread uniformly over the side (MPa on length x thickness).
+        for side, sign, (p, q) in (("left", 1.0, (mech.tab.neck[0], mech.tab.tip[0])),
+                                   ("right", -1.0, (mech.tab.neck[1], mech.tab.tip[1]))):
+            traction = sign * forces.sum() / (np.linalg.norm(q - p) * params.thickness)
+            loads.append(fem.EdgeTraction(mesh.nodes(f"side_{side}"), (traction, 0.0), ramp="smooth"))
+    return loads
+
+
+def _interpolate(mesh: fem.Mesh, field_: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Linear interpolation of a nodal field at points of the reference mesh."""
+    from matplotlib.tri import Triangulation
+
+    tri = Triangulation(mesh.points[:, 0], mesh.points[:, 1], mesh.triangles)
+    k = tri.get_trifinder()(points[:, 0], points[:, 1])
+    if np.any(k < 0):
+        raise ParameterError("markers", points[k < 0].tolist(), "points inside the mesh")
+    nodes = mesh.triangles[k]
+    p = mesh.points[nodes]
+    # Barycentric coordinates in each triangle.
+    m = np.stack([p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]], axis=2)
+    lam = np.linalg.solve(m, (points - p[:, 0])[..., None])[..., 0]
+    w = np.column_stack([1 - lam.sum(axis=1), lam])
+    return np.einsum("ij,ijk->ik", w, field_[nodes])
+
+
+def simulate(design: Design, position: str, params: DockingParams = DockingParams()) -> Simulation:
+    """Solve one docking position. Bad input raises (DesignError, ParameterError); a failed solve does not."""
+    t0 = time.perf_counter()
+    check_design(design, params.mechanism.lattice)
+    mech = build_mechanism(design, position, params.mechanism)
+    mesh = mesh_mechanism(mech, params.mesh_size)
+    t_mesh = time.perf_counter() - t0
+    forces = wire_forces(params.current, mech.wire_lengths, params.sma, params.wire_gains)
+    model = fem.ElasticModel(mesh, params.material, thickness=params.thickness)
+    potentials = []
+    if params.contact:
+        dhat = params.dhat
+        contact = BarrierContact.from_mesh(mesh, dhat=dhat, friction=params.friction, kappa=1.0)
+        kappa = barrier_stiffness(params.material.mu, contact.dhat, params.thickness, params.contact_scale)
+        potentials.append(BarrierContact.from_mesh(mesh, dhat=contact.dhat, kappa=kappa, friction=params.friction))
+    t1 = time.perf_counter()
+    result = fem.solve(model, _loads(mech, mesh, params, forces), potentials, fem.SolverOptions(steps=params.steps))
+    t_solve = time.perf_counter() - t1
+    u = result.displacement
+    left, right = (int(np.argmin(np.linalg.norm(mesh.points - c, axis=1))) for c in mech.tab.tip)
+    ext = mesh.nodes("exterior")
+    x_def = mesh.points[ext, 0] + u[ext, 0]
+    return Simulation(mechanism=mech, mesh=mesh, result=result, forces=forces,
+                      marker_u=_interpolate(mesh, u, mech.markers),
+                      tip_inward=np.array([u[left, 0], -u[right, 0]]), max_width=float(np.ptp(x_def)),
+                      seconds={"mesh": t_mesh, "solve": t_solve, "total": time.perf_counter() - t0})
+
+
+def summary(sim: Simulation) -> dict:
+    """The numbers of one simulation, JSON-ready."""
+    r = sim.result
+    return {
+        "position": sim.mechanism.tab.position,
+        "design": str(sim.mechanism.design),
+        "objective": sim.objective if r.converged else None,
+        "clearance_mm": sim.clearance,
+        "max_tab_width_mm": sim.max_width,
+        "undeformed_tab_width_mm": float(np.ptp(sim.mechanism.tab.outline[:, 0])),
+        "female_neck_width_mm": sim.mechanism.tab.female_neck_width,
+        "tip_inward_mm": sim.tip_inward,
+        "marker_u_mm": sim.marker_u,
+        "u_des_mm": sim.mechanism.u_des,
+        "wire_forces_n": sim.forces,
+        "wire_lengths_mm": sim.mechanism.wire_lengths,
+        "converged": bool(r.converged),
+        "status": "ok" if r.converged else f"failed: {r.reason} at t = {r.failed_time}",
+        "final_load_fraction": float(r.times[-1]),
+        "newton_iterations": r.newton_iterations,
+        "dofs": 2 * sim.mesh.n_nodes,
+        "seconds": sim.seconds["total"],
+        "timings": sim.seconds,
+    }
+
+
+def evaluate(x, position: str, params: DockingParams | None = None) -> dict:
+    """Objective of a design vector [h1, h2, h3, w1..w5] (mm) at a position, for the optimizer.
+
+    Returns a dict with 'objective' (None when the solve failed), 'status'
+    ('ok', 'failed: <reason>' or 'invalid: <constraint>'), 'clearance_mm' and timings.
+    Never raises for an infeasible design or a failed solve.
+    """
+    params = params or DockingParams()
+    try:
+        design = Design.from_vector(x, params.mechanism.lattice)
+        return summary(simulate(design, position, params))
+    except DesignError as exc:
+        return {"objective": None, "status": f"invalid: {exc}", "converged": False}

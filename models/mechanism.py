@@ -1,0 +1,206 @@
+"""Geometry of the docking mechanism: the male tab from the topology, the lattice in it, markers and wires.
+
+Everything here is in the tab's own frame: origin at the midpoint of the
+neck line (where the tab joins its module; the remainder of the limb is the
+fixed boundary), x along the edge (from the edge's first vertex toward its
+second), y along the tab's axis toward its free end, mm.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cache
+
+import numpy as np
+from shapely.geometry import LineString, Point, Polygon, box
+from shapely import affinity
+from shapely.ops import substring, unary_union
+
+from models.curves import JigsawCurve
+from models.errors import ParameterError
+from models.lattice import Design, LatticeSpec, lattice_region, row_edges
+from models.solids import make_solid
+from models.topology import DockFeature, build_topology
+
+POSITIONS = ("upper", "lower")
+_SLIVER = 0.02  # mm: void features thinner than twice this are boolean-operation debris
+
+
+@dataclass(frozen=True)
+class TopologyParams:
+    """The module the mechanism sits in (NOTES.md: the paper gives none of these)."""
+
+    solid: str = "cube"
+    edge: float = 180.0
+    """Edge length a, mm."""
+    A: float = 0.3
+    C: float = 0.10
+    theta: float = 80.0
+    """With a = 180 mm, C = 0.10 and theta = 80 degrees the male tabs wrap the 25 x 15 mm
+    lattice with about 1.5 mm of shell (a smaller tab cannot hold it, a larger one buries it)."""
+    n: int = 2
+
+
+@dataclass(frozen=True)
+class MechanismParams:
+    """Placement of the lattice and the SMA wires in the tab."""
+
+    topology: TopologyParams = field(default_factory=TopologyParams)
+    lattice: LatticeSpec = field(default_factory=LatticeSpec)
+    shell: float = 1.5
+    """Shell thickness between the lattice's top and the tab's free end, mm."""
+    min_side_shell: float = 0.8
+    """Least shell left beside the lattice's corners, mm (else the geometry is rejected)."""
+    wire_heights: tuple[float, ...] = (0.35, 0.85)
+    """Heights of the SMA wires, as fractions of the lattice height above its bottom edge."""
+    patch_length: float = 1.5
+    """Length of the tab's side taken by each rigid load patch, mm."""
+
+
+@dataclass(frozen=True)
+class Tab:
+    """A male tab (or, for reference, a female slot) in the tab frame."""
+
+    position: str
+    outline: np.ndarray
+    """Closed outline (N, 2) from the left neck corner over the free end to the right neck corner, mm."""
+    neck: np.ndarray
+    """Left and right neck corners (2, 2), on y = 0."""
+    tip: np.ndarray
+    """Left and right corners of the free end (2, 2): the widest points."""
+    female_neck_width: float
+    """Narrowest width of the female slot this tab docks into, mm (undeformed)."""
+
+    @property
+    def polygon(self) -> Polygon:
+        return Polygon(self.outline)
+
+    @property
+    def side_angles(self) -> tuple[float, float]:
+        """Angle (degrees) of the left and right sides to the neck line, inside the tab."""
+        (l0, r0), (l1, r1) = self.neck, self.tip
+        left = np.degrees(np.arctan2(l1[1] - l0[1], l0[0] - l1[0]))
+        right = np.degrees(np.arctan2(r1[1] - r0[1], r1[0] - r0[0]))
+        return float(left), float(right)
+
+    def width_at(self, y: float) -> tuple[float, float]:
+        """x of the left and right outer boundary at height y, mm."""
+        x0, _, x1, _ = self.polygon.bounds
+        cut = self.polygon.intersection(LineString([(x0 - 1, y), (x1 + 1, y)]))
+        if cut.is_empty:
+            raise ParameterError("height", y, f"(0, {self.tip[:, 1].min():.3g}) mm inside the tab")
+        xs = np.asarray([c for g in getattr(cut, "geoms", [cut]) for c in g.coords])[:, 0]
+        return float(xs.min()), float(xs.max())
+
+
+def _frame(feature: DockFeature) -> tuple[np.ndarray, np.ndarray]:
+    origin = feature.neck.mean(axis=0)
+    ex = feature.neck[1] - feature.neck[0]
+    ex /= np.linalg.norm(ex)
+    ey = np.array([-ex[1], ex[0]])
+    if (feature.bottom.mean(axis=0) - origin) @ ey < 0:
+        ey = -ey
+    return origin, np.stack([ex, ey])
+
+
+@cache
+def male_tab(position: str, topology: TopologyParams = TopologyParams()) -> Tab:
+    """The upper or lower male tab of the first module's first edge, planar configuration."""
+    if position not in POSITIONS:
+        raise ParameterError("position", position, " or ".join(POSITIONS))
+    t = topology
+    topo = build_topology(make_solid(t.solid, t.edge), JigsawCurve(t.edge, A=t.A, C=t.C, theta=t.theta, n=t.n))
+    feats = [f for f in topo.modules[0].features if f.slot == 0]
+    male = next(f for f in feats if f.kind == "male" and f.side == position)
+    # The slot it docks into: the opposite side's female (upper male -> lower female).
+    female = next(f for f in feats if f.kind == "female" and f.side != position)
+    origin, basis = _frame(male)
+
+    def local(p):
+        return (np.asarray(p) - origin) @ basis.T
+
+    return Tab(position=position, outline=local(male.outline), neck=local(male.neck),
+               tip=local(male.bottom), female_neck_width=female.neck_width)
+
+
+@dataclass(frozen=True)
+class Mechanism:
+    """The 2D domain of one docking position with its named parts, in the tab frame."""
+
+    tab: Tab
+    design: Design
+    region: Polygon
+    """Material: the tab minus the lattice's voids."""
+    lattice_box: Polygon
+    markers: np.ndarray
+    """(6, 2) interface points between lattice and shell where Eq. 4 is evaluated: left side then right side."""
+    u_des: np.ndarray
+    """(6,) desired x-displacement at the markers (sides turned vertical), mm."""
+    wire_y: np.ndarray
+    """Heights of the wires, mm."""
+    wire_ends: np.ndarray
+    """(wires, 2, 2): the left and right end of each wire on the tab's outer sides, mm."""
+    patches: tuple[tuple[LineString, LineString], ...]
+    """The rigid load patches on the outer sides, left and right, per wire."""
+
+    @property
+    def wire_lengths(self) -> np.ndarray:
+        """Free length of each wire: the mechanism's width at its height, mm."""
+        return np.linalg.norm(self.wire_ends[:, 1] - self.wire_ends[:, 0], axis=1)
+
+
+def build_mechanism(design: Design, position: str, params: MechanismParams = MechanismParams()) -> Mechanism:
+    """Place the lattice of `design` in the male tab at `position` and name its parts."""
+    spec = params.lattice
+    tab = male_tab(position, params.topology)
+    tab_poly = tab.polygon
+    # The lattice hangs `shell` below the free end, centred where the tab's sides are at its mid-height.
+    x_tip_mid = 0.5 * (tab.tip[0, 0] + tab.tip[1, 0])
+    tip_y = tab_poly.intersection(LineString([(x_tip_mid, 0), (x_tip_mid, 2 * tab.tip[:, 1].max())])).bounds[3]
+    y_top = tip_y - params.shell
+    y_bot = y_top - spec.H
+    xl, xr = tab.width_at(y_bot + spec.H / 2)
+    x_left = 0.5 * (xl + xr) - spec.L / 2
+    frame = box(x_left, y_bot, x_left + spec.L, y_top)
+    margin = tab_poly.exterior.distance(Point(x_left, y_bot)), tab_poly.exterior.distance(Point(x_left + spec.L, y_bot))
+    if y_bot <= 0 or not tab_poly.contains(frame) or min(margin) < params.min_side_shell:
+        raise ParameterError(
+            "topology", params.topology, "a module whose male tab holds the lattice with its shell",
+            why=f"the {spec.L:g} x {spec.H:g} mm lattice leaves {min(margin):.3g} mm of shell beside its lower corners "
+                f"in the {position} tab (need {params.min_side_shell:g} mm); enlarge the edge or C")
+    lattice = affinity.translate(lattice_region(design, spec), x_left, y_bot)
+    region = tab_poly.difference(_clean(frame.difference(lattice)))
+    if region.geom_type != "Polygon":
+        raise ParameterError("design", str(design), "designs whose mechanism is one connected region")
+    ys = y_bot + row_edges(design)[1:]
+    left_deg, right_deg = tab.side_angles
+    markers = np.array([(x_left, y) for y in ys] + [(x_left + spec.L, y) for y in ys])
+    # Eq. 4: u_des = h cot(theta) inward, h the undeformed height above the neck.
+    u_des = np.concatenate([ys / np.tan(np.radians(left_deg)), -ys / np.tan(np.radians(right_deg))])
+    wire_y = y_bot + np.asarray(params.wire_heights) * spec.H
+    ends, patches = [], []
+    for y in wire_y:
+        a, b = tab.width_at(y)
+        ends.append([(a, y), (b, y)])
+        patches.append(tuple(_side_patch(tab_poly, x, y, params.patch_length) for x in (a, b)))
+    return Mechanism(tab=tab, design=design, region=region, lattice_box=frame, markers=markers, u_des=u_des,
+                     wire_y=wire_y, wire_ends=np.array(ends), patches=tuple(patches))
+
+
+def _clean(voids, sliver: float = _SLIVER):
+    """The voids without slivers and near-duplicate vertices left by the boolean operations.
+
+    Clipping beams at the box edges leaves gaps and spikes far thinner than an
+    element; a mesher would refine into them and contact would see vertices
+    almost on top of each other.
+    """
+    parts = [v.buffer(-sliver, join_style="mitre").buffer(sliver, join_style="mitre").simplify(sliver / 4)
+             for v in getattr(voids, "geoms", [voids])]
+    return unary_union([p for p in parts if not p.is_empty and p.area > sliver**2])
+
+
+def _side_patch(tab_poly: Polygon, x: float, y: float, length: float) -> LineString:
+    """The stretch of the tab's outer boundary of the given length centred at (x, y)."""
+    ring = LineString(tab_poly.exterior.coords)
+    s = ring.project(Point(x, y))
+    return substring(ring, s - length / 2, s + length / 2)

@@ -1,0 +1,52 @@
+"""`puzzlebot simulate`: one docking position of one design, solved; Eq. 4, Eq. 6, the Fig. 7 picture and VTU."""
+
+from __future__ import annotations
+
+import argparse
+
+HELP = "simulate the docking mechanism of a design at a position (objective, clearance, PNG, VTU)"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    from puzzlebot.cli import add_output_arguments
+
+    p.add_argument("--position", default="upper", help="docking position: upper or lower (default upper)")
+    p.add_argument("--design", default="5,5,5:5,5,5,5,5",
+                   help="row heights and column widths, mm, 'h1,h2,h3:w1,...,w5' (default uniform)")
+    p.add_argument("--current", type=float, default=0.5, help="SMA supply current, A (default 0.5)")
+    p.add_argument("--mesh-size", type=float, default=None, help="element size, mm (default: the model's)")
+    p.add_argument("--thickness", type=float, default=None, help="out-of-plane thickness, mm (default: the model's)")
+    p.add_argument("--friction", type=float, default=None, help="self-contact friction coefficient (default 0)")
+    p.add_argument("--load", choices=("sma", "distributed"), default="sma",
+                   help="SMA wires (default) or the same force spread along the tab's sides")
+    add_output_arguments(p, default_out="runs/simulate")
+
+
+def params_from_args(args: argparse.Namespace):
+    from dataclasses import replace
+
+    from models.docking import DockingParams
+
+    p = DockingParams(current=args.current, load=args.load)
+    for name, value in (("mesh_size", args.mesh_size), ("thickness", args.thickness), ("friction", args.friction)):
+        if value is not None:
+            p = replace(p, **{name: value})
+    return p
+
+
+def run(args: argparse.Namespace) -> dict:
+    from fem.io import write_vtu
+    from models.docking import simulate, summary
+    from models.figures import plot_mechanism
+    from models.lattice import Design
+    from puzzlebot.io import write_json_atomic
+
+    sim = simulate(Design.parse(args.design), args.position, params_from_args(args))
+    out = args.out
+    result = summary(sim)
+    files = [plot_mechanism(sim, out / f"mechanism_{args.position}.png"),
+             write_vtu(out / f"mechanism_{args.position}.vtu", sim.mesh, sim.result.displacement)]
+    result["files"] = [str(f) for f in files]
+    files.append(write_json_atomic(out / f"simulate_{args.position}.json", result))
+    result["files"] = [str(f) for f in files]
+    return result
