@@ -34,6 +34,8 @@ from fem.result import Result
 
 # Relative size of the energy change treated as round-off in the line search.
 _TOLERANCE = 64 * np.finfo(np.float64).eps
+# A linear solve whose relative residual exceeds this is treated as a failed factorisation.
+_SOLVE_RTOL = 1e-6
 
 LINEAR_SOLVERS = ("qdldl", "splu")
 
@@ -380,6 +382,8 @@ def _direction(k: sp.csr_matrix, gr: np.ndarray, factor: _Factorization, stats: 
         stats["linear_solve_seconds"] += time.perf_counter() - t0
         return None, None
     stats["linear_solve_seconds"] += time.perf_counter() - t0
-    if not np.all(np.isfinite(dq)):
+    # LDL' without pivoting on a singular or badly indefinite tangent returns
+    # garbage rather than failing: check the residual of the solve.
+    if not np.all(np.isfinite(dq)) or np.linalg.norm(k @ dq + gr) > _SOLVE_RTOL * np.linalg.norm(gr):
         return None, None
     return dq, float(gr @ dq)

@@ -1,0 +1,170 @@
+"""The solver's contracts: extra potentials, SMA wires on rigid patches, failures as results, bad input."""
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from fem import (REASONS, Displacement, EdgeTraction, ElasticModel, Fixed, Gravity, LoadError, MaterialError,
+                 NeoHookean, NodalForce, RigidPatch, SMAWire, SolverOptions, Yeoh, rectangle_mesh, smooth_step, solve)
+
+
+class Wall:
+    """Test-only potential: an IPC-style log barrier keeping every node above y = level."""
+
+    def __init__(self, level, dhat, kappa):
+        self.level, self.dhat, self.kappa = level, dhat, kappa
+        self.updates = 0
+
+    def _d(self, x):
+        return x[:, 1] - self.level
+
+    def energy(self, x):
+        d = self._d(x)
+        if (d <= 0).any():
+            return np.inf
+        a = d < self.dhat
+        return float(self.kappa * np.sum(-(d[a] - self.dhat) ** 2 * np.log(d[a] / self.dhat)))
+
+    def gradient(self, x):
+        d = self._d(x)
+        g = np.zeros_like(x)
+        a = d < self.dhat
+        da = d[a]
+        g[a, 1] = self.kappa * (-2 * (da - self.dhat) * np.log(da / self.dhat) - (da - self.dhat) ** 2 / da)
+        return g
+
+    def hessian(self, x):
+        d = self._d(x)
+        a = np.flatnonzero(d < self.dhat)
+        da = d[a]
+        h = self.kappa * (-2 * np.log(da / self.dhat) - 4 * (da - self.dhat) / da + (da - self.dhat) ** 2 / da**2)
+        n = 2 * len(x)
+        return sp.csr_matrix((h, (2 * a + 1, 2 * a + 1)), shape=(n, n))
+
+    def max_step(self, x, dx):
+        d = self._d(x)
+        down = dx[:, 1] < 0
+        if not down.any():
+            return 1.0
+        return float(min(1.0, np.min(d[down] / -dx[down, 1])))
+
+    def update(self, x):
+        self.updates += 1
+
+
+def test_extra_potential_hook_stops_the_body_at_a_wall_and_balances_forces():
+    mesh = rectangle_mesh(4.0, 1.0, 16, 4)
+    mat = NeoHookean()
+    top = mesh.nodes_where(lambda x, y: np.isclose(y, 1.0))
+    wall = Wall(level=-0.3, dhat=0.1, kappa=0.05)
+    # Pushed down by 0.6: the 0.3 gap closes, then the block squeezes against the wall.
+    res = solve(ElasticModel(mesh, mat), [Displacement(top, (0.0, -0.6))], potentials=[wall],
+                options=SolverOptions(steps=6))
+    assert res.converged, res.reason
+    for u in res.displacements:
+        assert (mesh.points[:, 1] + u[:, 1] > wall.level).all()
+    x = res.positions
+    assert (x[:, 1] - wall.level).min() < wall.dhat, "the block is in contact with the wall"
+    load = res.reactions[-1][top, 1].sum()
+    assert load < -1e-3
+    assert -wall.gradient(x)[:, 1].sum() == pytest.approx(-load, rel=1e-6)
+    assert res.energies[-1] == pytest.approx(res.strain_energies[-1] + wall.energy(x), rel=1e-9)
+    assert wall.updates >= res.newton_iterations
+
+
+def test_sma_wire_between_rigid_patches_is_balanced_rigid_and_smoothly_ramped():
+    length, height = 10.0, 2.0
+    mesh = rectangle_mesh(length, height, 20, 4)
+    model = ElasticModel(mesh, NeoHookean(), 1.0)
+    left = mesh.nodes_where(lambda x, y: np.isclose(x, 0))
+    right = mesh.nodes_where(lambda x, y: np.isclose(x, length))
+    force = 0.05
+    # The left patch is clamped; the wire pulls the free right patch towards it.
+    res = solve(model, [Fixed(left), SMAWire(left, right, force)], options=SolverOptions(steps=4, rtol=1e-11))
+    assert res.converged, res.reason
+    for t, u, r in zip(res.times, res.displacements, res.reactions):
+        ur = u[right]
+        assert np.abs(ur - ur[0]).max() <= 1e-12, "the patch moves as a rigid body without rotation"
+        # The strip carries the wire tension as compression: its internal force on the right patch.
+        internal = model.assemble(mesh.points + u)[1][right].sum(axis=0)
+        assert internal == pytest.approx([-force * smooth_step(t), 0.0], abs=1e-9 * force)
+        # The wire is internal to the system: the clamp carries no net force.
+        assert np.abs(r[left].sum(axis=0)).max() <= 1e-9 * force
+    assert res.displacement[right[0], 0] < -0.05, "the wire shortens the strip"
+    assert smooth_step(0.25) == pytest.approx(0.103515625)
+
+
+def test_wire_force_acts_along_the_line_between_patch_centroids():
+    mesh = rectangle_mesh(6.0, 6.0, 12, 12)
+    model = ElasticModel(mesh, NeoHookean())
+    a = mesh.nodes_where(lambda x, y: (x < 1.01) & (y < 1.01))
+    b = mesh.nodes_where(lambda x, y: (x > 4.99) & (y > 3.99))
+    res = solve(model, [RigidPatch(a), Fixed(a), SMAWire(a, b, 0.02)], options=SolverOptions(steps=2, rtol=1e-11))
+    assert res.converged, res.reason
+    x = res.positions
+    d = x[b].mean(axis=0) - x[a].mean(axis=0)
+    pull = model.assemble(x)[1][b].sum(axis=0)  # the body holds patch b against the wire
+    assert np.linalg.norm(pull) == pytest.approx(0.02, rel=1e-8)
+    assert pull[0] * d[1] - pull[1] * d[0] == pytest.approx(0.0, abs=1e-9)
+    assert np.linalg.norm(d) < np.linalg.norm(mesh.points[b].mean(axis=0) - mesh.points[a].mean(axis=0))
+
+
+def test_gravity_reaction_equals_weight():
+    mesh = rectangle_mesh(5.0, 1.0, 10, 2)
+    mat = NeoHookean()
+    left = mesh.nodes_where(lambda x, y: np.isclose(x, 0))
+    thickness = 3.0
+    res = solve(ElasticModel(mesh, mat, thickness), [Fixed(left), Gravity()], options=SolverOptions(steps=1))
+    assert res.converged, res.reason
+    weight = mat.density * 5.0 * 1.0 * thickness * 9810.0
+    assert res.reactions[-1][left, 1].sum() == pytest.approx(weight, rel=1e-9)
+
+
+def test_load_beyond_the_limit_point_is_a_failed_result_not_an_exception():
+    # A softening Yeoh strip (C20 < 0) has a largest nominal stress; a dead load above it has no equilibrium.
+    mesh = rectangle_mesh(4.0, 1.0, 4, 1)
+    mat = Yeoh(c10=0.1, c20=-0.01, c30=0.0)
+    stretch = np.linspace(1, 6, 5001)
+    i1 = stretch**2 + 2 / stretch
+    peak = np.max(2 * (stretch - stretch**-2) * (mat.c10 + 2 * mat.c20 * (i1 - 3)))
+    left = mesh.nodes_where(lambda x, y: np.isclose(x, 0))
+    right = mesh.nodes_where(lambda x, y: np.isclose(x, 4.0))
+    loads = [Fixed(left, (0,)), Fixed(left[:1], (1,)), EdgeTraction(right, (2.0 * peak, 0.0))]
+    res = solve(ElasticModel(mesh, mat), loads, options=SolverOptions(steps=4, max_cuts=3))
+    assert not res.converged
+    assert res.reason in REASONS
+    assert 0.5 <= res.failed_time <= 1.0  # the limit point is at t = 0.5
+    assert res.times[-1] < res.failed_time
+    assert len(res.displacements) == len(res.times) and np.all(np.isfinite(res.displacements))
+
+
+def test_unsupported_body_is_a_failed_result():
+    mesh = rectangle_mesh(2.0, 1.0, 2, 1)
+    res = solve(ElasticModel(mesh, NeoHookean()), [NodalForce([0], (0.01, 0.0))],
+                options=SolverOptions(steps=1, max_cuts=1, max_iterations=10))
+    assert not res.converged and res.reason in REASONS
+
+
+def test_bad_input_names_the_input_value_and_range():
+    mesh = rectangle_mesh(2.0, 1.0, 2, 1)
+    with pytest.raises(MaterialError, match=r"c10 = -1.*\(0, inf\)"):
+        NeoHookean(c10=-1.0)
+    with pytest.raises(MaterialError, match=r"poisson = 0.5 .*\(-1, 0.5\)"):
+        NeoHookean.from_lame(1.0, 0.5)
+    with pytest.raises(MaterialError, match=r"d1 = -0.1 .*\[0, inf\)"):
+        NeoHookean(d1=-0.1, plane="strain")
+    with pytest.raises(MaterialError, match=r"plane = 'strain' with D1 = 0"):
+        NeoHookean(plane="strain")
+    with pytest.raises(MaterialError, match=r"thickness = 0 .*\(0, inf\)"):
+        ElasticModel(mesh, NeoHookean(), thickness=0)
+    model = ElasticModel(mesh, NeoHookean())
+    with pytest.raises(LoadError, match=r"loads\[1\].*node 99.*does not exist.*\[0, 5\]"):
+        solve(model, [Fixed([0, 3]), NodalForce([99], (1.0, 0.0))])
+    with pytest.raises(LoadError, match=r"components"):
+        solve(model, [Fixed([0], components=(2,))])
+    with pytest.raises(LoadError, match=r"ramp = 'cubic'"):
+        solve(model, [Fixed([0, 3]), NodalForce([5], (1.0, 0.0), ramp="cubic")])
+    with pytest.raises(LoadError, match=r"force = -1.0 .*\[0, inf\)"):
+        solve(model, [Fixed([0, 3]), SMAWire([1], [5], -1.0)])
+    with pytest.raises(ValueError, match=r"SolverOptions.steps = 0 .*\[1, inf\)"):
+        SolverOptions(steps=0)
