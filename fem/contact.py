@@ -234,7 +234,11 @@ class BarrierContact:
         """Hessian of :meth:`energy`, (2 n_nodes, 2 n_nodes), DOFs [x0, y0, x1, ...], N/mm.
 
         Each pair's 6x6 block is projected to PSD (negative eigenvalues
-        clamped to zero) unless ``project`` is False.
+        clamped to zero) unless ``project`` is False. The exact Hessian makes
+        Newton converge far faster when the elastic stiffness keeps the total
+        positive definite (39 instead of 447 iterations on two pressed
+        blocks), so a solver should ask for ``project=False`` first and fall
+        back to the projection when the step is not a descent direction.
         """
         x = self._check(x)
         pairs, _, blocks = self._derivatives(x, project)

@@ -1,0 +1,105 @@
+"""Contact inside the quasi-static solver: no interpenetration, balanced forces, a collapsing lattice."""
+
+import numpy as np
+import pytest
+import shapely
+from shapely.geometry import LineString, Point, Polygon, box
+
+from fem import Displacement, ElasticModel, Fixed, NeoHookean, SolverOptions, mesh_polygon, solve
+from fem.contact import BarrierContact, barrier_stiffness
+
+MATERIAL = NeoHookean()  # Dragon Skin 10, incompressible, plane stress
+MU = 2 * MATERIAL.c10
+
+
+def _crossings(mesh, x):
+    """Pairs of non-adjacent deformed boundary edges that touch or cross."""
+    edges = mesh.boundary_edges
+    segs = [LineString(x[e]) for e in edges]
+    tree = shapely.STRtree(segs)
+    left, right = tree.query(segs, predicate="intersects")
+    bad = [(i, j) for i, j in zip(left, right) if i < j and not set(edges[i]) & set(edges[j])]
+    return bad
+
+
+def _vertices_inside_triangles(mesh, x):
+    """(vertex, triangle) pairs with the vertex strictly inside a deformed triangle it is not a node of."""
+    tris = [Polygon(x[t]) for t in mesh.triangles]
+    tree = shapely.STRtree(tris)
+    pts = [Point(p) for p in x]
+    vi, ti = tree.query(pts, predicate="within")
+    return [(v, t) for v, t in zip(vi, ti) if v not in mesh.triangles[t]]
+
+
+def _assert_intersection_free(mesh, result):
+    for u in result.displacements:
+        x = mesh.points + u
+        assert not _crossings(mesh, x)
+        assert not _vertices_inside_triangles(mesh, x)
+
+
+def _stacked_blocks(h=0.2, gap=0.1):
+    lower = box(0.0, 0.0, 4.0, 1.0)
+    upper = box(1.0, 1.0 + gap, 3.0, 2.0 + gap)
+    return mesh_polygon(lower.union(upper), h), gap
+
+
+def test_pressed_blocks_never_interpenetrate_and_forces_balance():
+    mesh, gap = _stacked_blocks()
+    p = mesh.points
+    bottom = np.flatnonzero(p[:, 1] < 1e-9)
+    top = np.flatnonzero(p[:, 1] > p[:, 1].max() - 1e-9)
+    press = 0.3  # mm: closes the 0.1 mm gap, then squeezes both blocks
+    dhat = 0.05
+    contact = BarrierContact.from_mesh(mesh, dhat=dhat, kappa=barrier_stiffness(MU, dhat))
+    res = solve(ElasticModel(mesh, MATERIAL), [Fixed(bottom), Displacement(top, (0.0, -press))],
+                potentials=[contact], options=SolverOptions(steps=4))
+    assert res.converged, res.reason
+    _assert_intersection_free(mesh, res)
+    x = res.positions
+    gap_now = contact.min_distance(x)
+    assert 0 < gap_now < dhat, "the blocks are in contact, held apart only by the barrier"
+    r_bottom = res.reactions[-1][bottom].sum(axis=0)
+    r_top = res.reactions[-1][top].sum(axis=0)
+    load = -r_top[1]
+    assert load > 0.05, "a real compressive load goes through the contact"
+    # Newton's third law through the contact: what the press pushes, the support carries.
+    assert r_bottom[1] == pytest.approx(load, rel=1e-6)
+    assert abs(r_bottom[0] + r_top[0]) <= 1e-6 * load
+    # The contact force on the upper block equals the load too.
+    upper = p[:, 1] > 1.0 + gap / 2
+    assert -contact.gradient(x)[upper, 1].sum() == pytest.approx(load, rel=1e-6)
+    print(f"pressed blocks: {mesh.n_nodes} nodes, Newton {res.newton_iterations}, load {load:.4f} N, "
+          f"gap {gap_now:.2e} mm")
+
+
+def _lattice(h=0.12):
+    """A 4 x 3 mm block with two rows of slots (0.25 mm high) that close under compression."""
+    outline = box(0.0, 0.0, 4.0, 3.0)
+    slots = [box(x0, y0, x0 + 1.3, y0 + 0.25) for y0 in (0.9, 1.85) for x0 in (0.5, 2.2)]
+    holes = [Point(2.0, 1.42).buffer(0.2, quad_segs=3)]
+    return mesh_polygon(outline.difference(shapely.union_all(slots + holes)), h)
+
+
+def test_lattice_collapsing_under_compression_stays_intersection_free():
+    mesh = _lattice()
+    p = mesh.points
+    bottom = np.flatnonzero(p[:, 1] < 1e-9)
+    top = np.flatnonzero(p[:, 1] > 3.0 - 1e-9)
+    dhat = 0.05
+    contact = BarrierContact.from_mesh(mesh, dhat=dhat, kappa=barrier_stiffness(MU, dhat, scale=0.1))
+    res = solve(ElasticModel(mesh, MATERIAL), [Fixed(bottom), Displacement(top, (0.0, -0.9))],
+                potentials=[contact], options=SolverOptions(steps=6, max_iterations=80))
+    assert res.converged, res.reason
+    _assert_intersection_free(mesh, res)
+    x = res.positions
+    # The slots (0.25 mm high, 0.5 mm in total) closed: faces are within the barrier band.
+    assert contact.min_distance(x) < dhat / 2
+    assert contact.energy(x) > 0
+    # Without the barrier the same compression pushes the slot faces through each other.
+    free = solve(ElasticModel(mesh, MATERIAL), [Fixed(bottom), Displacement(top, (0.0, -0.9))],
+                 options=SolverOptions(steps=6, max_iterations=80))
+    if free.converged:
+        assert _crossings(mesh, free.positions), "the case must need contact to stay intersection-free"
+    print(f"lattice: {mesh.n_nodes} nodes, {len(mesh.boundary_edges)} boundary edges, Newton "
+          f"{res.newton_iterations} {list(res.iterations)}, min gap {contact.min_distance(x):.2e} mm")
