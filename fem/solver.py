@@ -96,23 +96,37 @@ class SolverOptions:
 
 
 class _Factorization:
-    # Sparse symmetric solves; qdldl keeps its symbolic analysis while the pattern stays.
+    # Sparse symmetric solves. qdldl takes the upper triangle in CSC, which for a
+    # symmetric matrix has the arrays of the lower triangle in CSR; the mask that
+    # cuts it is kept per pattern, and so is qdldl's symbolic analysis.
     def __init__(self, kind: str):
         self.kind = kind
         self._solver = None
-        self._pattern = None
+        self._source = None
+        self._cut = None
+
+    def _upper(self, a: sp.csr_matrix) -> sp.csc_matrix:
+        if self._source is not a.indices:
+            rows = np.repeat(np.arange(a.shape[0]), np.diff(a.indptr))
+            mask = a.indices <= rows
+            indptr = np.concatenate([[0], np.cumsum(np.bincount(rows[mask], minlength=a.shape[0]))])
+            self._cut = (mask, a.indices[mask], indptr.astype(a.indptr.dtype))
+            self._source = a.indices
+        mask, indices, indptr = self._cut
+        return sp.csc_matrix((a.data[mask], indices, indptr), shape=a.shape)
 
     def solve(self, a: sp.csr_matrix, b: np.ndarray) -> np.ndarray:
         if self.kind == "splu":
             lu = spla.splu(a.tocsc(), permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True})
             return lu.solve(b)
-        upper = sp.triu(a, format="csc")
-        key = (upper.indptr.tobytes(), upper.indices.tobytes())
-        if self._solver is not None and key == self._pattern:
+        upper = self._upper(a)
+        same = (self._solver is not None and np.array_equal(upper.indptr, self._pattern[0])
+                and np.array_equal(upper.indices, self._pattern[1]))
+        if same:
             self._solver.update(upper, upper=True)
         else:
             self._solver = qdldl.Solver(upper, upper=True)
-            self._pattern = key
+            self._pattern = (upper.indptr, upper.indices)
         return self._solver.solve(b)
 
 
@@ -269,6 +283,7 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
             # Force scale: the loads, or the internal forces including reactions.
             ref = max(np.linalg.norm(g + ls.external_force(t)), np.linalg.norm(ls.external_force(t)), atol)
             if gnorm <= max(options.rtol * ref, atol):
+                converged_gradient[0] = g
                 return q, spent + it - 1, None
             dq, slope = _direction(k, gr, factor, stats)
             if slope is None or slope >= 0:
@@ -312,8 +327,9 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
             for p in potentials:
                 p.update(xn)
         x, u = state(q, t)
-        gr = red.restrict(full_gradient(x, u, t, inertia, False)[1])
-        if np.linalg.norm(gr) <= max(options.rtol * ref, atol):
+        g = full_gradient(x, u, t, inertia, False)[1]
+        if np.linalg.norm(red.restrict(g)) <= max(options.rtol * ref, atol):
+            converged_gradient[0] = g
             return q, spent + options.max_iterations, None
         return q, spent + options.max_iterations, "iteration limit"
 
@@ -321,15 +337,17 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
     times, disps, energies, strain, reactions, iters = [0.0], [], [], [], [], []
 
     def record(q, t):
+        # Reactions from the gradient of the converged iterate (with the inertia term, if any).
         x, u = state(q, t)
         pi, e_el = potential(q, t, None)
-        g = full_gradient(x, u, t, None, False)[1]
+        g = converged_gradient[0].copy() if t > 0 else full_gradient(x, u, t, None, False)[1]
         g[red.dof_map >= 0] = 0.0
         disps.append(u)
         energies.append(pi)
         strain.append(e_el)
         reactions.append(g.reshape(-1, 2))
 
+    converged_gradient = [None]
     record(q, 0.0)
     velocity = np.zeros_like(x0)
     history = None
