@@ -54,22 +54,28 @@ def solve_neo_hookean(points: np.ndarray, triangles: np.ndarray, c10: float, thi
                             - 2 * c10 * j ** -3 * ddot(cof(du), dv))
 
     u = np.zeros(basis.N)
-    previous = u.copy()
+    free = np.setdiff1d(np.arange(basis.N), fixed)
     iterations = 0
     for k in range(1, steps + 1):
-        # The secant predictor `fem.solve` uses too, so both start each step alike.
-        u, previous = (2 * u - previous if k > 1 else u.copy()), u
-        u[fixed] = prescribed * k / steps
-        for _ in range(max_iterations):
+        target = prescribed * k / steps
+        for it in range(max_iterations):
             uw = basis.interpolate(u)
             r = residual.assemble(basis, u=uw)
-            free = np.setdiff1d(np.arange(basis.N), fixed)
-            ref = max(np.linalg.norm(r), 1e-300)
-            if np.linalg.norm(r[free]) <= rtol * ref:
+            if it > 0 and np.linalg.norm(r[free]) <= rtol * max(np.linalg.norm(r), 1e-300):
                 break
-            a = tangent.assemble(basis, u=uw)
-            du = fe.solve(*fe.condense(a, -r, D=fixed))
-            u = u + du
+            # The first iteration of a step imposes the increment of the prescribed
+            # values in the linear solve (a tangent predictor).
+            x = np.zeros(basis.N)
+            x[fixed] = target - u[fixed]
+            du = fe.solve(*fe.condense(tangent.assemble(basis, u=uw), -r, x=x, D=fixed))
+            # Halve the free part of the step until no element inverts.
+            alpha = 1.0
+            while alpha > 1e-8:
+                trial = u + du if alpha == 1.0 else u + x + alpha * (du - x)
+                if np.all(det(grad(basis.interpolate(trial)) + np.eye(2)[:, :, None, None]) > 0):
+                    break
+                alpha *= 0.5
+            u = trial
             iterations += 1
         else:
             raise RuntimeError("scikit-fem peer: Newton did not converge")

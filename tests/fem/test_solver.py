@@ -168,3 +168,22 @@ def test_bad_input_names_the_input_value_and_range():
         solve(model, [Fixed([0, 3]), SMAWire([1], [5], -1.0)])
     with pytest.raises(ValueError, match=r"SolverOptions.steps = 0 .*\[1, inf\)"):
         SolverOptions(steps=0)
+
+
+def test_inertia_term_is_implicit_euler_and_vanishes_for_long_steps():
+    mesh = rectangle_mesh(5.0, 1.0, 10, 2)
+    model = ElasticModel(mesh, NeoHookean())
+    left = mesh.nodes_where(lambda x, y: np.isclose(x, 0))
+    loads = [Fixed(left), Gravity()]
+    far = mesh.nodes_where(lambda x, y: np.isclose(x, 5.0))
+    static = solve(model, loads, options=SolverOptions(steps=1))
+    # One short step from rest: the free end falls g h^2 (implicit Euler). With h = 1 us the
+    # inertia stiffness m / h^2 (about 45 N/mm per node) dwarfs the elastic one (about 0.15 N/mm).
+    h = 1e-6
+    short = solve(model, loads, options=SolverOptions(steps=1, time_step=h))
+    assert short.converged, short.reason
+    assert short.displacement[far, 1].mean() == pytest.approx(-9810.0 * h**2, rel=1e-2)
+    assert abs(short.displacement[far, 1].mean()) < 1e-3 * abs(static.displacement[far, 1].mean())
+    # Long steps: the inertia term is negligible, the quasi-static answer comes back.
+    long = solve(model, loads, options=SolverOptions(steps=1, time_step=100.0))
+    assert np.abs(long.displacement - static.displacement).max() <= 1e-6 * np.abs(static.displacement).max()

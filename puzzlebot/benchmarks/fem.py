@@ -1,0 +1,159 @@
+"""`puzzlebot bench fem`: speed and accuracy of the 2D hyperelastic solver on its reference problems.
+
+Cases (all Warp CPU kernels, float64, warm: the kernel module is loaded before timing):
+- block-5k: a Dragon Skin 10 block with a hole (about 5k DOF), incompressible
+  Neo-Hookean plane stress, stretched 50 % and sheared in a 5-step ramp; the
+  same solve in scikit-fem on the same mesh, to the same tolerance, gives
+  `skfem_ratio` (its time over ours) and the field agreement;
+- block-5k-splu: the same with scipy `splu` (symmetric mode) instead of qdldl;
+- cook: Cook's membrane in the linear-elastic limit, error against 23.96;
+- cantilever: the large-deflection cantilever (L/t = 20) to alpha = 5, errors
+  against the elastica at alpha = 1 and 5.
+Warp's first-use compile of the kernels is measured apart, in a subprocess
+with an empty kernel cache.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+HELP = "FEM solver: warm solve times, Newton iterations, linear-solve share, scikit-fem ratio, accuracy"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--size", type=float, default=0.2, help="element size of block-5k, mm (0.2: about 5k DOF)")
+    parser.add_argument("--skfem-repeats", type=int, default=2, help="timed scikit-fem runs (median)")
+    parser.add_argument("--no-cold-compile", action="store_true",
+                        help="skip timing Warp's compile with an empty cache (about 10-20 s)")
+
+
+def _block(size):
+    from shapely.geometry import Point, box
+
+    from fem import Displacement, Fixed, mesh_polygon
+
+    mesh = mesh_polygon(box(0, 0, 10, 6).difference(Point(5, 3).buffer(1.5)), size=size)
+    bottom = mesh.nodes_where(lambda x, y: np.isclose(y, 0))
+    top = mesh.nodes_where(lambda x, y: np.isclose(y, 6))
+    shift = (1.0, 3.0)
+    return mesh, bottom, top, shift, [Fixed(bottom), Displacement(top, shift)]
+
+
+def _case(name, fn, repeats, dofs, extra=None):
+    from puzzlebot.timing import median_seconds
+
+    seconds, times, res = median_seconds(fn, repeats)
+    out = {"name": name, "seconds": seconds, "newton_iterations": res.newton_iterations,
+           "linear_solve_share": res.stats["linear_solve_seconds"] / times[-1],
+           "assembly_share": res.stats["assembly_seconds"] / times[-1],
+           "dofs": dofs, "converged": res.converged, "linear_solver": res.stats["linear_solver"]}
+    out.update(extra(res) if extra else {})
+    return out, res
+
+
+def _cold_compile_seconds() -> float | None:
+    code = ("import time, warp as wp\n"
+            f"wp.config.kernel_cache_dir = {tempfile.mkdtemp(prefix='warp-cold-')!r}\n"
+            "import fem.kernels as k\n"
+            "t = time.perf_counter(); wp.load_module(k, device='cpu'); print(time.perf_counter() - t)\n")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    try:
+        return float(out.stdout.strip().splitlines()[-1])
+    except (IndexError, ValueError):
+        return None
+
+
+def run(args: argparse.Namespace) -> dict:
+    import warp as wp
+
+    import fem.kernels
+    from fem import EdgeTraction, ElasticModel, Fixed, NeoHookean, SolverOptions, map_mesh, rectangle_mesh, solve
+    from puzzlebot.io import write_json_atomic
+
+    t0 = time.perf_counter()
+    wp.load_module(fem.kernels, device="cpu")
+    warp_load = time.perf_counter() - t0
+    cases = []
+
+    # block-5k, with both linear solvers
+    mesh, bottom, top, shift, loads = _block(args.size)
+    model = ElasticModel(mesh, NeoHookean(), 2.0)
+    options = SolverOptions(steps=5, rtol=1e-9)
+    block, res = _case("block-5k", lambda: solve(model, loads, options=options), args.repeats, 2 * mesh.n_nodes)
+    cases.append(block)
+    splu, _ = _case("block-5k-splu", lambda: solve(model, loads, options=SolverOptions(steps=5, rtol=1e-9,
+                                                                                        linear_solver="splu")),
+                    args.repeats, 2 * mesh.n_nodes)
+    cases.append(splu)
+
+    skfem = None
+    try:
+        from puzzlebot.benchmarks.skfem_peer import solve_neo_hookean
+        from puzzlebot.timing import median_seconds
+
+        fixed = np.concatenate([2 * bottom, 2 * bottom + 1, 2 * top, 2 * top + 1])
+        value = np.concatenate([np.zeros(2 * len(bottom)), np.full(len(top), shift[0]), np.full(len(top), shift[1])])
+        sk_seconds, _, (u_sk, sk_iters) = median_seconds(
+            lambda: solve_neo_hookean(mesh.points, mesh.triangles, NeoHookean().c10, 2.0, fixed, value, steps=5,
+                                      rtol=1e-9), max(1, args.skfem_repeats))
+        skfem = {"seconds": sk_seconds, "newton_iterations": sk_iters,
+                 "field_difference": float(np.linalg.norm(res.displacement - u_sk) / np.linalg.norm(u_sk))}
+    except ImportError:
+        pass
+
+    # Cook's membrane, linear-elastic limit
+    n = 32
+    cook_mesh = map_mesh(rectangle_mesh(1, 1, n, n), [(0, 0), (48, 44), (48, 60), (0, 44)])
+    left = cook_mesh.nodes_where(lambda x, y: np.isclose(x, 0))
+    right = cook_mesh.nodes_where(lambda x, y: np.isclose(x, 48))
+    point = cook_mesh.nodes_where(lambda x, y: np.isclose(x, 48) & np.isclose(y, 52))[0]
+    scale = 1e-4
+    cook_model = ElasticModel(cook_mesh, NeoHookean.from_lame(1.0, 1.0 / 3.0, plane="stress"), 1.0)
+    cook_loads = [Fixed(left), EdgeTraction(right, (0.0, scale / 16.0))]
+    cook, _ = _case("cook", lambda: solve(cook_model, cook_loads, options=SolverOptions(steps=1, rtol=1e-10)),
+                    args.repeats, 2 * cook_mesh.n_nodes,
+                    lambda r: {"displacement": r.displacement[point, 1] / scale,
+                               "error": r.displacement[point, 1] / scale / 23.96 - 1})
+    cases.append(cook)
+
+    # Cantilever to alpha = 5
+    length, depth = 40.0, 2.0
+    c_mesh = rectangle_mesh(length, depth, 240, 12)
+    mat = NeoHookean()
+    ei = 6 * mat.c10 * depth**3 / 12
+    c_left = c_mesh.nodes_where(lambda x, y: np.isclose(x, 0))
+    c_right = c_mesh.nodes_where(lambda x, y: np.isclose(x, length))
+    tip = c_right[np.argmin(np.abs(c_mesh.points[c_right, 1] - depth / 2))]
+    c_model = ElasticModel(c_mesh, mat, 1.0)
+    c_loads = [Fixed(c_left), EdgeTraction(c_right, (0.0, -5 * ei / length**2 / depth))]
+
+    def elastica(r):
+        d1 = -r.displacements[np.argmin(np.abs(r.times - 0.2))][tip, 1] / length
+        d5 = -r.displacements[-1][tip, 1] / length
+        return {"deflection_alpha1": d1, "error_alpha1": d1 / 0.30172 - 1,
+                "deflection_alpha5": d5, "error_alpha5": d5 / 0.71379 - 1}
+
+    cant, _ = _case("cantilever", lambda: solve(c_model, c_loads, options=SolverOptions(steps=10)),
+                    max(1, args.repeats // 2), 2 * c_mesh.n_nodes, elastica)
+    cases.append(cant)
+
+    result = {
+        "cases": cases,
+        "skfem_ratio": None if skfem is None else skfem["seconds"] / block["seconds"],
+        "skfem": skfem,
+        "splu_over_qdldl": splu["seconds"] / block["seconds"],
+        "warp_load_seconds": warp_load,
+        "warp_compile_seconds": None if args.no_cold_compile else _cold_compile_seconds(),
+        "targets": {"block-5k_seconds_max": 0.3, "skfem_ratio_min": 5.0},
+    }
+    path = write_json_atomic(args.out / "bench-fem.json", result)
+    result["files"] = [str(path)]
+    return result
