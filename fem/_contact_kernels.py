@@ -11,6 +11,8 @@ wp.set_module_options({"enable_backward": False})
 
 vec6d = wp.types.vector(length=6, dtype=wp.float64)
 mat66d = wp.types.matrix(shape=(6, 6), dtype=wp.float64)
+mat64d = wp.types.matrix(shape=(6, 4), dtype=wp.float64)
+mat44d = wp.types.matrix(shape=(4, 4), dtype=wp.float64)
 
 # Jacobi sweeps stop once the off-diagonal mass is below this fraction of the
 # matrix norm (float64 round-off level).
@@ -127,23 +129,64 @@ def _barrier_d2(s: wp.float64, t: wp.float64):
 
 
 @wp.func
-def _project_psd(A: mat66d):
-    # Cyclic Jacobi eigen-decomposition; negative eigenvalues clamped to zero.
-    V = wp.identity(n=6, dtype=wp.float64)
+def _translation_free_basis():
+    # Orthonormal basis (columns) of the DOFs orthogonal to rigid translations
+    # of the three nodes; a pair's energy is translation invariant, so its
+    # Hessian lives in this 4D subspace.
+    r2 = wp.float64(1.0) / wp.sqrt(wp.float64(2.0))
+    r6 = wp.float64(1.0) / wp.sqrt(wp.float64(6.0))
+    Q = mat64d()
+    for k in range(2):
+        Q[k, k] = r2
+        Q[2 + k, k] = -r2
+        Q[k, 2 + k] = r6
+        Q[2 + k, 2 + k] = r6
+        Q[4 + k, 2 + k] = wp.float64(-2.0) * r6
+    return Q
+
+
+@wp.func
+def _is_positive_definite(A: mat44d):
+    # Cholesky pivots of a symmetric 4x4.
+    L = mat44d()
+    for j in range(4):
+        d = A[j, j]
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        if d <= wp.float64(0.0):
+            return False
+        L[j, j] = wp.sqrt(d)
+        for i in range(j + 1, 4):
+            v = A[i, j]
+            for k in range(j):
+                v -= L[i, k] * L[j, k]
+            L[i, j] = v / L[j, j]
+    return True
+
+
+@wp.func
+def _project_psd(H: mat66d):
+    # Clamp negative eigenvalues to zero: cyclic Jacobi on the 4x4 block in
+    # the translation-free subspace (skipped when that block is already PD).
+    Q = _translation_free_basis()
+    A = wp.transpose(Q) @ H @ Q
+    if _is_positive_definite(A):
+        return H
+    V = wp.identity(n=4, dtype=wp.float64)
     norm = wp.float64(0.0)
-    for i in range(6):
-        for j in range(6):
+    for i in range(4):
+        for j in range(4):
             norm += A[i, j] * A[i, j]
     for _sweep in range(_JACOBI_SWEEPS):
         off = wp.float64(0.0)
-        for i in range(6):
-            for j in range(6):
+        for i in range(4):
+            for j in range(4):
                 if i != j:
                     off += A[i, j] * A[i, j]
         if off <= _JACOBI_TOL * norm:
             break
-        for p in range(5):
-            for q in range(p + 1, 6):
+        for p in range(3):
+            for q in range(p + 1, 4):
                 apq = A[p, q]
                 if apq != wp.float64(0.0):
                     theta = (A[q, q] - A[p, p]) / (wp.float64(2.0) * apq)
@@ -152,29 +195,29 @@ def _project_psd(A: mat66d):
                         t = -t
                     c = wp.float64(1.0) / wp.sqrt(t * t + wp.float64(1.0))
                     s = t * c
-                    for k in range(6):
+                    for k in range(4):
                         akp = A[k, p]
                         akq = A[k, q]
                         A[k, p] = c * akp - s * akq
                         A[k, q] = s * akp + c * akq
-                    for k in range(6):
+                    for k in range(4):
                         apk = A[p, k]
                         aqk = A[q, k]
                         A[p, k] = c * apk - s * aqk
                         A[q, k] = s * apk + c * aqk
-                    for k in range(6):
+                    for k in range(4):
                         vkp = V[k, p]
                         vkq = V[k, q]
                         V[k, p] = c * vkp - s * vkq
                         V[k, q] = s * vkp + c * vkq
-    R = mat66d()
-    for k in range(6):
+    R = mat44d()
+    for k in range(4):
         lam = A[k, k]
         if lam > wp.float64(0.0):
-            for i in range(6):
-                for j in range(6):
+            for i in range(4):
+                for j in range(4):
                     R[i, j] = R[i, j] + lam * V[i, k] * V[j, k]
-    return R
+    return Q @ R @ wp.transpose(Q)
 
 
 @wp.kernel

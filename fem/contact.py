@@ -74,6 +74,10 @@ class BarrierContact:
         friction: Coulomb coefficient (0 = frictionless; the paper uses 1.0).
         slip_eps: slip length, mm, below which friction is a smooth stick
             (the ``f1`` mollifier); ``None`` = ``0.01 * dhat``.
+        project: what :meth:`hessian` returns by default: True, each pair's
+            block projected to PSD (always a descent direction); False, the
+            exact Hessian (far fewer Newton iterations while the elastic
+            stiffness keeps the tangent positive definite).
     """
 
     def __init__(
@@ -84,6 +88,7 @@ class BarrierContact:
         kappa: float = 1.0,
         friction: float = 0.0,
         slip_eps: float | None = None,
+        project: bool = True,
     ):
         points = np.ascontiguousarray(rest_points, dtype=np.float64)
         edges = np.ascontiguousarray(boundary_edges, dtype=np.int64)
@@ -121,6 +126,7 @@ class BarrierContact:
         self._ipc_mesh = ipctk.CollisionMesh.build_from_full_mesh(
             np.asfortranarray(points), np.asfortranarray(edges.astype(np.int32))
         )
+        self._project = bool(project)
         self._cache_key = None
         self._cache = None
         self.friction = None
@@ -128,7 +134,7 @@ class BarrierContact:
             self.friction = Friction(self, friction, 0.01 * self._dhat if slip_eps is None else slip_eps)
 
     @classmethod
-    def from_mesh(cls, mesh, dhat=None, kappa=1.0, friction=0.0, slip_eps=None, parts=None):
+    def from_mesh(cls, mesh, dhat=None, kappa=1.0, friction=0.0, slip_eps=None, project=True, parts=None):
         """Contact on a :class:`fem.mesh.Mesh`'s boundary.
 
         ``parts``: names in ``mesh.node_sets``; only boundary edges with both
@@ -141,7 +147,7 @@ class BarrierContact:
                 raise ValueError(f"parts: {missing} not in mesh.node_sets {sorted(mesh.node_sets)}")
             nodes = np.unique(np.concatenate([np.asarray(mesh.node_sets[p]) for p in parts]))
             edges = edges[np.isin(edges, nodes).all(axis=1)]
-        return cls(mesh.points, edges, dhat=dhat, kappa=kappa, friction=friction, slip_eps=slip_eps)
+        return cls(mesh.points, edges, dhat=dhat, kappa=kappa, friction=friction, slip_eps=slip_eps, project=project)
 
     # -- parameters --------------------------------------------------------
 
@@ -164,17 +170,16 @@ class BarrierContact:
 
     def _candidates(self, x: np.ndarray, radius: float) -> np.ndarray:
         """(m, 3) [vertex, a, b] of pairs whose distance may be below ``radius``."""
-        xv = x[self._verts]
+        # A vertex within `radius` of an edge is within half its length plus
+        # `radius` of its midpoint: one tree-tree query with the longest edge,
+        # then the exact per-edge bound.
         a = x[self._edges[:, 0]]
         b = x[self._edges[:, 1]]
-        half = 0.5 * np.linalg.norm(b - a, axis=1)
-        hits = cKDTree(xv).query_ball_point(0.5 * (a + b), half + radius, return_sorted=False)
-        counts = np.fromiter((len(h) for h in hits), dtype=np.int64, count=len(hits))
-        if counts.sum() == 0:
-            return np.zeros((0, 3), dtype=np.int32)
-        v = self._verts[np.concatenate([np.asarray(h, dtype=np.int64) for h in hits if h])]
-        e = np.repeat(np.arange(len(self._edges)), counts)
-        keep = (v != self._edges[e, 0]) & (v != self._edges[e, 1])
+        mid = 0.5 * (a + b)
+        reach = 0.5 * np.linalg.norm(b - a, axis=1) + radius
+        hits = cKDTree(x[self._verts]).sparse_distance_matrix(cKDTree(mid), float(reach.max()), output_type="ndarray")
+        v, e = self._verts[hits["i"]], hits["j"]
+        keep = (hits["v"] <= reach[e]) & (v != self._edges[e, 0]) & (v != self._edges[e, 1])
         return np.column_stack([v[keep], self._edges[e[keep]]]).astype(np.int32)
 
     def _min_rest_gap(self, points: np.ndarray, lengths: np.ndarray) -> float:
@@ -225,23 +230,24 @@ class BarrierContact:
     def gradient(self, x: np.ndarray) -> np.ndarray:
         """Gradient of :meth:`energy`, (n_nodes, 2), N."""
         x = self._check(x)
-        g = self._derivatives(x, project=True)[1].copy()
+        g = self._derivatives(x, self._project)[1].copy()
         if self.friction is not None:
             g += self.friction.gradient(x)
         return g
 
-    def hessian(self, x: np.ndarray, project: bool = True) -> sp.csr_matrix:
+    def hessian(self, x: np.ndarray, project: bool | None = None) -> sp.csr_matrix:
         """Hessian of :meth:`energy`, (2 n_nodes, 2 n_nodes), DOFs [x0, y0, x1, ...], N/mm.
 
-        Each pair's 6x6 block is projected to PSD (negative eigenvalues
-        clamped to zero) unless ``project`` is False. The exact Hessian makes
+        With ``project`` True each pair's 6x6 block is projected to PSD
+        (negative eigenvalues clamped to zero); False gives the exact Hessian;
+        None takes the constructor's choice. The exact Hessian makes
         Newton converge far faster when the elastic stiffness keeps the total
         positive definite (39 instead of 447 iterations on two pressed
         blocks), so a solver should ask for ``project=False`` first and fall
         back to the projection when the step is not a descent direction.
         """
         x = self._check(x)
-        pairs, _, blocks = self._derivatives(x, project)
+        pairs, _, blocks = self._derivatives(x, self._project if project is None else bool(project))
         H = _assemble(pairs, blocks, self._n)
         if self.friction is not None:
             H = H + self.friction.hessian(x)
@@ -266,15 +272,18 @@ class BarrierContact:
     def update(self, x: np.ndarray) -> None:
         """Refresh lagged state at an accepted iterate: friction normal forces and tangents.
 
-        The friction slip origin stays where :meth:`begin_step` put it (the
-        first ``update`` if ``begin_step`` was never called).
+        Nodes that stay in contact keep their slip origin; the others move it to ``x``.
         """
         x = self._check(x)
         if self.friction is not None:
             self.friction.update(x)
 
     def begin_step(self, x: np.ndarray) -> None:
-        """Start a load step at the converged state ``x``: friction slip is measured from here."""
+        """Optional: start a load step at the converged state ``x``; all friction slip is measured from here.
+
+        Without it a node's slip runs from when it came into contact, which
+        is right while sliding keeps its direction.
+        """
         x = self._check(x)
         if self.friction is not None:
             self.friction.begin_step(x)
@@ -330,11 +339,15 @@ class BarrierContact:
 class Friction:
     """Lagged smoothed Coulomb friction between the pairs of a :class:`BarrierContact`.
 
-    ``D(x) = sum_k mu lambda_k f0(|T_k . (x - x_ref)|)`` with the normal force
-    ``lambda_k`` and the slip map ``T_k`` (tangent and closest-point weights)
-    frozen at the last :meth:`update`, and ``x_ref`` the start of the load
-    step (:meth:`begin_step`); ``f0`` is IPC's C1 mollifier (``f0' = f1``, slip length ``eps``).
-    Usually built through ``BarrierContact(..., friction=mu)``.
+    ``D(x) = sum_k mu lambda_k f0(|T_k . (x - x_ref)|)``: ``lambda_k`` is the
+    pair's normal force and ``T_k`` its slip map (unit tangent weighted by the
+    closest-point coefficients), both frozen at the last :meth:`update`.
+    ``x_ref`` holds each node's slip origin: where it was when it last came
+    into contact (or at the last :meth:`begin_step`), so a vertex sliding from
+    one edge onto the next keeps its slip. ``f0`` is IPC's C1 mollifier
+    (``f0' = f1``): slips below ``eps`` stick elastically, beyond it a pair
+    resists with exactly ``mu lambda_k``. Usually built through
+    ``BarrierContact(..., friction=mu)``.
 
     Args:
         contact: the barrier whose pairs and normal forces are lagged.
@@ -353,18 +366,18 @@ class Friction:
         self._pairs = np.zeros((0, 3), dtype=np.int32)
         self._weight = np.zeros(0)
         self._basis = np.zeros((0, 6))
-        self._x_ref = None
+        self._x_ref = contact._rest.copy()
+        self._touching = np.zeros(contact._n, dtype=bool)
 
     def begin_step(self, x: np.ndarray) -> None:
-        """Set the slip origin to ``x`` and lag normal forces and bases there."""
-        self._x_ref = np.array(x, dtype=np.float64)
+        """Measure all slip from ``x`` (the start of a load step) and lag there."""
+        self._touching[:] = False
         self.update(x)
 
     def update(self, x: np.ndarray) -> None:
-        """Lag normal forces and tangent bases at ``x`` (the slip origin is kept)."""
-        if self._x_ref is None:
-            self._x_ref = np.array(x, dtype=np.float64)
+        """Lag normal forces and tangents at ``x``; nodes not in contact until now slip from ``x``."""
         c = self._contact
+        self._x_ref[~self._touching] = x[~self._touching]
         pairs = c._active(x)
         weight = wp.zeros(len(pairs), dtype=wp.float64, device=_DEVICE)
         basis = wp.zeros(len(pairs), dtype=_k.vec6d, device=_DEVICE)
@@ -378,10 +391,10 @@ class Friction:
         self._pairs = pairs[keep]
         self._weight = weight.numpy()[keep]
         self._basis = basis.numpy()[keep]
+        self._touching[:] = False
+        self._touching[self._pairs.ravel()] = True
 
     def _eval(self, x):
-        if self._x_ref is None:
-            raise RuntimeError("Friction: call begin_step(x) or update(x) before evaluating")
         n = self._contact._n
         grad = wp.zeros(n, dtype=wp.vec2d, device=_DEVICE)
         m = len(self._pairs)
