@@ -124,8 +124,8 @@ def mesh_mechanism(mech: Mechanism, size: float) -> fem.Mesh:
     nodes = {"neck": on(shapely.LineString(mech.tab.neck)), "exterior": on(mech.region.exterior)}
     for i, (a, b) in enumerate(mech.patches):
         nodes[f"wire{i}_left"], nodes[f"wire{i}_right"] = on(a), on(b)
-    for side, (p, q) in (("left", (mech.tab.neck[0], mech.tab.tip[0])), ("right", (mech.tab.neck[1], mech.tab.tip[1]))):
-        nodes[f"side_{side}"] = on(shapely.LineString([p, q]))
+    for side in ("left", "right"):
+        nodes[f"side_{side}"] = on(shapely.LineString(mech.tab.side(side)))
     for name, idx in nodes.items():
         if len(idx) < 2:
             raise ParameterError("mesh_size", size, "a size that puts two or more nodes on every patch",
@@ -142,9 +142,9 @@ def _loads(mech: Mechanism, mesh: fem.Mesh, params: DockingParams, forces: np.nd
                   for i, f in enumerate(forces)]
     else:
         # The same total inward force on each side, spread uniformly over the side (MPa on length x thickness).
-        for side, sign, (p, q) in (("left", 1.0, (mech.tab.neck[0], mech.tab.tip[0])),
-                                   ("right", -1.0, (mech.tab.neck[1], mech.tab.tip[1]))):
-            traction = sign * forces.sum() / (np.linalg.norm(q - p) * params.thickness)
+        for side, sign in (("left", 1.0), ("right", -1.0)):
+            length = shapely.LineString(mech.tab.side(side)).length
+            traction = sign * forces.sum() / (length * params.thickness)
             loads.append(fem.EdgeTraction(mesh.nodes(f"side_{side}"), (traction, 0.0), ramp="smooth"))
     return loads
 

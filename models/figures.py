@@ -96,8 +96,10 @@ def plot_mechanism(sim, path: Path) -> Path:
         ax.set_aspect("equal")
         ax.set_title(title, fontsize=9)
         ax.set_xlabel("x (mm)")
-        for (a, b) in mech.wire_ends:
-            ax.plot([a[0], b[0]], [a[1], b[1]], color="tab:orange", lw=0.8, ls="--")
+        for i in range(len(mech.wire_ends)):
+            ends = [pts[mesh.nodes(f"wire{i}_{side}")].mean(axis=0) for side in ("left", "right")]
+            ax.plot(*np.transpose(ends), color="tab:orange", lw=0.9, ls="--", marker="s", ms=3,
+                    label="SMA wires" if i == 0 else None)
     axes[0].set_ylabel("y (mm), along the tab from its neck")
     # Target boundary: both sides turned vertical, rising from the fixed neck corners.
     for c in tab.neck:

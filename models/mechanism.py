@@ -83,6 +83,11 @@ class Tab:
         right = np.degrees(np.arctan2(r1[1] - r0[1], r1[0] - r0[0]))
         return float(left), float(right)
 
+    def side(self, which: str) -> np.ndarray:
+        """The outline of the 'left' or 'right' side, from its neck corner to its free-end corner."""
+        k = int(np.argmin(np.linalg.norm(self.outline - self.tip[0 if which == "left" else 1], axis=1)))
+        return self.outline[: k + 1] if which == "left" else self.outline[k:][::-1]
+
     def width_at(self, y: float) -> tuple[float, float]:
         """x of the left and right outer boundary at height y, mm."""
         x0, _, x1, _ = self.polygon.bounds

@@ -1,0 +1,136 @@
+"""The docking mechanism's forward model (issue 4): geometry, Eq. 4, Eq. 6, the localized-load claim."""
+
+import functools
+
+import numpy as np
+import pytest
+import shapely
+
+from models.docking import DockingParams, _interpolate, evaluate, mesh_mechanism, objective, pair_clearances, simulate
+from models.lattice import Design, DesignError
+from models.mechanism import POSITIONS, MechanismParams, TopologyParams, build_mechanism, male_tab
+from models.errors import ParameterError
+
+COARSE = DockingParams(mesh_size=0.8)  # fast enough for the suite; the benchmark runs the default
+
+
+@functools.cache
+def coarse(position, load="sma"):
+    from dataclasses import replace
+
+    return simulate(Design.uniform(), position, replace(COARSE, load=load))
+
+
+@pytest.mark.parametrize("position", POSITIONS)
+def test_the_lattice_sits_inside_the_tab_with_a_shell_all_round(position):
+    mech = build_mechanism(Design.uniform(), position)
+    tab = mech.tab.polygon
+    assert tab.contains(mech.lattice_box)
+    assert mech.region.geom_type == "Polygon" and mech.region.is_valid
+    gap = tab.exterior.distance(mech.lattice_box.exterior)
+    assert gap >= MechanismParams().min_side_shell - 1e-9
+    # the six interface points: three per side, at the row junctions, on the box's sides
+    x0, _, x1, _ = mech.lattice_box.bounds
+    assert np.allclose(mech.markers[:3, 0], x0) and np.allclose(mech.markers[3:, 0], x1)
+    assert all(mech.region.buffer(1e-9).contains(shapely.Point(p)) for p in mech.markers)
+
+
+def test_upper_and_lower_tabs_differ_and_open_outward():
+    up, low = male_tab("upper"), male_tab("lower")
+    assert not np.allclose(up.side_angles, low.side_angles, atol=0.5)
+    for tab in (up, low):
+        assert np.allclose(tab.neck[:, 1], 0.0, atol=1e-9)
+        assert (tab.tip[1, 0] - tab.tip[0, 0]) > (tab.neck[1, 0] - tab.neck[0, 0])  # a dovetail: wider at its end
+        assert all(0 < a < 90 for a in tab.side_angles)
+
+
+def test_u_des_turns_both_sides_vertical():
+    mech = build_mechanism(Design.uniform(), "upper")
+    left, right = mech.tab.side_angles
+    h = mech.markers[:3, 1]
+    np.testing.assert_allclose(mech.u_des[:3], h / np.tan(np.radians(left)))
+    np.testing.assert_allclose(mech.u_des[3:], -h / np.tan(np.radians(right)))
+    # moving every point of the left side by u_des(y) puts it on the vertical through the neck corner
+    side = mech.tab.side("left")
+    moved = side[:, 0] + side[:, 1] / np.tan(np.radians(left))
+    assert np.ptp(moved) < 0.05 * np.ptp(side[:, 0])
+
+
+def test_objective_is_zero_at_u_des_and_falls_as_the_sides_approach_vertical():
+    mech = build_mechanism(Design.uniform(), "lower")
+    assert objective(mech.u_des, mech.u_des) == 0.0
+    values = [objective(alpha * mech.u_des, mech.u_des) for alpha in np.linspace(0, 1, 6)]
+    assert all(a > b for a, b in zip(values, values[1:]))
+    assert values[0] == pytest.approx(np.sum(mech.u_des**2))
+
+
+def test_marker_interpolation_is_exact_for_linear_fields():
+    mech = build_mechanism(Design.uniform(), "upper")
+    mesh = mesh_mechanism(mech, 0.8)
+    a = np.array([[0.3, -0.1], [0.02, 0.5]])
+    field = mesh.points @ a.T + [0.7, -0.2]
+    np.testing.assert_allclose(_interpolate(mesh, field, mech.markers), mech.markers @ a.T + [0.7, -0.2], atol=1e-12)
+
+
+@pytest.mark.parametrize("x, constraint", [
+    ([5, 5, 6, 5, 5, 5, 5, 5], "sum of heights"),
+    ([5, 5, 5, 3, 5.5, 5.5, 5.5, 5.5], "bounds of widths"),
+    ([8, 3.5, 3.5, 3.5, 3.5, 3.5, 3.5, 11], "overlapping beams"),
+])
+def test_infeasible_designs_are_rejected_with_the_constraint(x, constraint):
+    out = evaluate(x, "upper", COARSE)
+    assert out["objective"] is None and out["status"].startswith("invalid") and constraint in out["status"]
+    with pytest.raises(DesignError, match=constraint):
+        simulate(Design.from_vector(x), "upper", COARSE)
+
+
+def test_unknown_position_is_rejected():
+    with pytest.raises(ParameterError, match="position = 'middle'"):
+        simulate(Design.uniform(), "middle", COARSE)
+
+
+@pytest.mark.parametrize("position", POSITIONS)
+def test_uniform_design_solves_and_narrows_the_tab(position):
+    sim = coarse(position)
+    assert sim.result.converged
+    undeformed = np.ptp(sim.mechanism.tab.outline[:, 0])
+    assert sim.max_width < undeformed - 2.0  # mm: the SMA pulls the free end in
+    out = evaluate(Design.uniform().vector, position, COARSE)
+    assert out["status"] == "ok" and out["objective"] == pytest.approx(sim.objective)
+    assert out["dofs"] == 2 * sim.mesh.n_nodes
+
+
+@pytest.mark.parametrize("position", POSITIONS)
+def test_localized_sma_force_narrows_the_tab_far_more_than_the_same_force_spread(position):
+    """Paper section I/III: the structure buckles under localized forces and barely deforms under distributed ones.
+
+    Measured as the narrowing of the tab's largest width (what undocking needs), at 0.6 mm elements: the
+    coarse test mesh (0.8 mm, one element across a beam) locks in bending and hides the buckling.
+    """
+    from dataclasses import replace
+
+    p = DockingParams(mesh_size=0.6)
+    sma = simulate(Design.uniform(), position, p)
+    spread = simulate(Design.uniform(), position, replace(p, load="distributed"))
+    assert sma.result.converged and spread.result.converged
+    undeformed = np.ptp(sma.mechanism.tab.outline[:, 0])
+    narrowing_sma, narrowing_spread = undeformed - sma.max_width, undeformed - spread.max_width
+    assert narrowing_sma > 3.0  # mm
+    assert narrowing_sma > 1.8 * narrowing_spread, (narrowing_sma, narrowing_spread)
+
+
+def test_pair_clearances_follow_eq6():
+    up, low = coarse("upper"), coarse("lower")
+    c = pair_clearances(up, low)
+    assert c["upper_into_lower_mm"] == pytest.approx(
+        up.mechanism.tab.female_neck_width + low.tip_inward[1] + up.tip_inward[0] - up.max_width)
+    assert c["lower_into_upper_mm"] == pytest.approx(
+        low.mechanism.tab.female_neck_width + up.tip_inward[1] - low.max_width)
+    # without actuation no tab fits its slot: the clearance is the undeformed interference
+    assert up.mechanism.tab.female_neck_width < np.ptp(up.mechanism.tab.outline[:, 0])
+
+
+def test_a_lattice_that_does_not_fit_the_tab_is_rejected():
+    small = MechanismParams(topology=TopologyParams(edge=150.0))
+    with pytest.raises(ParameterError, match="lattice"):
+        build_mechanism(Design.uniform(), "upper", small)
