@@ -17,6 +17,16 @@ from models.topology import Topology  # noqa: E402
 _KIND_COLOUR = {"male": "tab:red", "female": "tab:blue"}
 
 
+def save(fig, path: Path, dpi: int = 130) -> Path:
+    """Lay out, write (making the folder) and close a figure; return its path."""
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path
+
+
 def plot_topology(topo: Topology, path: Path) -> Path:
     """Edge curve with its critical points, one planar module per type, and the assembled sphere."""
     types = {}
@@ -71,12 +81,7 @@ def plot_topology(topo: Topology, path: Path) -> Path:
     ax.set_box_aspect((1, 1, 1))
     ax.set_axis_off()
     ax.set_title(f"{len(topo.modules)} modules on the {topo.solid.name}'s sphere (R = {r:.1f} mm)", fontsize=9)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    return save(fig, path)
 
 
 def plot_mechanism(sim, path: Path) -> Path:
@@ -113,9 +118,4 @@ def plot_mechanism(sim, path: Path) -> Path:
     axes[1].legend(fontsize=7, loc="lower center")
     fig.suptitle(f"{tab.position} docking position, design {mech.design}: objective {sim.objective:.3g} mm^2, "
                  f"clearance {sim.clearance:.2f} mm", fontsize=10)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    return save(fig, path)
