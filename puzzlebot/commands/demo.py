@@ -36,9 +36,64 @@ def _topology(args: argparse.Namespace, out: Path, done: dict) -> dict:
     return compute(ns)
 
 
+def _docking(args: argparse.Namespace, out: Path, done: dict) -> dict:
+    from dataclasses import replace
+
+    from models.docking import DockingParams, pair_clearances, simulate, summary
+    from models.figures import plot_mechanism
+    from models.lattice import Design
+
+    params = DockingParams()
+    if args.quick:
+        params = replace(params, mesh_size=0.8)
+    sims = {p: simulate(Design.uniform(), p, params) for p in ("upper", "lower")}
+    files = [plot_mechanism(sim, out / f"mechanism_{p}.png") for p, sim in sims.items()]
+    return {"positions": {p: summary(sim) for p, sim in sims.items()},
+            "clearances": pair_clearances(sims["upper"], sims["lower"]),
+            "files": [str(f) for f in files]}
+
+
 STAGES = (
     Stage("topology", _topology),
+    Stage("docking", _docking),
 )
+
+
+def paper_table(done: dict) -> list[dict]:
+    """The paper's results (NOTES.md section 5) next to this run's numbers, where a stage produced them."""
+    dock = done.get("docking", {}).get("clearances", {})
+    rows = [
+        ("model vs specimen, mean marker displacement error (6 markers), mm", 0.2949, None),
+        ("minimum docking clearance, upper male into lower female, mm", 1.3, dock.get("upper_into_lower_mm")),
+        ("minimum docking clearance, lower male into upper female, mm", 4.9, dock.get("lower_into_upper_mm")),
+        ("two modules, both actuated, 120 rotation-gait cycles", "outer positions slipped about halfway; inner held",
+         None),
+        ("two modules, one actuated", "one outer position broke after 32 cycles on average; the other 3 held", None),
+    ]
+    return [{"quantity": q, "paper": p, "this_run": t} for q, p, t in rows]
+
+
+def write_report(out: Path, stages: list[dict], table: list[dict]) -> Path:
+    """A Markdown report: the paper's table with this run's column, then each stage with its figures."""
+    lines = ["# puzzlebot demo report", "", "## Results next to the paper", "",
+             "| quantity | paper | this run |", "| --- | --- | --- |"]
+    for row in table:
+        this = row["this_run"]
+        this = "not run" if this is None else (f"{this:.3g}" if isinstance(this, float) else str(this))
+        lines.append(f"| {row['quantity']} | {row['paper']} | {this} |")
+    lines += ["", "The clearances are those of the uniform design (X0) unless the optimisation stage ran;",
+              "the paper's are for its optimised designs.", "", "## Stages", ""]
+    for st in stages:
+        lines.append(f"### {st['name']}: {'ok' if st['ok'] else 'FAILED'} ({st['seconds']:.1f} s)")
+        if not st["ok"]:
+            lines.append(f"\n{st['error']}\n")
+        for f in st.get("result", {}).get("files", []):
+            if str(f).endswith(".png"):
+                lines.append(f"![{Path(f).stem}]({Path(f).relative_to(out)})")
+        lines.append("")
+    path = out / "report.md"
+    path.write_text("\n".join(lines))
+    return path
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -72,8 +127,10 @@ def run(args: argparse.Namespace) -> dict:
         entry["seconds"] = time.perf_counter() - t0
         log.info("stage %s: %s in %.1f s", stage.name, "ok" if entry["ok"] else "FAILED", entry["seconds"])
         stages.append(entry)
-    summary = {"stages": stages, "ok": all(s["ok"] for s in stages)}
+    table = paper_table(done)
+    summary = {"stages": stages, "paper_table": table, "ok": all(s["ok"] for s in stages)}
+    report = write_report(out, stages, table)
     write_json_atomic(out / "summary.json", summary)
-    summary["files"] = [str(out / "summary.json")]
+    summary["files"] = [str(out / "summary.json"), str(report)]
     summary["_exit_code"] = 0 if summary["ok"] else 1
     return summary
