@@ -1,0 +1,254 @@
+"""Evaluating candidates: executors, failures and timeouts, the JSON-lines run log.
+
+An executor evaluates one generation's candidates and yields each result as it
+completes; the caller logs it at once and then consumes the results in
+candidate order, so the optimiser's path does not depend on which executor ran
+the evaluations or in which order they finished.
+
+Executors: `SerialExecutor` (in this process), `ProcessExecutor` (a local
+process pool, the default of the CLI) and `DaskExecutor` (a
+`dask.distributed.Client`, to go past one machine). `dask` is imported only
+when a `DaskExecutor` is made.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import json
+import math
+import os
+import threading
+import time
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+LOG_VERSION = 1
+
+OK, FAILED, TIMEOUT = "ok", "failed", "timeout"
+
+
+@dataclass(frozen=True)
+class EvalResult:
+    """One evaluation. A failed or timed-out one has `value = inf`, so it ranks last."""
+
+    value: float
+    status: str = OK
+    """`"ok"`, `"failed"` or `"timeout"`."""
+    reason: str = ""
+    """Why it failed (exception text, NaN, timeout), empty if it did not."""
+    seconds: float = 0.0
+    """Wall time of the evaluation (s)."""
+
+    @property
+    def ok(self) -> bool:
+        return self.status == OK
+
+
+def evaluate_one(objective: Callable, x: np.ndarray, timeout: float | None = None) -> EvalResult:
+    """Call `objective(x)`; turn exceptions, non-finite values and timeouts into failures.
+
+    A timeout runs the objective in a thread and stops waiting after `timeout`
+    seconds; Python cannot kill a thread, so a hung objective keeps its thread
+    until it returns (objectives should bound their own solvers too).
+    """
+    t0 = time.perf_counter()
+    if timeout is None:
+        outcome = _call(objective, x)
+    else:
+        box: list = []
+        worker = threading.Thread(target=lambda: box.append(_call(objective, x)), daemon=True)
+        worker.start()
+        worker.join(timeout)
+        outcome = box[0] if box else (None, TIMEOUT, f"no result after {timeout} s")
+    value, status, reason = outcome
+    seconds = time.perf_counter() - t0
+    if status != OK:
+        return EvalResult(math.inf, status, reason, seconds)
+    return EvalResult(value, OK, "", seconds)
+
+
+def _call(objective: Callable, x: np.ndarray) -> tuple[float | None, str, str]:
+    try:
+        out = objective(np.array(x, dtype=float))
+    except Exception as exc:  # any failure of the objective ranks last, the run goes on
+        return None, FAILED, f"{type(exc).__name__}: {exc}"
+    if isinstance(out, Mapping):
+        status = out.get("status", OK)
+        if status != OK:
+            return None, FAILED, f"status {status!r}"
+        out = out.get("objective")
+    try:
+        value = float(out)
+    except (TypeError, ValueError):
+        return None, FAILED, f"objective returned {out!r}, not a number"
+    if not math.isfinite(value):
+        return None, FAILED, f"objective returned {value}"
+    return value, OK, ""
+
+
+class SerialExecutor:
+    """Evaluates in this process, one after the other."""
+
+    def map_unordered(self, objective: Callable, xs: Sequence[np.ndarray],
+                      timeout: float | None) -> Iterator[tuple[int, EvalResult]]:
+        for k, x in enumerate(xs):
+            yield k, evaluate_one(objective, x, timeout)
+
+    def close(self) -> None:
+        pass
+
+
+class ProcessExecutor:
+    """A local process pool of `workers` processes; the objective must be picklable."""
+
+    def __init__(self, workers: int):
+        if workers < 1:
+            raise ValueError(f"workers = {workers} is outside the valid range [1, inf)")
+        self.workers = workers
+        self._pool = concurrent.futures.ProcessPoolExecutor(max_workers=workers)
+
+    def map_unordered(self, objective, xs, timeout):
+        futures = {self._pool.submit(evaluate_one, objective, x, timeout): k for k, x in enumerate(xs)}
+        for fut in concurrent.futures.as_completed(futures):
+            yield futures[fut], _result_of(fut)
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+class DaskExecutor:
+    """Evaluations as tasks on a Dask distributed cluster.
+
+    `client` is a `dask.distributed.Client`, or an address (`"tcp://host:8786"`)
+    to connect one; a client made here is closed by `close`.
+    """
+
+    def __init__(self, client):
+        from dask import distributed
+
+        self._distributed = distributed
+        self._own = not isinstance(client, distributed.Client)
+        self.client = distributed.Client(client) if self._own else client
+
+    def map_unordered(self, objective, xs, timeout):
+        futures = [self.client.submit(evaluate_one, objective, x, timeout, pure=False) for x in xs]
+        index = {fut.key: k for k, fut in enumerate(futures)}
+        for fut in self._distributed.as_completed(futures):
+            yield index[fut.key], _result_of(fut)
+
+    def close(self) -> None:
+        if self._own:
+            self.client.close()
+
+
+def _result_of(fut) -> EvalResult:
+    # evaluate_one never raises; this catches what breaks around it (a worker
+    # that died, an objective that does not pickle) so the run goes on.
+    try:
+        return fut.result()
+    except Exception as exc:
+        return EvalResult(math.inf, FAILED, f"executor: {type(exc).__name__}: {exc}")
+
+
+def make_executor(workers: int = 1, scheduler: str | None = None):
+    """`DaskExecutor(scheduler)` if a scheduler address is given, else a process pool
+    of `workers` (or `SerialExecutor` for `workers == 1`)."""
+    if scheduler:
+        return DaskExecutor(scheduler)
+    if workers < 1:
+        raise ValueError(f"workers = {workers} is outside the valid range [1, inf)")
+    return SerialExecutor() if workers == 1 else ProcessExecutor(workers)
+
+
+class RunLog:
+    """The JSON-lines log of a run: a header record, then one record per evaluation.
+
+    Each evaluation record is keyed by `(generation, index)` and holds the
+    candidate `x`; it is appended and fsynced as soon as the evaluation
+    completes. `open` checks that an existing log belongs to the same run
+    (same header) and returns the evaluations it holds, so a resumed run
+    re-evaluates nothing that was logged.
+    """
+
+    def __init__(self, path: str | Path, header: dict):
+        self.path = Path(path)
+        self.header = {"type": "header", "version": LOG_VERSION, **header}
+
+    def open(self, resume: bool) -> dict[tuple[int, int], dict]:
+        """Start a new log, or with `resume` read the evaluations of an existing one."""
+        records = _read_jsonl(self.path)
+        if records and not resume:
+            raise ValueError(f"log {self.path} already holds {len(records)} records; "
+                             "pass resume=True (--resume) to continue it or choose another output directory")
+        if not records:
+            if self.path.exists():
+                self.path.unlink()  # an empty or torn header line only
+            _append_jsonl(self.path, self.header)
+            return {}
+        head = records[0]
+        if head.get("type") != "header":
+            raise ValueError(f"log {self.path}: the first record is not a header: {head}")
+        want = json.loads(json.dumps(self.header))
+        diff = sorted(k for k in set(want) | set(head) if want.get(k) != head.get(k))
+        if diff:
+            shown = "; ".join(f"{k}: log has {head.get(k)!r}, this run has {want.get(k)!r}" for k in diff)
+            raise ValueError(f"log {self.path} belongs to another run ({shown})")
+        done: dict[tuple[int, int], dict] = {}
+        for rec in records[1:]:
+            key = (rec["generation"], rec["index"])
+            if key in done:
+                raise ValueError(f"log {self.path} holds evaluation {key} twice")
+            done[key] = rec
+        if self._torn():
+            self._truncate_torn_tail()
+        return done
+
+    def append(self, generation: int, index: int, x: np.ndarray, result: EvalResult) -> None:
+        _append_jsonl(self.path, {
+            "type": "eval", "generation": generation, "index": index, "x": [float(v) for v in x],
+            "value": result.value if result.ok else None, "status": result.status,
+            "reason": result.reason, "seconds": result.seconds,
+        })
+
+    def _torn(self) -> bool:
+        data = self.path.read_bytes()
+        return bool(data) and not data.endswith(b"\n")
+
+    def _truncate_torn_tail(self) -> None:
+        # A writer killed mid-line leaves a partial record; cut it so the next
+        # append starts on a fresh line.
+        data = self.path.read_bytes()
+        with open(self.path, "r+b") as fh:
+            fh.truncate(data.rfind(b"\n") + 1)
+
+
+def result_from_record(rec: dict) -> EvalResult:
+    """The `EvalResult` that a log record stands for."""
+    if rec["status"] == OK:
+        return EvalResult(float(rec["value"]), OK, "", rec.get("seconds", 0.0))
+    return EvalResult(math.inf, rec["status"], rec.get("reason", ""), rec.get("seconds", 0.0))
+
+
+# The package does not import `puzzlebot` (which sits on top of it), hence
+# these two small twins of `puzzlebot.io.append_jsonl` / `read_jsonl`.
+def _append_jsonl(path: Path, record: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a") as fh:
+        fh.write(json.dumps(record, allow_nan=False) + "\n")
+        fh.flush()
+        os.fsync(fh.fileno())
+
+
+def _read_jsonl(path: Path) -> list[dict]:
+    if not path.exists():
+        return []
+    records = []
+    with open(path) as fh:
+        for line in fh:
+            if not line.endswith("\n"):
+                break  # the writer was killed mid-line
+            records.append(json.loads(line))
+    return records

@@ -1,0 +1,184 @@
+"""Algorithms 1-3: feasibility of every candidate, convergence, determinism, failures."""
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+from optimizer.constraints import TOLERANCE, paper_constraints
+from optimizer.objectives import PAPER_OPTIMUM, SYNTHETIC_KINDS, make_objective
+from optimizer.random_search import (INV_PHI, Point, RandomSearchConfig, generate_candidate, minimize,
+                                     remove_redundant)
+
+SMALL = RandomSearchConfig(generations=4, children=16, population=4)
+
+
+def _exactly_feasible(c, x):
+    """Bounds without tolerance, sums to 1e-9."""
+    return (np.all(x >= c.lower) and np.all(x <= c.upper)
+            and np.all(np.abs(c.equality_matrix @ x - c.totals) <= 1e-9))
+
+
+@pytest.mark.parametrize("bounds", [{}, dict(h_lower=4.0, w_lower=4.0, h_upper=6.0, w_upper=6.5),
+                                    dict(h_lower=4.9, w_lower=1.0, w_upper=5.1)])
+def test_long_pivot_walks_keep_the_sums_and_the_bounds_exactly(bounds):
+    c = paper_constraints(**bounds)
+    rng = np.random.default_rng(3)
+    for k in range(10):
+        parent = generate_candidate(c, c.x0(), c.r_max(), rng, max_pivots=200)
+        # Target 1.0 is rarely reached, so these walks run all 3000 pivots,
+        # ending on or next to the bounds where round-off bites.
+        x = generate_candidate(c, parent, 2 * c.r_max(), rng, max_pivots=3000, target_fraction=1.0)
+        assert _exactly_feasible(c, x)
+        assert np.linalg.norm(x - parent) <= 2 * c.r_max()
+    assert TOLERANCE == 1e-9
+
+
+def test_a_candidate_stays_within_its_radius_and_moves():
+    c = paper_constraints()
+    rng = np.random.default_rng(0)
+    radius = 0.7
+    d = [np.linalg.norm(generate_candidate(c, c.x0(), radius, rng) - c.x0()) for _ in range(200)]
+    assert max(d) <= radius
+    assert np.median(d) > 0.2 * radius  # the target is radius * U(0, 1), most are reached
+
+
+@pytest.mark.parametrize("config", [SMALL, RandomSearchConfig(generations=3, children=10, population=3,
+                                                              decay="algorithm", squared_radius=True,
+                                                              evaluate_x0=False)])
+@pytest.mark.parametrize("kind", SYNTHETIC_KINDS)
+def test_every_candidate_of_every_generation_is_feasible(kind, config):
+    c = paper_constraints()
+    res = minimize(make_objective(kind), c, config, seed=2)
+    assert res.evaluations == config.evaluations == len(res.history)
+    assert {p.generation for p in res.history} == set(range(0 if config.evaluate_x0 else 1,
+                                                              config.generations + 1))
+    for p in res.history:
+        assert _exactly_feasible(c, p.x)
+
+
+def test_generation_radius_follows_the_chosen_decay():
+    r = 2.0
+    text, alg = RandomSearchConfig(decay="text"), RandomSearchConfig(decay="algorithm")
+    assert text.radius(r, 1) == r and text.radius(r, 3) == pytest.approx(r * INV_PHI ** 2)
+    assert alg.radius(r, 1) == pytest.approx(r * INV_PHI) and alg.radius(r, 3) == pytest.approx(r * INV_PHI ** 3)
+    assert INV_PHI == pytest.approx((math.sqrt(5) - 1) / 2)
+
+
+def test_remove_redundant_keeps_the_best_separated_points():
+    rng = np.random.default_rng(5)
+    c = paper_constraints()
+    pts = sorted((Point(generate_candidate(c, c.x0(), c.r_max(), rng), float(v), 1, k)
+                  for k, v in enumerate(rng.random(60))), key=lambda p: p.value)
+    radius = 2.0
+    kept = remove_redundant(pts, radius, population=50)
+    assert kept[0] is pts[0]
+    assert [p.value for p in kept] == sorted(p.value for p in kept)
+    for a in range(len(kept)):
+        for b in range(a):
+            assert np.linalg.norm(kept[a].x - kept[b].x) >= radius
+    for p in pts:  # every dropped point is near a better kept one
+        if all(p is not q for q in kept):
+            assert any(q.value <= p.value and np.linalg.norm(p.x - q.x) < radius for q in kept)
+    assert len(remove_redundant(pts, 0.0, population=5)) == 5
+
+
+def test_converges_to_the_optimum_of_the_shifted_quadratic():
+    # Measured: 16 generations x 256 children with one survivor end within
+    # 2e-3 .. 6e-3 mm of the optimum (5 seeds); 12 x 128 within 0.014-0.10 mm;
+    # at the paper's 4 x 64 with 8 survivors the best is still 0.6-1.2 mm
+    # away, because the radius shrinks by phi each generation whatever the
+    # progress (the total travel left after generation g is r_g phi^2).
+    c = paper_constraints()
+    f = make_objective("quadratic")
+    config = RandomSearchConfig(generations=12, children=128, population=1)
+    for seed in range(1):
+        res = minimize(f, c, config, seed=seed)
+        assert np.linalg.norm(res.best_x - np.array(PAPER_OPTIMUM)) < 0.15
+        assert res.best_value < 0.15 ** 2
+        assert res.best_value == pytest.approx(f(res.best_x), abs=0)
+
+
+def test_paper_budget_improves_on_x0_every_generation_or_keeps_the_best():
+    c = paper_constraints()
+    f = make_objective("quadratic")
+    res = minimize(f, c, RandomSearchConfig(), seed=0)
+    assert res.evaluations == 257 and res.failed == 0
+    best = np.minimum.accumulate(res.best_by_generation)
+    assert best[-1] < 0.25 * f(c.x0())
+    assert res.best_value == best[-1] == res.best_so_far()[-1]
+
+
+@pytest.mark.parametrize("kind", SYNTHETIC_KINDS)
+def test_results_are_reproducible_by_seed(kind):
+    c = paper_constraints()
+    f = make_objective(kind)
+    a, b, other = (minimize(f, c, SMALL, seed=s) for s in (7, 7, 8))
+    assert [p.value for p in a.history] == [p.value for p in b.history]
+    assert all(np.array_equal(p.x, q.x) for p, q in zip(a.history, b.history))
+    assert np.array_equal(a.best_x, b.best_x) and a.best_value == b.best_value
+    assert [p.value for p in a.history[1:]] != [p.value for p in other.history[1:]]
+
+
+class _Faulty:
+    """Quadratic that raises, returns NaN or hangs in parts of the design space."""
+
+    def __init__(self, hang=0.0):
+        self.f = make_objective("quadratic")
+        self.hang = hang
+
+    def __call__(self, x):
+        if x[0] > 6.5:
+            raise RuntimeError("mesh inverted")
+        if x[3] > 6.5:
+            return float("nan")
+        if self.hang and x[5] > 5.0:
+            time.sleep(self.hang)
+        return self.f(x)
+
+
+def test_failing_evaluations_are_recorded_rank_last_and_the_run_goes_on():
+    c = paper_constraints()
+    res = minimize(_Faulty(), c, SMALL, seed=1)
+    reasons = [f["reason"] for f in res.failures]
+    assert res.failed == len(reasons) > 0
+    assert any("RuntimeError: mesh inverted" in r for r in reasons)
+    assert any("nan" in r for r in reasons)
+    assert res.evaluations == SMALL.evaluations
+    assert math.isfinite(res.best_value)
+    failed = [p for p in res.history if not p.ok]
+    assert all(p.value == math.inf for p in failed)
+    assert res.best_x[0] <= 6.5 and res.best_x[3] <= 6.5
+    # Survivors never include a failure: every child of generation g+1 has an ok parent
+    # (here: failures do not stop later generations from improving).
+    assert len({p.generation for p in res.history}) == SMALL.generations + 1
+
+
+def test_a_timed_out_evaluation_is_recorded_and_ranks_last():
+    c = paper_constraints()
+    config = RandomSearchConfig(generations=1, children=12, population=2)
+    hang = _Faulty(hang=1.0)
+    res = minimize(hang, c, config, seed=0, timeout=0.1)
+    timeouts = [f for f in res.failures if f["status"] == "timeout"]
+    slow = [p for p in res.history if p.x[5] > 5.0 and p.x[0] <= 6.5 and p.x[3] <= 6.5]
+    assert len(slow) > 0 and len(timeouts) == len(slow)
+    assert all("no result after 0.1 s" in f["reason"] for f in timeouts)
+    assert all(p.value == math.inf for p in slow)
+    assert math.isfinite(res.best_value)
+
+
+@pytest.mark.parametrize("field, value", [("generations", 0), ("children", 0), ("population", 0),
+                                          ("max_pivots", -3), ("generations", 2.5)])
+def test_bad_config_names_the_input_value_and_range(field, value):
+    with pytest.raises(ValueError, match=rf"{field} = {value!r} is outside the valid range: integers in \[1, inf\)"):
+        RandomSearchConfig(**{field: value})
+
+
+def test_unknown_decay_and_objective_are_rejected():
+    with pytest.raises(ValueError, match=r"decay = 'linear' is not one of \('text', 'algorithm'\)"):
+        RandomSearchConfig(decay="linear")
+    with pytest.raises(ValueError, match=r"objective = 'sphere' is not one of \('quadratic'"):
+        make_objective("sphere")
+    with pytest.raises(ValueError, match="position = 'middle' is not one of"):
+        make_objective("quadratic", position="middle")
