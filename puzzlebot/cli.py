@@ -23,6 +23,7 @@ log = logging.getLogger("puzzlebot")
 # name -> module; the order is the order of `puzzlebot --help`.
 COMMANDS = {
     "bench": "puzzlebot.commands.bench",
+    "optimize": "puzzlebot.commands.optimize",
 }
 
 

@@ -1,0 +1,121 @@
+"""`puzzlebot optimize`: the paper's inverse design (Algorithms 1-3) on a registered objective.
+
+Writes `evaluations.jsonl` (a header, then every evaluation as it completes),
+`result.json` and `convergence.png` into `--out`. `--resume` continues a run
+killed at any point from its log, re-evaluating nothing that was logged.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import sys
+
+from tqdm import tqdm
+
+HELP = "inverse design of the lattice cell sizes with the paper's random search"
+
+LOG_NAME = "evaluations.jsonl"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from optimizer.random_search import DECAYS, RandomSearchConfig
+    from puzzlebot.cli import add_output_arguments
+
+    d = RandomSearchConfig()
+    parser.add_argument("--objective", default="docking",
+                        help="objective name: quadratic, rastrigin, rosenbrock or docking (default: docking)")
+    parser.add_argument("--position", default="upper", help="docking position: upper or lower (default: upper)")
+    parser.add_argument("--generations", type=int, default=d.generations, help="G (default: %(default)s)")
+    parser.add_argument("--children", type=int, default=d.children,
+                        help="candidates per generation N_gen (default: %(default)s)")
+    parser.add_argument("--population", type=int, default=d.population,
+                        help="survivors N_pop (default: %(default)s)")
+    parser.add_argument("--max-pivots", type=int, default=d.max_pivots,
+                        help="K_max pivots per candidate (default: %(default)s)")
+    parser.add_argument("--decay", choices=DECAYS, default=d.decay,
+                        help="radius of generation g: r_max phi^-(g-1) (text) or phi^-g (algorithm)")
+    parser.add_argument("--squared-radius", action="store_true",
+                        help="use Algorithm 1's squared distance as r_max")
+    parser.add_argument("--no-x0", action="store_true", help="do not evaluate X0 (the text's count of 256)")
+    parser.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+    parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
+                        help="local worker processes; 1 evaluates in this process (default: %(default)s)")
+    parser.add_argument("--scheduler", default=None,
+                        help="Dask scheduler address (tcp://host:8786): evaluate on that cluster instead")
+    parser.add_argument("--timeout", type=float, default=None,
+                        help="seconds per evaluation before it counts as failed (default: none)")
+    parser.add_argument("--sleep", type=float, default=0.0,
+                        help="synthetic objectives sleep this long per evaluation (s), to test parallel runs")
+    parser.add_argument("--resume", action="store_true", help="continue the run logged in --out")
+    add_output_arguments(parser, default_out="runs/optimize")
+
+
+def run(args: argparse.Namespace) -> dict:
+    from optimizer.constraints import paper_constraints
+    from optimizer.evaluation import make_executor
+    from optimizer.objectives import make_objective
+    from optimizer.random_search import RandomSearchConfig, minimize
+    from puzzlebot.io import write_json_atomic
+
+    config = RandomSearchConfig(generations=args.generations, children=args.children,
+                                population=args.population, max_pivots=args.max_pivots, decay=args.decay,
+                                squared_radius=args.squared_radius, evaluate_x0=not args.no_x0)
+    if args.timeout is not None and not args.timeout > 0:
+        raise ValueError(f"timeout = {args.timeout} is outside the valid range (0, inf)")
+    constraints = paper_constraints()
+    objective = make_objective(args.objective, position=args.position, constraints=constraints,
+                               sleep=args.sleep)
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    run_info = {"objective": args.objective, "position": args.position, "sleep": args.sleep}
+    executor = make_executor(args.workers, args.scheduler)
+    try:
+        with tqdm(total=config.evaluations, desc="optimize", unit="eval", file=sys.stderr) as bar:
+            res = minimize(objective, constraints, config, seed=args.seed, executor=executor,
+                           log_path=out / LOG_NAME, resume=args.resume, timeout=args.timeout,
+                           run_info=run_info, progress=bar)
+    finally:
+        executor.close()
+    png = _plot(res, out / "convergence.png", f"{args.objective} ({args.position}), seed {args.seed}")
+    result = {
+        "objective": args.objective, "position": args.position, "seed": args.seed,
+        "best_x": res.best_x, "best_value": res.best_value,
+        "evaluations": res.evaluations, "evaluated": res.evaluated, "failed": res.failed,
+        "seconds": res.seconds, "best_by_generation": res.best_by_generation,
+        "failures": res.failures, "config": dataclasses.asdict(config),
+        "executor": f"dask {args.scheduler}" if args.scheduler else f"{args.workers} local workers",
+        "files": [out / LOG_NAME, out / "result.json", png],
+    }
+    write_json_atomic(out / "result.json", result)
+    return result
+
+
+def _plot(res, path, title):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    values = np.array([p.value for p in res.history])
+    gens = np.array([p.generation for p in res.history])
+    ok = np.isfinite(values)
+    fig, ax = plt.subplots(figsize=(6, 4))
+    n = np.arange(1, len(values) + 1)
+    ax.scatter(n[ok], values[ok], c=gens[ok], s=8, cmap="viridis", label="evaluations")
+    ax.step(n, res.best_so_far(), where="post", color="k", label="best so far")
+    if np.any(~ok):
+        ax.scatter(n[~ok], np.full((~ok).sum(), np.nanmax(values[ok]) if ok.any() else 1.0),
+                   marker="x", color="r", s=14, label="failed")
+    if ok.any() and np.all(values[ok] > 0):
+        ax.set_yscale("log")
+    ax.set_xlabel("evaluation")
+    ax.set_ylabel("objective")
+    ax.set_title(title)
+    ax.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

@@ -1,0 +1,117 @@
+"""`puzzlebot optimize`: the contract, bad input, SIGKILL and resume, the Dask path."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from optimizer.objectives import docking_available
+from puzzlebot.cli import main
+
+ROOT = Path(__file__).resolve().parents[2]
+RUN = ["--objective", "quadratic", "--position", "upper", "--generations", "3", "--children", "8",
+       "--population", "2", "--seed", "3", "--json"]
+
+
+def _cli(*args, check=True):
+    proc = subprocess.run([sys.executable, "-m", "puzzlebot", "optimize", *args], cwd=ROOT,
+                          capture_output=True, text=True, timeout=120)
+    if check:
+        assert proc.returncode == 0, proc.stderr
+    return proc
+
+
+def _evals(log):
+    return [json.loads(s) for s in Path(log).read_text().splitlines()[1:]]
+
+
+def test_optimize_prints_the_contract_and_writes_its_files(tmp_path):
+    proc = _cli(*RUN, "--out", str(tmp_path), "--workers", "2")
+    out = json.loads(proc.stdout)
+    for key in ("best_x", "best_value", "evaluations", "failed", "seconds", "best_by_generation"):
+        assert key in out
+    assert out["evaluations"] == 1 + 3 * 8 and out["failed"] == 0 and len(out["best_x"]) == 8
+    assert len(out["best_by_generation"]) == 4 and min(out["best_by_generation"]) == out["best_value"]
+    assert (tmp_path / "convergence.png").stat().st_size > 1000
+    assert len(_evals(tmp_path / "evaluations.jsonl")) == out["evaluations"]
+    assert "optimize" in proc.stderr  # the progress bar
+
+
+def test_resume_after_sigkill_mid_generation_gives_the_same_run(tmp_path):
+    slow = [*RUN, "--sleep", "0.3", "--workers", "2"]
+    ref = json.loads(_cli(*slow, "--out", str(tmp_path / "ref")).stdout)
+    total = ref["evaluations"]
+
+    out = tmp_path / "killed"
+    log = out / "evaluations.jsonl"
+    proc = subprocess.Popen([sys.executable, "-m", "puzzlebot", "optimize", *slow, "--out", str(out)],
+                            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    try:
+        # X0 and generation 1 are 9 evaluations: kill after 3 of generation 2.
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            if log.exists() and len(log.read_text().splitlines()) >= 1 + 12:
+                break
+            time.sleep(0.01)
+        os.killpg(proc.pid, signal.SIGKILL)  # the run and its pool workers, mid-generation
+    finally:
+        proc.wait(timeout=30)
+    assert proc.returncode == -signal.SIGKILL
+    before = _evals(log)
+    per_gen = np.bincount([r["generation"] for r in before], minlength=4)
+    assert 0 < len(before) < total
+    assert any(0 < n < 8 for n in per_gen[1:]), per_gen  # a generation was cut
+
+    resumed = json.loads(_cli(*slow, "--out", str(out), "--resume").stdout)
+    assert resumed["best_x"] == ref["best_x"] and resumed["best_value"] == ref["best_value"]
+    assert resumed["best_by_generation"] == ref["best_by_generation"]
+    assert resumed["evaluations"] == total and resumed["evaluated"] == total - len(before)
+    after = _evals(log)
+    keys = [(r["generation"], r["index"]) for r in after]
+    assert len(keys) == len(set(keys)) == total  # nothing evaluated twice
+    assert after[: len(before)] == before
+
+
+def test_the_scheduler_option_runs_on_a_dask_cluster_with_the_same_result(tmp_path, capsys):
+    distributed = pytest.importorskip("dask.distributed")
+    assert main(["optimize", *RUN, "--out", str(tmp_path / "pool"), "--workers", "2"]) == 0
+    pool = json.loads(capsys.readouterr().out)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster:
+        assert main(["optimize", *RUN, "--out", str(tmp_path / "dask"),
+                     "--scheduler", cluster.scheduler_address]) == 0
+    dask = json.loads(capsys.readouterr().out)
+    assert dask["executor"].startswith("dask")
+    assert dask["best_x"] == pool["best_x"] and dask["best_value"] == pool["best_value"]
+    assert dask["best_by_generation"] == pool["best_by_generation"]
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--generations", "0"], ["generations = 0", "[1, inf)"]),
+    (["--children", "0"], ["children = 0", "[1, inf)"]),
+    (["--workers", "0"], ["workers = 0", "[1, inf)"]),
+    (["--objective", "sphere"], ["objective = 'sphere'", "'quadratic', 'rastrigin', 'rosenbrock', 'docking'"]),
+    (["--position", "side"], ["position = 'side'", "('upper', 'lower')"]),
+    (["--timeout", "0"], ["timeout = 0.0", "(0, inf)"]),
+])
+def test_bad_input_is_one_clear_error_line(tmp_path, capsys, args, words):
+    argv = ["optimize", "--objective", "quadratic", "--out", str(tmp_path), "--workers", "1", *args]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "puzzlebot optimize: error:" in err and "Traceback" not in err
+    for word in words:
+        assert word in err
+
+
+def test_docking_without_the_model_says_so(tmp_path, capsys):
+    if docking_available():
+        pytest.skip("models.docking exists")
+    assert main(["optimize", "--objective", "docking", "--position", "upper", "--out", str(tmp_path)]) == 2
+    assert "the docking objective needs models.docking, which is not available yet" in capsys.readouterr().err

@@ -1,0 +1,144 @@
+"""Executors give the same run; the log makes a run resumable and checks what it resumes."""
+
+import json
+
+import numpy as np
+import pytest
+
+from optimizer.constraints import paper_constraints
+from optimizer.evaluation import DaskExecutor, ProcessExecutor, SerialExecutor, evaluate_one
+from optimizer.objectives import make_objective
+from optimizer.random_search import RandomSearchConfig, minimize
+
+CONFIG = RandomSearchConfig(generations=3, children=12, population=3)
+C = paper_constraints()
+
+
+def _run(executor, **kw):
+    return minimize(make_objective("rastrigin"), C, CONFIG, seed=4, executor=executor, **kw)
+
+
+def _same(a, b):
+    assert [p.value for p in a.history] == [p.value for p in b.history]
+    assert all(np.array_equal(p.x, q.x) for p, q in zip(a.history, b.history))
+    assert np.array_equal(a.best_x, b.best_x) and a.best_value == b.best_value
+    assert a.best_by_generation == b.best_by_generation
+
+
+@pytest.fixture(scope="module")
+def serial_run():
+    return _run(SerialExecutor())
+
+
+def test_process_pool_matches_serial(serial_run):
+    pool = ProcessExecutor(2)
+    try:
+        _same(_run(pool), serial_run)
+    finally:
+        pool.close()
+
+
+def test_dask_local_cluster_matches_the_process_pool(serial_run):
+    distributed = pytest.importorskip("dask.distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+        dask_run = _run(DaskExecutor(client))
+    pool = ProcessExecutor(2)
+    try:
+        pool_run = _run(pool)
+    finally:
+        pool.close()
+    _same(dask_run, pool_run)
+    _same(dask_run, serial_run)
+
+
+def test_every_evaluation_is_logged_once_with_its_candidate(tmp_path, serial_run):
+    log = tmp_path / "log.jsonl"
+    res = _run(SerialExecutor(), log_path=log)
+    lines = [json.loads(s) for s in log.read_text().splitlines()]
+    assert lines[0]["type"] == "header" and lines[0]["seed"] == 4
+    evals = lines[1:]
+    keys = [(r["generation"], r["index"]) for r in evals]
+    assert len(keys) == len(set(keys)) == res.evaluations
+    by_key = {(p.generation, p.index): p for p in res.history}
+    for r in evals:
+        p = by_key[(r["generation"], r["index"])]
+        assert np.array_equal(np.array(r["x"]), p.x) and r["value"] == p.value and r["status"] == "ok"
+
+
+@pytest.mark.parametrize("keep", [0, 1, 7, 14, 30])
+def test_resume_from_a_cut_log_evaluates_only_the_rest(tmp_path, serial_run, keep):
+    log = tmp_path / "log.jsonl"
+    _run(SerialExecutor(), log_path=log)
+    lines = log.read_text().splitlines(keepends=True)
+    # header + `keep` evaluations + half of the next line (a writer killed mid-line)
+    log.write_text("".join(lines[: 1 + keep]) + lines[1 + keep][: len(lines[1 + keep]) // 2])
+    res = _run(SerialExecutor(), log_path=log, resume=True)
+    _same(res, serial_run)
+    assert res.evaluated == serial_run.evaluations - keep
+    records = [json.loads(s) for s in log.read_text().splitlines()][1:]
+    keys = [(r["generation"], r["index"]) for r in records]
+    assert len(keys) == len(set(keys)) == serial_run.evaluations
+
+
+def test_resuming_a_complete_log_evaluates_nothing(tmp_path, serial_run):
+    log = tmp_path / "log.jsonl"
+    _run(SerialExecutor(), log_path=log)
+
+    def refuse(x):
+        raise AssertionError("a logged evaluation was evaluated again")
+
+    res = minimize(refuse, C, CONFIG, seed=4, log_path=log, resume=True)
+    assert res.evaluated == 0
+    assert res.best_value == serial_run.best_value and np.array_equal(res.best_x, serial_run.best_x)
+
+
+def test_a_log_of_another_seed_or_config_is_refused(tmp_path):
+    log = tmp_path / "log.jsonl"
+    _run(SerialExecutor(), log_path=log)
+    f = make_objective("rastrigin")
+    with pytest.raises(ValueError, match=r"belongs to another run \(seed: log has 4, this run has 5\)"):
+        minimize(f, C, CONFIG, seed=5, log_path=log, resume=True)
+    with pytest.raises(ValueError, match=r"belongs to another run \(config: "):
+        minimize(f, C, RandomSearchConfig(generations=3, children=13, population=3), seed=4,
+                 log_path=log, resume=True)
+    with pytest.raises(ValueError, match="already holds"):
+        minimize(f, C, CONFIG, seed=4, log_path=log)
+
+
+def test_a_logged_candidate_that_differs_from_the_regenerated_one_is_refused(tmp_path):
+    log = tmp_path / "log.jsonl"
+    _run(SerialExecutor(), log_path=log)
+    lines = log.read_text().splitlines()
+    rec = json.loads(lines[5])
+    rec["x"][0] += 1e-12
+    lines[5] = json.dumps(rec)
+    log.write_text("\n".join(lines) + "\n")
+    with pytest.raises(ValueError, match=rf"evaluation \({rec['generation']}, {rec['index']}\) has x = "):
+        _run(SerialExecutor(), log_path=log, resume=True)
+
+
+def test_failures_come_back_from_the_log_as_failures(tmp_path):
+    def flaky(x):
+        if x[1] > 5.3:
+            raise RuntimeError("no convergence")
+        return float(np.sum((x - 5.0) ** 2))
+
+    log = tmp_path / "log.jsonl"
+    first = minimize(flaky, C, CONFIG, seed=1, log_path=log)
+    again = minimize(flaky, C, CONFIG, seed=1, log_path=log, resume=True)
+    assert first.failed > 0 and again.failed == first.failed and again.evaluated == 0
+    assert again.failures == [{k: v for k, v in f.items()} for f in first.failures]
+    failed_records = [json.loads(s) for s in log.read_text().splitlines()[1:]]
+    failed_records = [r for r in failed_records if r["status"] != "ok"]
+    assert len(failed_records) == first.failed
+    assert all(r["value"] is None and "RuntimeError: no convergence" in r["reason"] for r in failed_records)
+
+
+def test_evaluate_one_turns_bad_outputs_into_failures():
+    x = np.full(8, 5.0)
+    assert evaluate_one(lambda x: {"objective": 2.0, "status": "ok"}, x).value == 2.0
+    bad = evaluate_one(lambda x: {"objective": 2.0, "status": "diverged"}, x)
+    assert bad.status == "failed" and "diverged" in bad.reason and bad.value == float("inf")
+    assert "not a number" in evaluate_one(lambda x: "x", x).reason
+    assert "inf" in evaluate_one(lambda x: float("inf"), x).reason
