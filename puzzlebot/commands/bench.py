@@ -15,6 +15,7 @@ HELP = "run a benchmark (speed, accuracy against references and peers)"
 
 # target -> module
 BENCHES = {
+    "optimizer": "puzzlebot.benchmarks.optimizer",
 }
 
 

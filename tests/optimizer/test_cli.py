@@ -84,7 +84,7 @@ def test_the_scheduler_option_runs_on_a_dask_cluster_with_the_same_result(tmp_pa
     assert main(["optimize", *RUN, "--out", str(tmp_path / "pool"), "--workers", "2"]) == 0
     pool = json.loads(capsys.readouterr().out)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
-                                  dashboard_address=None) as cluster:
+                                  dashboard_address=":0") as cluster:
         assert main(["optimize", *RUN, "--out", str(tmp_path / "dask"),
                      "--scheduler", cluster.scheduler_address]) == 0
     dask = json.loads(capsys.readouterr().out)

@@ -41,7 +41,7 @@ def test_process_pool_matches_serial(serial_run):
 def test_dask_local_cluster_matches_the_process_pool(serial_run):
     distributed = pytest.importorskip("dask.distributed")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
-                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+                                  dashboard_address=":0") as cluster, distributed.Client(cluster) as client:
         dask_run = _run(DaskExecutor(client))
     pool = ProcessExecutor(2)
     try:

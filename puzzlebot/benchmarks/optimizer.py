@@ -1,0 +1,215 @@
+"""`puzzlebot bench optimizer`: the paper's random search against standard optimisers.
+
+Every method gets the same budget (256 evaluations, the paper's 4 x 64) on the
+same feasible set, over many seeds, on the synthetic suite (known optimum 0)
+and on the docking objective when `models.docking` exists. Reported: median and
+inter-quartile range of the best value after 64, 128 and 256 evaluations, a
+convergence PNG (median and IQR band of the best so far, one panel per
+objective), seconds per run, and the wall time of one generation through each
+executor with a slow objective.
+
+Each seed of a synthetic function is its own instance: the optimum `x_opt` is
+drawn uniformly from the feasible set and pulled 20 % toward X0 (so it is
+strictly inside), because one fixed optimum would favour whichever method
+happens to start near it. Seed `s` of every method meets the same instance.
+
+The paper's method evaluates X0 first (Algorithm 1 line 6); its curve counts
+that as evaluation 1, so "after 256" is X0 plus 255 children.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import time
+
+import numpy as np
+
+HELP = "random search (Algorithms 1-3) vs CMA-ES, DE, uniform sampling, Nelder-Mead at equal budget"
+
+BUDGET = 256
+CHECKPOINTS = (64, 128, 256)
+PAPER = "random_search"
+
+log = logging.getLogger("puzzlebot")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--seeds", type=int, default=20, help="seeds per method and objective (default: 20)")
+    parser.add_argument("--objectives", nargs="+", default=None,
+                        help="objectives to run (default: the synthetic suite, and docking if available)")
+
+
+def run(args: argparse.Namespace) -> dict:
+    from optimizer.baselines import METHODS
+    from optimizer.constraints import paper_constraints
+    from optimizer.objectives import DOCKING_MISSING, SYNTHETIC_KINDS, docking_available, make_objective
+    from optimizer.random_search import RandomSearchConfig, minimize
+
+    if args.seeds < 1:
+        raise ValueError(f"seeds = {args.seeds} is outside the valid range [1, inf)")
+    constraints = paper_constraints()
+    notes = []
+    names = list(args.objectives or SYNTHETIC_KINDS)
+    if args.objectives is None:
+        if docking_available():
+            names.append("docking")
+        else:
+            notes.append(f"docking skipped: {DOCKING_MISSING}")
+    for name in names:
+        make_objective(name, constraints=constraints)  # rejects unknown names before any run
+
+    def paper(f, c, budget, seed):
+        res = minimize(f, c, RandomSearchConfig(), seed=seed)
+        return np.array([p.value for p in res.history])[:budget]
+
+    def baseline(fn):
+        return lambda f, c, budget, seed: fn(f, c, budget, seed).values
+
+    methods = {PAPER: paper, **{k: baseline(v) for k, v in METHODS.items()}}
+    curves: dict[str, dict[str, np.ndarray]] = {m: {} for m in methods}
+    seconds: dict[str, list[float]] = {m: [] for m in methods}
+    objectives = names
+    for obj_name in names:
+        for m, fn in methods.items():
+            rows = []
+            for seed in range(args.seeds):
+                f = _instance(obj_name, constraints, seed)
+                t0 = time.perf_counter()
+                values = fn(f, constraints, BUDGET, seed)
+                seconds[m].append(time.perf_counter() - t0)
+                rows.append(np.minimum.accumulate(values))
+            curves[m][obj_name] = np.array(rows)
+            log.info("%s on %s: median best after %d = %.4g", m, obj_name, BUDGET,
+                     np.median(curves[m][obj_name][:, -1]))
+
+    per_objective = {o: {m: _stats(curves[m][o]) for m in methods} for o in objectives}
+    out_methods = {}
+    for m in methods:
+        pooled = np.concatenate([curves[m][o] for o in objectives])
+        entry = _stats(pooled)
+        entry["per_objective"] = {o: per_objective[o][m] for o in objectives}
+        entry["median_seconds_per_run"] = float(np.median(seconds[m]))
+        entry["mean_rank_at_256"] = float(np.mean([_ranks(per_objective[o])[m] for o in objectives]))
+        out_methods[m] = entry
+    summary = {o: {"ranking_at_256": sorted(methods, key=lambda m: per_objective[o][m]["median_best_at_256"]),
+                   f"{PAPER}_rank_at_256": _ranks(per_objective[o])[PAPER]} for o in objectives}
+
+    args.out.mkdir(parents=True, exist_ok=True)
+    png = _plot(curves, list(objectives), args.out / "convergence.png", args.seeds)
+    executors = _executor_timings(constraints, max(1, min(args.repeats, 3)))
+    result = {
+        "methods": out_methods, "objectives": summary, "seeds": args.seeds, "budget": BUDGET,
+        "checkpoints": list(CHECKPOINTS), "executors": executors, "notes": notes,
+        "table": _table(per_objective),
+        "pooled": "methods[NAME] statistics pool all objectives and seeds; per_objective has each objective",
+        "files": [png],
+    }
+    from puzzlebot.io import write_json_atomic
+
+    write_json_atomic(args.out / "bench.json", result)
+    result["files"].append(args.out / "bench.json")
+    log.info("\n%s", result["table"])
+    return result
+
+
+def _instance(name: str, constraints, seed: int):
+    from dataclasses import replace
+
+    from optimizer.baselines import sample_uniform
+    from optimizer.objectives import Synthetic, make_objective
+
+    f = make_objective(name, constraints=constraints)
+    if not isinstance(f, Synthetic):
+        return f
+    x0 = constraints.x0()
+    u = sample_uniform(constraints, np.random.default_rng([20261213, seed]))
+    return replace(f, x_opt=tuple(constraints.repair(x0 + 0.8 * (u - x0)).tolist()))
+
+
+def _stats(rows: np.ndarray) -> dict:
+    out = {}
+    for k in CHECKPOINTS:
+        q25, q50, q75 = np.percentile(rows[:, k - 1], [25, 50, 75])
+        out[f"median_best_at_{k}"] = float(q50)
+        out[f"q25_best_at_{k}"] = float(q25)
+        out[f"q75_best_at_{k}"] = float(q75)
+    return out
+
+
+def _ranks(stats_by_method: dict) -> dict:
+    order = sorted(stats_by_method, key=lambda m: stats_by_method[m]["median_best_at_256"])
+    return {m: order.index(m) + 1 for m in stats_by_method}
+
+
+def _table(per_objective: dict) -> str:
+    lines = ["| objective | method | " + " | ".join(f"best@{k} median [IQR]" for k in CHECKPOINTS) + " |",
+             "|---|---|" + "---|" * len(CHECKPOINTS)]
+    for o, by_method in per_objective.items():
+        for m, s in by_method.items():
+            cells = [f"{s[f'median_best_at_{k}']:.3g} [{s[f'q25_best_at_{k}']:.3g}, {s[f'q75_best_at_{k}']:.3g}]"
+                     for k in CHECKPOINTS]
+            lines.append(f"| {o} | {m} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _plot(curves, objectives, path, seeds):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(objectives), figsize=(4.5 * len(objectives), 4), squeeze=False)
+    n = np.arange(1, BUDGET + 1)
+    for ax, o in zip(axes[0], objectives):
+        for m in curves:
+            rows = curves[m][o]
+            q25, q50, q75 = np.percentile(rows, [25, 50, 75], axis=0)
+            (line,) = ax.plot(n, q50, lw=2 if m == PAPER else 1.2, label=m)
+            ax.fill_between(n, q25, q75, color=line.get_color(), alpha=0.15)
+        if all(np.all(curves[m][o] > 0) for m in curves):
+            ax.set_yscale("log")
+        ax.set_title(f"{o} (median, IQR over {seeds} seeds)")
+        ax.set_xlabel("evaluations")
+        ax.set_ylabel("best so far")
+        for k in CHECKPOINTS:
+            ax.axvline(k, color="0.8", lw=0.8, zorder=0)
+    axes[0][0].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def _executor_timings(constraints, repeats: int) -> dict:
+    """Wall time of a 2 x 16 run with a 20 ms objective through each executor."""
+    from optimizer.evaluation import DaskExecutor, ProcessExecutor, SerialExecutor
+    from optimizer.objectives import Synthetic
+    from optimizer.random_search import RandomSearchConfig, minimize
+    from puzzlebot.timing import median_seconds
+
+    config = RandomSearchConfig(generations=2, children=16, population=2)
+    f = Synthetic("quadratic", constraints=constraints, sleep=0.02)
+    out = {"case": f"{config.evaluations} evaluations of a 20 ms objective (2 generations x 16 + X0)"}
+    best = {}
+
+    def timed(name, executor):
+        t, _, res = median_seconds(lambda: minimize(f, constraints, config, seed=0, executor=executor),
+                                   repeats=repeats, warmup=1)
+        out[f"{name}_seconds"] = t
+        best[name] = res.best_value
+
+    timed("serial", SerialExecutor())
+    pool = ProcessExecutor(2)
+    try:
+        timed("process_pool_2", pool)
+    finally:
+        pool.close()
+    from dask import distributed
+
+    logging.getLogger("distributed").setLevel(logging.WARNING)  # its INFO lines would drown the table
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=":0") as cluster, distributed.Client(cluster) as client:
+        timed("dask_local_2", DaskExecutor(client))
+    out["same_best_everywhere"] = len(set(best.values())) == 1
+    return out

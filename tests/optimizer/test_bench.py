@@ -1,0 +1,34 @@
+"""`puzzlebot bench optimizer` at smoke size: the JSON contract and the figure."""
+
+import json
+
+from optimizer.objectives import docking_available
+from puzzlebot.cli import main
+
+METHODS = {"random_search", "cmaes", "differential_evolution", "uniform_sampling", "nelder_mead"}
+
+
+def test_bench_optimizer_smoke(tmp_path, capsys):
+    argv = ["bench", "optimizer", "--seeds", "1", "--repeats", "1", "--out", str(tmp_path), "--json"]
+    assert main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out["methods"]) == METHODS
+    objectives = {"quadratic", "rastrigin", "rosenbrock"} | ({"docking"} if docking_available() else set())
+    for entry in out["methods"].values():
+        assert set(entry["per_objective"]) == objectives
+        for s in entry["per_objective"].values():
+            # best-so-far curves never rise, so neither do their medians
+            assert s["median_best_at_256"] <= s["median_best_at_128"] <= s["median_best_at_64"]
+            assert s["q25_best_at_256"] <= s["median_best_at_256"] <= s["q75_best_at_256"]
+            assert s["median_best_at_256"] >= 0.0  # every synthetic optimum is 0
+    if not docking_available():
+        assert any("docking skipped" in n for n in out["notes"])
+    assert out["executors"]["same_best_everywhere"] is True
+    assert (tmp_path / "convergence.png").stat().st_size > 1000
+    assert json.loads((tmp_path / "bench.json").read_text())["seeds"] == 1
+
+
+def test_bench_rejects_an_unknown_objective(tmp_path, capsys):
+    argv = ["bench", "optimizer", "--seeds", "1", "--objectives", "sphere", "--out", str(tmp_path)]
+    assert main(argv) == 2
+    assert "objective = 'sphere' is not one of" in capsys.readouterr().err
