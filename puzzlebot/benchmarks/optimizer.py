@@ -36,6 +36,10 @@ log = logging.getLogger("puzzlebot")
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seeds", type=int, default=20, help="seeds per method and objective (default: 20)")
+    parser.add_argument("--docking-seeds", type=int, default=3,
+                        help="seeds per method on the docking objective, a simulation each (default: 3)")
+    parser.add_argument("--skip-executor-timings", action="store_true",
+                        help="do not time the serial, process-pool and Dask executors")
     parser.add_argument("--objectives", nargs="+", default=None,
                         help="objectives to run (default: the synthetic suite, and docking if available)")
 
@@ -46,8 +50,9 @@ def run(args: argparse.Namespace) -> dict:
     from optimizer.objectives import DOCKING_MISSING, SYNTHETIC_KINDS, docking_available, make_objective
     from optimizer.random_search import RandomSearchConfig, minimize
 
-    if args.seeds < 1:
-        raise ValueError(f"seeds = {args.seeds} is outside the valid range [1, inf)")
+    for name in ("seeds", "docking_seeds"):
+        if getattr(args, name) < 1:
+            raise ValueError(f"{name} = {getattr(args, name)} is outside the valid range [1, inf)")
     constraints = paper_constraints()
     notes = []
     names = list(args.objectives or SYNTHETIC_KINDS)
@@ -73,7 +78,7 @@ def run(args: argparse.Namespace) -> dict:
     for obj_name in names:
         for m, fn in methods.items():
             rows = []
-            for seed in range(args.seeds):
+            for seed in range(args.docking_seeds if obj_name == "docking" else args.seeds):
                 f = _instance(obj_name, constraints, seed)
                 t0 = time.perf_counter()
                 values = fn(f, constraints, BUDGET, seed)
@@ -97,9 +102,13 @@ def run(args: argparse.Namespace) -> dict:
 
     args.out.mkdir(parents=True, exist_ok=True)
     png = _plot(curves, list(objectives), args.out / "convergence.png", args.seeds)
-    executors = _executor_timings(constraints, max(1, min(args.repeats, 3)))
+    executors = {} if args.skip_executor_timings else _executor_timings(constraints, max(1, min(args.repeats, 3)))
+    if "docking" in names:
+        executors["docking_paper_run_seconds"] = _docking_paper_run(constraints)
+        executors["docking_paper_run_target_seconds"] = 180.0
     result = {
-        "methods": out_methods, "objectives": summary, "seeds": args.seeds, "budget": BUDGET,
+        "methods": out_methods, "objectives": summary, "seeds": args.seeds,
+        "docking_seeds": args.docking_seeds if "docking" in names else 0, "budget": BUDGET,
         "checkpoints": list(CHECKPOINTS), "executors": executors, "notes": notes,
         "table": _table(per_objective),
         "pooled": "methods[NAME] statistics pool all objectives and seeds; per_objective has each objective",
@@ -179,6 +188,20 @@ def _plot(curves, objectives, path, seeds):
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
+
+
+def _docking_paper_run(constraints) -> float:
+    """Wall time of one paper-size run (4 x 64 + X0) on docking, upper position, 2 local workers."""
+    from optimizer.evaluation import ProcessExecutor
+    from optimizer.objectives import make_objective
+    from optimizer.random_search import RandomSearchConfig, minimize
+
+    pool = ProcessExecutor(2)
+    try:
+        return minimize(make_objective("docking", "upper", constraints), constraints, RandomSearchConfig(),
+                        seed=0, executor=pool).seconds
+    finally:
+        pool.close()
 
 
 def _executor_timings(constraints, repeats: int) -> dict:
