@@ -96,7 +96,8 @@ def cmaes(objective: Callable, constraints: Constraints, budget: int, seed: int 
             zs = es.ask()
             es.tell(zs, [box.penalised(x0 + N @ z) for z in zs])
             if es.stop():  # e.g. a collapsed step size: restart, keep the budget honest
-                es = cma.CMAEvolutionStrategy(N.T @ (box.best_x - x0), constraints.r_max() / 3.0,
+                restart = np.zeros(N.shape[1]) if box.best_x is None else N.T @ (box.best_x - x0)
+                es = cma.CMAEvolutionStrategy(restart, constraints.r_max() / 3.0,
                                               {"seed": seed + 1 + len(box.values), "verbose": -9})
     except _Exhausted:
         pass

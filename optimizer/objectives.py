@@ -84,7 +84,8 @@ def make_objective(name: str, position: str = "upper", constraints: Constraints 
     """The objective callable registered under `name`.
 
     `position` ("upper" or "lower") selects the docking position; the synthetic
-    functions do not depend on it. `docking` imports `models.docking` only
+    functions do not depend on it. Their optimum is `PAPER_OPTIMUM`, or, when
+    `constraints` exclude it, its projection pulled 20 % toward X0. `docking` imports `models.docking` only
     here, and expects a module-level
     `models.docking.evaluate(x: np.ndarray, position: str) -> float | dict`
     (a dict with `"objective"` and `"status"`).
@@ -100,7 +101,12 @@ def make_objective(name: str, position: str = "upper", constraints: Constraints 
         except ImportError as exc:
             raise ValueError(DOCKING_MISSING) from exc
         return functools.partial(docking.evaluate, position=position)
-    return Synthetic(name, constraints=constraints, sleep=sleep)
+    x_opt = np.array(PAPER_OPTIMUM)
+    if not constraints.contains(x_opt):
+        # Other bounds: the projection of the default optimum, pulled 20 % toward X0 to be inside.
+        x0 = constraints.x0()
+        x_opt = constraints.repair(x0 + 0.8 * (constraints.project(x_opt) - x0))
+    return Synthetic(name, constraints=constraints, x_opt=tuple(x_opt.tolist()), sleep=sleep)
 
 
 def docking_available() -> bool:

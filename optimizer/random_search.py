@@ -221,6 +221,10 @@ def minimize(objective: Callable, constraints: Constraints, config: RandomSearch
     header entries that identify the run (objective name and options), checked
     on resume. timeout: seconds per evaluation. progress: a tqdm-like object
     (`update(n)`) advanced once per evaluation.
+
+    A failed or timed-out evaluation has value inf: it ranks last and never
+    survives (a design the simulator cannot evaluate is no parent); if a whole
+    generation fails, the next one searches around the same parents again.
     """
     if not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed = {seed!r} is outside the valid range: integers in [0, inf)")

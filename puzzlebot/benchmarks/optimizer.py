@@ -13,6 +13,10 @@ drawn uniformly from the feasible set and pulled 20 % toward X0 (so it is
 strictly inside), because one fixed optimum would favour whichever method
 happens to start near it. Seed `s` of every method meets the same instance.
 
+`random_search` is the paper's method with the defaults of
+`RandomSearchConfig` (8 survivors); `random_search_pop1` keeps one survivor,
+since the paper does not give `N_pop`.
+
 The paper's method evaluates X0 first (Algorithm 1 line 6); its curve counts
 that as evaluation 1, so "after 256" is X0 plus 255 children.
 """
@@ -64,14 +68,18 @@ def run(args: argparse.Namespace) -> dict:
     for name in names:
         make_objective(name, constraints=constraints)  # rejects unknown names before any run
 
-    def paper(f, c, budget, seed):
-        res = minimize(f, c, RandomSearchConfig(), seed=seed)
-        return np.array([p.value for p in res.history])[:budget]
+    def paper(config):
+        def fn(f, c, budget, seed):
+            res = minimize(f, c, config, seed=seed)
+            return np.array([p.value for p in res.history])[:budget]
+        return fn
 
     def baseline(fn):
         return lambda f, c, budget, seed: fn(f, c, budget, seed).values
 
-    methods = {PAPER: paper, **{k: baseline(v) for k, v in METHODS.items()}}
+    # N_pop is not in the paper: the default 8 and the elitist 1 show how much it matters.
+    methods = {PAPER: paper(RandomSearchConfig()), f"{PAPER}_pop1": paper(RandomSearchConfig(population=1)),
+               **{k: baseline(v) for k, v in METHODS.items()}}
     curves: dict[str, dict[str, np.ndarray]] = {m: {} for m in methods}
     seconds: dict[str, list[float]] = {m: [] for m in methods}
     objectives = names
@@ -174,7 +182,8 @@ def _plot(curves, objectives, path, seeds):
         for m in curves:
             rows = curves[m][o]
             q25, q50, q75 = np.percentile(rows, [25, 50, 75], axis=0)
-            (line,) = ax.plot(n, q50, lw=2 if m == PAPER else 1.2, label=m)
+            (line,) = ax.plot(n, q50, lw=2 if m.startswith(PAPER) else 1.2, label=m,
+                              ls="--" if m == f"{PAPER}_pop1" else "-")
             ax.fill_between(n, q25, q75, color=line.get_color(), alpha=0.15)
         if all(np.all(curves[m][o] > 0) for m in curves):
             ax.set_yscale("log")

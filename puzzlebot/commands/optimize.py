@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import logging
 import os
 import sys
 
@@ -17,6 +18,8 @@ from tqdm import tqdm
 HELP = "inverse design of the lattice cell sizes with the paper's random search"
 
 LOG_NAME = "evaluations.jsonl"
+
+log = logging.getLogger("puzzlebot")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -39,6 +42,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--squared-radius", action="store_true",
                         help="use Algorithm 1's squared distance as r_max")
     parser.add_argument("--no-x0", action="store_true", help="do not evaluate X0 (the text's count of 256)")
+    for name, what in (("h-lower", "row heights' lower bound"), ("h-upper", "row heights' upper bound"),
+                       ("w-lower", "column widths' lower bound"), ("w-upper", "column widths' upper bound")):
+        parser.add_argument(f"--{name}", type=float, default=None,
+                            help=f"{what} in mm (default: 3.5 for lower bounds, the sums' implied 8 / 11 for upper)")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
     parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
                         help="local worker processes; 1 evaluates in this process (default: %(default)s)")
@@ -64,7 +71,9 @@ def run(args: argparse.Namespace) -> dict:
                                 squared_radius=args.squared_radius, evaluate_x0=not args.no_x0)
     if args.timeout is not None and not args.timeout > 0:
         raise ValueError(f"timeout = {args.timeout} is outside the valid range (0, inf)")
-    constraints = paper_constraints()
+    bounds = {k: v for k, v in (("h_lower", args.h_lower), ("h_upper", args.h_upper),
+                                ("w_lower", args.w_lower), ("w_upper", args.w_upper)) if v is not None}
+    constraints = paper_constraints(**bounds)
     objective = make_objective(args.objective, position=args.position, constraints=constraints,
                                sleep=args.sleep)
     out = args.out
@@ -89,6 +98,8 @@ def run(args: argparse.Namespace) -> dict:
         "files": [out / LOG_NAME, out / "result.json", png],
     }
     write_json_atomic(out / "result.json", result)
+    log.info("best_x = %s mm", [round(float(v), 4) for v in res.best_x])
+    log.info("best_by_generation = %s", [float(f"{v:.6g}") for v in res.best_by_generation])
     return result
 
 

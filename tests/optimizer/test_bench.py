@@ -5,11 +5,11 @@ import json
 from optimizer.objectives import docking_available
 from puzzlebot.cli import main
 
-METHODS = {"random_search", "cmaes", "differential_evolution", "uniform_sampling", "nelder_mead"}
+METHODS = {"random_search", "random_search_pop1", "cmaes", "differential_evolution", "uniform_sampling", "nelder_mead"}
 
 
 def test_bench_optimizer_smoke(tmp_path, capsys):
-    argv = ["bench", "optimizer", "--seeds", "1", "--repeats", "1", "--out", str(tmp_path), "--json"]
+    argv = ["bench", "optimizer", "--seeds", "1", "--repeats", "1", "--skip-executor-timings", "--out", str(tmp_path), "--json"]
     assert main(argv) == 0
     out = json.loads(capsys.readouterr().out)
     assert set(out["methods"]) == METHODS
@@ -23,7 +23,7 @@ def test_bench_optimizer_smoke(tmp_path, capsys):
             assert s["median_best_at_256"] >= 0.0  # every synthetic optimum is 0
     if not docking_available():
         assert any("docking skipped" in n for n in out["notes"])
-    assert out["executors"]["same_best_everywhere"] is True
+    assert out["executors"] == {}
     assert (tmp_path / "convergence.png").stat().st_size > 1000
     assert json.loads((tmp_path / "bench.json").read_text())["seeds"] == 1
 

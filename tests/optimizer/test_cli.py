@@ -44,7 +44,7 @@ def test_optimize_prints_the_contract_and_writes_its_files(tmp_path):
 
 
 def test_resume_after_sigkill_mid_generation_gives_the_same_run(tmp_path):
-    slow = [*RUN, "--sleep", "0.3", "--workers", "2"]
+    slow = [*RUN, "--sleep", "0.2", "--workers", "2"]
     ref = json.loads(_cli(*slow, "--out", str(tmp_path / "ref")).stdout)
     total = ref["evaluations"]
 
@@ -100,6 +100,8 @@ def test_the_scheduler_option_runs_on_a_dask_cluster_with_the_same_result(tmp_pa
     (["--objective", "sphere"], ["objective = 'sphere'", "'quadratic', 'rastrigin', 'rosenbrock', 'docking'"]),
     (["--position", "side"], ["position = 'side'", "('upper', 'lower')"]),
     (["--timeout", "0"], ["timeout = 0.0", "(0, inf)"]),
+    (["--h-lower", "5.5"], ["'h'", "lower = 5.5", "[0, 5.0]", "infeasible bounds"]),
+    (["--w-lower", "3.0", "--w-upper", "4.5"], ["'w'", "upper = 4.5", "[5.0, inf)", "infeasible bounds"]),
 ])
 def test_bad_input_is_one_clear_error_line(tmp_path, capsys, args, words):
     argv = ["optimize", "--objective", "quadratic", "--out", str(tmp_path), "--workers", "1", *args]

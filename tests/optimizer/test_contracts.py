@@ -67,3 +67,14 @@ def test_bench_runs_a_docking_model_when_there_is_one(monkeypatch, tmp_path, cap
     assert out["docking_seeds"] == 2 and out["notes"] == []
     assert set(out["methods"]["random_search"]["per_objective"]) == {"docking"}
     assert out["executors"]["docking_paper_run_seconds"] > 0
+
+
+def test_synthetic_optimum_moves_inside_other_bounds():
+    from optimizer.constraints import paper_constraints
+
+    c = paper_constraints(h_upper=6.0, w_upper=7.0)
+    f = make_objective("quadratic", constraints=c)
+    x_opt = np.array(f.x_opt)
+    assert c.contains(x_opt) and f(x_opt) == 0.0
+    assert np.all(x_opt > c.lower) and np.all(x_opt < c.upper)
+    assert f(c.x0()) > 0.0
