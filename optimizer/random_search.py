@@ -168,7 +168,7 @@ def generate_candidate(constraints: Constraints, parent: np.ndarray, radius: flo
         trial[i] = xj[i] + step
         trial = _repair_list(trial, g)
         d2_trial = sum((a - b) ** 2 for a, b in zip(trial, ps[j]))
-        r_new = math.sqrt(sum(d2) - d2[j] + d2_trial)
+        r_new = math.sqrt(sum(d2[m] for m in range(len(groups)) if m != j) + d2_trial)
         if r_new <= target:
             xs[j], d2[j], r_current = trial, d2_trial, r_new
     return np.concatenate([np.array(v) for v in xs])

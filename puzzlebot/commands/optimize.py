@@ -42,10 +42,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--squared-radius", action="store_true",
                         help="use Algorithm 1's squared distance as r_max")
     parser.add_argument("--no-x0", action="store_true", help="do not evaluate X0 (the text's count of 256)")
-    for name, what in (("h-lower", "row heights' lower bound"), ("h-upper", "row heights' upper bound"),
-                       ("w-lower", "column widths' lower bound"), ("w-upper", "column widths' upper bound")):
-        parser.add_argument(f"--{name}", type=float, default=None,
-                            help=f"{what} in mm (default: 3.5 for lower bounds, the sums' implied 8 / 11 for upper)")
+    for name, what, default in (("h-lower", "row heights' lower bound", "3.5"),
+                                ("h-upper", "row heights' upper bound", "8, what the sum implies"),
+                                ("w-lower", "column widths' lower bound", "3.5"),
+                                ("w-upper", "column widths' upper bound", "11, what the sum implies")):
+        parser.add_argument(f"--{name}", type=float, default=None, help=f"{what} in mm (default: {default})")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
     parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
                         help="local worker processes; 1 evaluates in this process (default: %(default)s)")

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from optimizer.constraints import TOLERANCE, paper_constraints
+from optimizer.evaluation import make_executor
 from optimizer.objectives import PAPER_OPTIMUM, SYNTHETIC_KINDS, make_objective
 from optimizer.random_search import (INV_PHI, Point, RandomSearchConfig, generate_candidate, minimize,
                                      remove_redundant)
@@ -155,11 +156,16 @@ def test_failing_evaluations_are_recorded_rank_last_and_the_run_goes_on():
     assert len({p.generation for p in res.history}) == SMALL.generations + 1
 
 
-def test_a_timed_out_evaluation_is_recorded_and_ranks_last():
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_timed_out_evaluation_is_recorded_and_ranks_last(workers):
     c = paper_constraints()
     config = RandomSearchConfig(generations=1, children=12, population=2)
     hang = _Faulty(hang=1.0)
-    res = minimize(hang, c, config, seed=0, timeout=0.1)
+    executor = make_executor(workers)
+    try:
+        res = minimize(hang, c, config, seed=0, timeout=0.1, executor=executor)
+    finally:
+        executor.close()
     timeouts = [f for f in res.failures if f["status"] == "timeout"]
     slow = [p for p in res.history if p.x[5] > 5.0 and p.x[0] <= 6.5 and p.x[3] <= 6.5]
     assert len(slow) > 0 and len(timeouts) == len(slow)
