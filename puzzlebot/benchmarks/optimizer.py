@@ -14,8 +14,10 @@ strictly inside), because one fixed optimum would favour whichever method
 happens to start near it. Seed `s` of every method meets the same instance.
 
 `random_search` is the paper's method with the defaults of
-`RandomSearchConfig` (8 survivors); `random_search_pop1` keeps one survivor,
-since the paper does not give `N_pop`.
+`RandomSearchConfig` (8 survivors, radius `r_max phi^-(g-1)`);
+`random_search_pop1` keeps one survivor, since the paper does not give
+`N_pop`; `random_search_phi_g` decays the radius as `r_max phi^-g`
+(Algorithms 2-3 as printed).
 
 The paper's method evaluates X0 first (Algorithm 1 line 6); its curve counts
 that as evaluation 1, so "after 256" is X0 plus 255 children.
@@ -77,8 +79,10 @@ def run(args: argparse.Namespace) -> dict:
     def baseline(fn):
         return lambda f, c, budget, seed: fn(f, c, budget, seed).values
 
-    # N_pop is not in the paper: the default 8 and the elitist 1 show how much it matters.
+    # N_pop is not in the paper: the default 8 and the elitist 1 show how much it
+    # matters; "phi_g" is the radius decay of Algorithms 2-3 as printed.
     methods = {PAPER: paper(RandomSearchConfig()), f"{PAPER}_pop1": paper(RandomSearchConfig(population=1)),
+               f"{PAPER}_phi_g": paper(RandomSearchConfig(decay="algorithm")),
                **{k: baseline(v) for k, v in METHODS.items()}}
     curves: dict[str, dict[str, np.ndarray]] = {m: {} for m in methods}
     seconds: dict[str, list[float]] = {m: [] for m in methods}
@@ -183,7 +187,7 @@ def _plot(curves, objectives, path, seeds):
             rows = curves[m][o]
             q25, q50, q75 = np.percentile(rows, [25, 50, 75], axis=0)
             (line,) = ax.plot(n, q50, lw=2 if m.startswith(PAPER) else 1.2, label=m,
-                              ls="--" if m == f"{PAPER}_pop1" else "-")
+                              ls="--" if m.startswith(PAPER) and m != PAPER else "-")
             ax.fill_between(n, q25, q75, color=line.get_color(), alpha=0.15)
         if all(np.all(curves[m][o] > 0) for m in curves):
             ax.set_yscale("log")
