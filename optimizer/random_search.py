@@ -119,6 +119,8 @@ class SearchResult:
     history: list[Point] = field(repr=False)
     """Every evaluation in (generation, index) order."""
     failures: list[dict] = field(repr=False)
+    survivors: list[list[tuple[int, int]]] = field(repr=False)
+    """(generation, index) of the survivors after each generation (Algorithm 3)."""
 
     def best_so_far(self) -> np.ndarray:
         """Best value after each evaluation, in (generation, index) order."""
@@ -242,6 +244,7 @@ def minimize(objective: Callable, constraints: Constraints, config: RandomSearch
 
     population: list[Point] = []
     by_generation: list[float] = []
+    kept: list[list[tuple[int, int]]] = []
     if config.evaluate_x0:
         population = state.evaluate(0, [x0])
         by_generation.append(population[0].value)
@@ -256,6 +259,7 @@ def minimize(objective: Callable, constraints: Constraints, config: RandomSearch
         if survivors:  # if every evaluation failed, search around the same parents again
             population = survivors
             parents = [p.x for p in population]
+        kept.append([(p.generation, p.index) for p in population])
 
     history = state.history
     ok = [p for p in history if p.ok]
@@ -264,7 +268,7 @@ def minimize(objective: Callable, constraints: Constraints, config: RandomSearch
         best_x=best.x if best else x0, best_value=best.value if best else math.inf,
         evaluations=len(history), evaluated=state.evaluated, failed=len(history) - len(ok),
         seconds=time.perf_counter() - t0, best_by_generation=by_generation, history=history,
-        failures=state.failures)
+        failures=state.failures, survivors=kept)
 
 
 class _Run:

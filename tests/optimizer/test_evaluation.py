@@ -128,7 +128,7 @@ def test_failures_come_back_from_the_log_as_failures(tmp_path):
     first = minimize(flaky, C, CONFIG, seed=1, log_path=log)
     again = minimize(flaky, C, CONFIG, seed=1, log_path=log, resume=True)
     assert first.failed > 0 and again.failed == first.failed and again.evaluated == 0
-    assert again.failures == [{k: v for k, v in f.items()} for f in first.failures]
+    assert again.failures == first.failures
     failed_records = [json.loads(s) for s in log.read_text().splitlines()[1:]]
     failed_records = [r for r in failed_records if r["status"] != "ok"]
     assert len(failed_records) == first.failed

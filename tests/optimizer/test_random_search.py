@@ -151,9 +151,10 @@ def test_failing_evaluations_are_recorded_rank_last_and_the_run_goes_on():
     failed = [p for p in res.history if not p.ok]
     assert all(p.value == math.inf for p in failed)
     assert res.best_x[0] <= 6.5 and res.best_x[3] <= 6.5
-    # Survivors never include a failure: every child of generation g+1 has an ok parent
-    # (here: failures do not stop later generations from improving).
     assert len({p.generation for p in res.history}) == SMALL.generations + 1
+    failed_keys = {(p.generation, p.index) for p in failed}
+    assert len(res.survivors) == SMALL.generations
+    assert all(s and not (set(s) & failed_keys) for s in res.survivors)
 
 
 @pytest.mark.parametrize("workers", [1, 2])
