@@ -26,6 +26,7 @@ COMMANDS = {
     "simulate": "puzzlebot.commands.simulate",
     "bench": "puzzlebot.commands.bench",
     "demo": "puzzlebot.commands.demo",
+    "optimize": "puzzlebot.commands.optimize",
 }
 
 
