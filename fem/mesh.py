@@ -15,7 +15,6 @@ import shapely.validation
 import triangle as _triangle
 from shapely.geometry import LinearRing, LineString, MultiPolygon, Polygon
 from shapely.geometry.base import BaseGeometry
-from shapely.ops import unary_union
 
 # Relative to the squared mean edge length: a triangle this flat (or flatter)
 # is degenerate; relative to the bounding-box size: points this close coincide.
@@ -190,9 +189,15 @@ def mesh_polygon(geometry, size: float, regions: Mapping[str, BaseGeometry] | No
             lines.append(geom.boundary.intersection(poly))
         elif geom.geom_type in ("LineString", "MultiLineString", "LinearRing"):
             lines.append(geom.intersection(poly))
-    # unary_union nodes the linework: crossing lines are split at their intersection.
-    linework = unary_union([g for g in lines if not g.is_empty and g.length > 0])
-    vertices, segments = _pslg(linework, tol=_TOLERANCE * max(1.0, max(np.ptp(np.asarray(poly.bounds).reshape(2, 2), axis=0))))
+    # union_all on a fine precision grid nodes the linework robustly: lines
+    # that cross or touch are split at one shared, snapped vertex (a T-junction
+    # left unsplit by round-off makes Triangle fail or refine without end).
+    # A power of ten keeps round coordinates exact; it is far above round-off
+    # and far below any feature.
+    extent = max(1.0, float(np.max(np.ptp(np.asarray(poly.bounds).reshape(2, 2), axis=0))))
+    grid = 10.0 ** np.floor(np.log10(0.1 * _TOLERANCE * extent))
+    linework = shapely.union_all([g for g in lines if not g.is_empty and g.length > 0], grid_size=grid)
+    vertices, segments = _pslg(linework)
     holes = [np.asarray(Polygon(r).representative_point().coords[0])
              for p in getattr(poly, "geoms", [poly]) for r in p.interiors]
     spec = {"vertices": vertices, "segments": segments}
@@ -229,22 +234,20 @@ def mesh_polygon(geometry, size: float, regions: Mapping[str, BaseGeometry] | No
     return Mesh(pts, tri, None, node_sets, element_sets)
 
 
-def _pslg(linework: BaseGeometry, tol: float) -> tuple[np.ndarray, np.ndarray]:
-    # Vertices (merged within tol) and segments of noded linework.
+def _pslg(linework: BaseGeometry) -> tuple[np.ndarray, np.ndarray]:
+    # Vertices and segments of noded, grid-snapped linework (equal coordinates are one vertex).
     parts = getattr(linework, "geoms", [linework])
     coords, segs = [], []
+    start = 0
     for part in parts:
         if part.geom_type not in ("LineString", "LinearRing"):
             continue
         c = np.asarray(part.coords)
-        start = sum(len(x) for x in coords)
         coords.append(c)
         idx = np.arange(start, start + len(c))
         segs.append(np.stack([idx[:-1], idx[1:]], axis=1))
-    allc = np.concatenate(coords)
-    key = np.round(allc / tol).astype(np.int64)
-    _, first, inv = np.unique(key, axis=0, return_index=True, return_inverse=True)
-    vertices = allc[first]
+        start += len(c)
+    vertices, inv = np.unique(np.concatenate(coords), axis=0, return_inverse=True)
     seg = inv.ravel()[np.concatenate(segs)]
     seg = seg[seg[:, 0] != seg[:, 1]]
     seg = np.unique(np.sort(seg, axis=1), axis=0)

@@ -88,3 +88,26 @@ def test_bad_meshes_name_the_input():
 def test_closed_outline_array_is_accepted():
     m = mesh_polygon(np.array([[0, 0], [1, 0], [1, 1], [0, 1], [0, 0]]), size=0.25)
     assert signed_areas(m.points, m.triangles).sum() == pytest.approx(1)
+
+
+def test_reentrant_lattice_with_patches_meshes():
+    # Region lines that end on slanted edges of the body (T-junctions) must be noded exactly,
+    # or Triangle fails or refines without end.
+    import shapely
+
+    t, kappa, h, w = 0.95, 0.25, 5.0, 5.0
+    lines = []
+    for r in range(3):
+        for c in range(5):
+            x0, y0, a = c * w, r * h, kappa * h
+            lines += [LineString([(x0, y0), (x0 + w, y0)]), LineString([(x0, y0 + h), (x0 + w, y0 + h)]),
+                      LineString([(x0, y0), (x0 + a, y0 + h / 2), (x0, y0 + h)]),
+                      LineString([(x0 + w, y0), (x0 + w - a, y0 + h / 2), (x0 + w, y0 + h)])]
+    body = shapely.union_all([ln.buffer(t / 2, cap_style="square", join_style="mitre") for ln in lines])
+    body = body.intersection(box(-t / 2, -t / 2, 25 + t / 2, 15 + t / 2))
+    patch = box(-t / 2, 6.0, 0.3, 9.0)
+    mesh = mesh_polygon(body, size=0.5, regions={"patch": patch})
+    assert signed_areas(mesh.points, mesh.triangles).sum() == pytest.approx(body.area, rel=1e-9)
+    assert signed_areas(mesh.points, mesh.triangles)[mesh.element_sets["patch"]].sum() == pytest.approx(
+        patch.intersection(body).area, rel=1e-9)
+    assert _angles(mesh).min() > 10  # input angles (patch line on a slanted edge) bound it below 30
