@@ -131,26 +131,40 @@ class _Factorization:
 
 
 class _Reducer:
-    # Maps the fixed full pattern to the pattern of P' H P once; each call is then one bincount.
-    def __init__(self, pattern: sp.csr_matrix, dof_map: np.ndarray, n: int):
+    # Maps the fixed full pattern (elastic entries, then fixed extra entries
+    # such as the wires') to the pattern of P' H P once; each call is then one
+    # bincount. Each node DOF maps to at most one unknown, so P' H P just sums
+    # the entries that land on the same pair of unknowns.
+    def __init__(self, pattern: sp.csr_matrix, dof_map: np.ndarray, n: int, extra_rows: np.ndarray,
+                 extra_cols: np.ndarray):
         rows = np.repeat(np.arange(pattern.shape[0]), np.diff(pattern.indptr))
-        r, c = dof_map[rows], dof_map[pattern.indices]
+        r = dof_map[np.concatenate([rows, extra_rows])]
+        c = dof_map[np.concatenate([pattern.indices, extra_cols])]
         keep = (r >= 0) & (c >= 0)
-        key = r[keep] * n + c[keep]
-        uniq, inv = np.unique(key, return_inverse=True)
+        uniq, inv = np.unique(r[keep] * n + c[keep], return_inverse=True)
         self.keep = np.flatnonzero(keep)
         self.target = inv.ravel()
         rr, cc = uniq // n, uniq % n
-        indptr = np.concatenate([[0], np.cumsum(np.bincount(rr, minlength=n))])
         self.indices = cc.astype(np.int32)
-        self.indptr = indptr.astype(np.int32)
+        self.indptr = np.concatenate([[0], np.cumsum(np.bincount(rr, minlength=n))]).astype(np.int32)
         self.n = n
+        self.n_extra = len(extra_rows)
+        self.dof_map = dof_map
         self.diag = np.flatnonzero(pattern.indices == rows)
         self.diag_rows = rows[self.diag]
 
-    def __call__(self, data: np.ndarray) -> sp.csr_matrix:
+    def __call__(self, data: np.ndarray, extra: np.ndarray | None = None) -> sp.csr_matrix:
+        if self.n_extra:
+            data = np.concatenate([data, np.zeros(self.n_extra) if extra is None else extra])
         vals = np.bincount(self.target, weights=data[self.keep], minlength=len(self.indices))
         return sp.csr_matrix((vals, self.indices, self.indptr), shape=(self.n, self.n))
+
+    def restrict(self, h: sp.spmatrix) -> sp.csr_matrix:
+        # P' H P of a matrix with its own pattern.
+        h = sp.coo_matrix(h)
+        r, c = self.dof_map[h.row], self.dof_map[h.col]
+        keep = (r >= 0) & (c >= 0)
+        return sp.csr_matrix((h.data[keep], (r[keep], c[keep])), shape=(self.n, self.n))
 
 
 def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Potential] = (),
@@ -168,8 +182,9 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
     red = ls.reduction
     if red.n_unknowns == 0:
         raise LoadError("loads constrain every DOF; valid: at least one free DOF")
-    n_dof = 2 * mesh.n_nodes
-    reducer = _Reducer(model.pattern, red.dof_map, red.n_unknowns)
+    trip = ls.wire_terms(mesh.points, 1.0, mesh)[2]
+    wire_rows, wire_cols = (trip[0], trip[1]) if trip is not None else (np.zeros(0, int), np.zeros(0, int))
+    reducer = _Reducer(model.pattern, red.dof_map, red.n_unknowns, wire_rows, wire_cols)
     factor = _Factorization(options.linear_solver)
     mass = np.repeat(model.lumped_mass, 2)
     x0 = mesh.points
@@ -209,17 +224,10 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
             g += mass * (x - xt).ravel() / h**2
             data = data.copy()
             data[reducer.diag] += mass[reducer.diag_rows] / h**2
-        k = reducer(data)
-        extra = None
-        if trip is not None:
-            extra = sp.csr_matrix((trip[2], (trip[0], trip[1])), shape=(n_dof, n_dof))
+        k = reducer(data, None if trip is None else trip[2])
         for p in potentials:
             g += np.asarray(p.gradient(x)).ravel()
-            hp = sp.csr_matrix(p.hessian(x))
-            extra = hp if extra is None else extra + hp
-        if extra is not None:
-            pr = red.prolongation
-            k = (k + (pr.T @ extra @ pr)).tocsr()
+            k = k + reducer.restrict(p.hessian(x))
         stats["assembly_seconds"] += time.perf_counter() - t0
         return e_el, g, k
 

@@ -187,3 +187,19 @@ def test_inertia_term_is_implicit_euler_and_vanishes_for_long_steps():
     # Long steps: the inertia term is negligible, the quasi-static answer comes back.
     long = solve(model, loads, options=SolverOptions(steps=1, time_step=100.0))
     assert np.abs(long.displacement - static.displacement).max() <= 1e-6 * np.abs(static.displacement).max()
+
+
+def test_wire_with_prescribed_motion_and_patch_translation():
+    # A wire together with a prescribed displacement: the tangent predictor reduces the
+    # stiffness with the wire's entries in the fixed pattern too.
+    mesh = rectangle_mesh(6.0, 1.0, 12, 2)
+    model = ElasticModel(mesh, NeoHookean())
+    left = mesh.nodes_where(lambda x, y: np.isclose(x, 0))
+    right = mesh.nodes_where(lambda x, y: np.isclose(x, 6.0))
+    mid = mesh.nodes_where(lambda x, y: np.isclose(x, 3.0))
+    res = solve(model, [Fixed(left), Displacement(mid, (0.5, 0.0), components=(0,)), SMAWire(left, right, 0.01)],
+                options=SolverOptions(steps=3, rtol=1e-11))
+    assert res.converged, res.reason
+    u = res.displacement
+    assert np.abs(u[right] - u[right][0]).max() <= 1e-12
+    assert abs(u[mid, 0] - 0.5).max() <= 1e-12
