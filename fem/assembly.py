@@ -66,6 +66,7 @@ class ElasticModel:
         mode = np.full(m, -1, np.int32)
         prm = np.zeros((m, 5))
         density = np.zeros(m)
+        mu = 0.0
         mats = self.material if isinstance(self.material, Mapping) else None
         for name, mat in (mats.items() if mats is not None else [(None, self.material)]):
             idx = np.arange(m) if name is None else mesh.element_sets.get(name)
@@ -76,6 +77,7 @@ class ElasticModel:
                 raise MeshError(f"material element set {name!r} overlaps another material's set")
             mode[idx], prm[idx] = mat.kernel_params()
             density[idx] = mat.density
+            mu = max(mu, mat.mu)
         if (mode < 0).any():
             raise MeshError(f"{int((mode < 0).sum())} elements have no material; valid: every element in one set")
         p = mesh.points
@@ -87,6 +89,7 @@ class ElasticModel:
         np.add.at(mass, t.ravel(), np.repeat(density * area * self.thickness / 3.0, 3))
         put = object.__setattr__
         put(self, "area", area)
+        put(self, "shear_modulus", mu)
         put(self, "pattern", pattern)
         put(self, "lumped_mass", mass)
         put(self, "_x", wp.zeros(mesh.n_nodes, dtype=wp.vec2d, device=_DEVICE))

@@ -188,10 +188,9 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
     factor = _Factorization(options.linear_solver)
     mass = np.repeat(model.lumped_mass, 2)
     x0 = mesh.points
-    mu = max(np.max(np.abs(model._prm.numpy()[:, :2]).sum(axis=1)) * 2.0, np.finfo(float).tiny)
     size = np.sqrt(np.abs(model.area).sum())
     # Residuals below this (N) are round-off for this mesh and material.
-    atol = 1e3 * np.finfo(np.float64).eps * mu * model.thickness * size
+    atol = 1e3 * np.finfo(np.float64).eps * model.shear_modulus * model.thickness * size
     stats = {"assembly_seconds": 0.0, "linear_solve_seconds": 0.0, "line_search_seconds": 0.0,
              "cuts": 0, "projected_steps": 0, "linear_solver": options.linear_solver}
 
@@ -383,12 +382,16 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
                 for p in potentials:
                     p.update(xn)
                 sub = min(2 * sub, dt)
-            elif cuts < options.max_cuts:
-                cuts += 1
-                stats["cuts"] += 1
-                sub = 0.5 * (t_next - t_cur)
             else:
-                reason, failed_time = why, t_next
+                # Roll the potentials' lagged state (e.g. friction) back to the last converged state.
+                for p in potentials:
+                    p.update(x_prev)
+                if cuts < options.max_cuts:
+                    cuts += 1
+                    stats["cuts"] += 1
+                    sub = 0.5 * (t_next - t_cur)
+                else:
+                    reason, failed_time = why, t_next
         if reason is not None:
             break
         t_cur = t_target
