@@ -203,12 +203,12 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
         e_el = model.energy(x)
         if not np.isfinite(e_el):
             return np.inf, e_el
-        total = e_el - ls.external_force(t) @ u.ravel() + ls.wire_terms(x, t, mesh)[0]
+        total = e_el - _dot(ls.external_force(t), u.ravel()) + ls.wire_terms(x, t, mesh)[0]
         total += sum(p.energy(x) for p in potentials)
         if inertia is not None:
             xt, h = inertia
             d = (x - xt).ravel()
-            total += 0.5 * d @ (mass * d) / h**2
+            total += 0.5 * _dot(d, mass * d) / h**2
         return total, e_el
 
     def full_gradient(x, u, t, inertia, project):
@@ -286,9 +286,9 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
             project = options.projection == "always"
             e_el, g, k = full_gradient(x, u, t, inertia, project)
             gr = red.restrict(g)
-            gnorm = np.linalg.norm(gr)
+            gnorm = _norm(gr)
             # Force scale: the loads, or the internal forces including reactions.
-            ref = max(np.linalg.norm(g + ls.external_force(t)), np.linalg.norm(ls.external_force(t)), atol)
+            ref = max(_norm(g + ls.external_force(t)), _norm(ls.external_force(t)), atol)
             if gnorm <= max(options.rtol * ref, atol):
                 converged_gradient[0] = g
                 return q, spent + it - 1, None
@@ -335,7 +335,7 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
                 p.update(xn)
         x, u = state(q, t)
         g = full_gradient(x, u, t, inertia, False)[1]
-        if np.linalg.norm(red.restrict(g)) <= max(options.rtol * ref, atol):
+        if _norm(red.restrict(g)) <= max(options.rtol * ref, atol):
             converged_gradient[0] = g
             return q, spent + options.max_iterations, None
         return q, spent + options.max_iterations, "iteration limit"
@@ -413,6 +413,16 @@ def _direction(k: sp.csr_matrix, gr: np.ndarray, factor: _Factorization, stats: 
     stats["linear_solve_seconds"] += time.perf_counter() - t0
     # LDL' without pivoting on a singular or badly indefinite tangent returns
     # garbage rather than failing: check the residual of the solve.
-    if not np.all(np.isfinite(dq)) or np.linalg.norm(k @ dq + gr) > _SOLVE_RTOL * np.linalg.norm(gr):
+    if not np.all(np.isfinite(dq)) or _norm(k @ dq + gr) > _SOLVE_RTOL * _norm(gr):
         return None, None
-    return dq, float(gr @ dq)
+    return dq, _dot(gr, dq)
+
+
+# Vector reductions without BLAS: on a shared machine OpenBLAS' threads make a
+# 10k-element dot product cost 0.1-3 ms instead of 10 us.
+def _dot(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.einsum("i,i", a, b))
+
+
+def _norm(a: np.ndarray) -> float:
+    return float(np.sqrt(np.einsum("i,i", a, a)))
