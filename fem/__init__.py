@@ -4,6 +4,7 @@ Units throughout: mm, N, MPa, s, tonne.
 """
 
 from fem.assembly import ElasticModel
+from fem.io import plot_deformed, write_result, write_vtu
 from fem.loads import (BodyForce, Displacement, EdgeTraction, Fixed, Gravity, LoadError, NodalForce, RigidPatch,
                        SMAWire, smooth_step)
 from fem.materials import MaterialError, MooneyRivlin, NeoHookean, Yeoh
@@ -15,5 +16,5 @@ __all__ = [
     "BodyForce", "Displacement", "EdgeTraction", "ElasticModel", "Fixed", "Gravity", "LoadError", "MaterialError",
     "Mesh", "MeshError", "MooneyRivlin", "NeoHookean", "NodalForce", "Potential", "REASONS", "Result", "RigidPatch",
     "SMAWire", "SolverOptions", "Yeoh", "map_mesh", "mesh_polygon", "rectangle_mesh", "signed_areas", "smooth_step",
-    "solve",
+    "plot_deformed", "solve", "write_result", "write_vtu",
 ]
