@@ -320,3 +320,21 @@ def test_friction_resists_sliding_with_exactly_mu_times_the_normal_force():
     work = np.array([c.friction.energy(x0 + u * shift) for u in slips])
     # Beyond the stick zone the dissipation grows as mu N |u| (+ eps / 3 - eps).
     assert np.allclose(np.diff(work) / np.diff(slips), mu * N, rtol=1e-9)
+
+
+def test_from_mesh_restricts_contact_to_named_parts():
+    from shapely.geometry import box
+
+    from fem import mesh_polygon
+
+    lower, upper = box(0.0, 0.0, 2.0, 1.0), box(0.5, 1.1, 1.5, 2.1)
+    mesh = mesh_polygon(lower.union(upper), 0.25, regions={"lower": lower, "upper": upper})
+    x = mesh.points.copy()
+    x[x[:, 1] > 1.05, 1] -= 0.08  # 0.02 mm apart
+    both = BarrierContact.from_mesh(mesh, dhat=0.05)
+    only_upper = BarrierContact.from_mesh(mesh, dhat=0.05, parts=["upper"])
+    assert both.energy(x) > 0
+    assert only_upper.energy(x) == 0.0
+    assert set(np.unique(only_upper.boundary_edges)) <= set(mesh.node_sets["upper"])
+    with pytest.raises(ValueError, match="parts"):
+        BarrierContact.from_mesh(mesh, parts=["shell"])
