@@ -6,8 +6,10 @@ import pytest
 
 from fem.contact import BarrierContact, barrier_stiffness
 
-# Relative tolerance of float64 sums of O(100) barrier terms against ipctk.
+# Relative agreement with ipctk: round-off of float64 sums of O(100) barrier terms (seen: 1e-13).
 _MATCH = 1e-10
+# Relative error of central differences with step 1e-7 mm on O(1) coordinates (seen: 6e-10).
+_FD = 1e-7
 
 
 def _loop(corners, n):
@@ -87,7 +89,7 @@ def test_energy_gradient_and_hessian_match_ipctk(case):
     g = c.gradient(x)
     assert np.abs(g - g_ref).max() <= _MATCH * np.abs(g_ref).max()
     h = c.hessian(x)
-    assert abs(h - h_ref).max() <= 1e-9 * abs(h_ref).max()
+    assert abs(h - h_ref).max() <= _MATCH * abs(h_ref).max()
 
 
 def _fd_gradient(f, x, h):
@@ -115,10 +117,10 @@ def test_gradient_and_hessian_match_finite_differences_per_distance_type(kind):
     assert 0 < c.min_distance(x) < c.dhat
     g = c.gradient(x)
     g_fd = _fd_gradient(c.energy, x, 1e-7)
-    assert np.abs(g - g_fd).max() <= 1e-6 * np.abs(g).max()
+    assert np.abs(g - g_fd).max() <= _FD * np.abs(g).max()
     H = c.hessian(x, project=False).toarray()
     H_fd = np.stack([_fd_gradient(lambda y, i=i: c.gradient(y).ravel()[i], x, 1e-7).ravel() for i in range(x.size)])
-    assert np.abs(H - H_fd).max() <= 1e-5 * np.abs(H).max()
+    assert np.abs(H - H_fd).max() <= _FD * np.abs(H).max()
     assert np.allclose(H, H.T, rtol=0, atol=1e-12 * np.abs(H).max())
 
 
@@ -129,10 +131,10 @@ def test_gradient_and_hessian_match_finite_differences_on_self_contact():
     v = rng.normal(size=x.shape)
     h = 1e-7
     slope = (c.energy(x + h * v) - c.energy(x - h * v)) / (2 * h)
-    assert slope == pytest.approx(np.sum(c.gradient(x) * v), rel=1e-6)
+    assert slope == pytest.approx(np.sum(c.gradient(x) * v), rel=_FD)
     Hv = c.hessian(x, project=False) @ v.ravel()
     Hv_fd = ((c.gradient(x + h * v) - c.gradient(x - h * v)) / (2 * h)).ravel()
-    assert np.abs(Hv - Hv_fd).max() <= 1e-5 * np.abs(Hv).max()
+    assert np.abs(Hv - Hv_fd).max() <= _FD * np.abs(Hv).max()
 
 
 def test_projected_hessian_is_psd_and_changes_only_indefinite_blocks():
@@ -250,10 +252,10 @@ def test_friction_derivatives_match_finite_differences():
     v = rng.normal(size=x.shape)
     h = 1e-7
     slope = (f.energy(y + h * v) - f.energy(y - h * v)) / (2 * h)
-    assert slope == pytest.approx(np.sum(f.gradient(y) * v), rel=1e-6)
+    assert slope == pytest.approx(np.sum(f.gradient(y) * v), rel=_FD)
     Hv = f.hessian(y) @ v.ravel()
     Hv_fd = ((f.gradient(y + h * v) - f.gradient(y - h * v)) / (2 * h)).ravel()
-    assert np.abs(Hv - Hv_fd).max() <= 1e-5 * np.abs(Hv).max()
+    assert np.abs(Hv - Hv_fd).max() <= _FD * np.abs(Hv).max()
 
 
 def _newton_rigid(c, x, force, moving, tol):
