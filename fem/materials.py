@@ -149,8 +149,9 @@ class MooneyRivlin(_Polynomial):
 class Yeoh(_Polynomial):
     """Third-order Yeoh solid, W = sum_i Ci0 (I1b - 3)^i + (J - 1)^2 / D1.
 
-    c10: MPa, > 0; c20, c30: MPa (c20 may be negative, as fitted data often
-    has; the initial shear modulus is 2 c10). d1: 1/MPa, >= 0.
+    c10: MPa, > 0; c20: MPa, any sign (fits often give c20 < 0); c30: MPa,
+    >= 0 so that the energy grows at large stretch. The initial shear modulus
+    is 2 c10. d1: 1/MPa, >= 0.
     plane: "stress" or "strain". density: t/mm^3.
     """
 
