@@ -106,6 +106,10 @@ class Mesh:
             raise MeshError(f"node set {name!r} does not exist; valid names are {sorted(self.node_sets)}")
         return self.node_sets[name]
 
+    def interface(self, a: str, b: str) -> np.ndarray:
+        """Nodes shared by the node sets `a` and `b` (e.g. the lattice-shell interface of the objective)."""
+        return np.intersect1d(self.nodes(a), self.nodes(b)).astype(np.int32)
+
     def nodes_where(self, predicate) -> np.ndarray:
         """Indices of the nodes whose coordinates satisfy `predicate(x, y) -> bool array`."""
         return np.flatnonzero(predicate(self.points[:, 0], self.points[:, 1])).astype(np.int32)

@@ -48,8 +48,9 @@ def test_multipolygon_and_named_regions_conform():
     a = signed_areas(mesh.points, mesh.triangles)
     assert a[mesh.element_sets["lattice"]].sum() == pytest.approx(8, rel=1e-12)
     assert a[mesh.element_sets["shell"]].sum() == pytest.approx(4, rel=1e-12)
-    interface = np.intersect1d(mesh.nodes("lattice"), mesh.nodes("shell"))
+    interface = mesh.interface("lattice", "shell")
     assert np.allclose(mesh.points[interface, 1], 2)
+    assert mesh.points[interface, 0].min() == pytest.approx(0) and mesh.points[interface, 0].max() == pytest.approx(4)
     pn = mesh.points[mesh.nodes("patch")]
     assert np.allclose(pn[:, 1], 3) and pn[:, 0].min() == pytest.approx(1) and pn[:, 0].max() == pytest.approx(3)
     two = MultiPolygon([box(0, 0, 1, 1), box(2, 0, 3, 1)])
