@@ -1,6 +1,16 @@
 """2D large-deformation hyperelastic FEM with self-contact, as Warp CPU kernels.
 
-Units throughout: mm, N, MPa, s, tonne.
+Units throughout: mm, N, MPa, s, tonne. A solve in four calls:
+
+    mesh = mesh_polygon(outline, size=0.3, regions={"shell": shell_box, "base": base_line,
+                                                    "left": left_patch, "right": right_patch})
+    model = ElasticModel(mesh, NeoHookean(), thickness=5.0)      # Dragon Skin 10 by default
+    res = solve(model, [Fixed(mesh.nodes("base")), RigidPatch(mesh.nodes("shell")),
+                        SMAWire(mesh.nodes("left"), mesh.nodes("right"), force=0.05)],
+                options=SolverOptions(steps=10))
+    res.converged, res.reason, res.displacements[-1], res.reactions[-1]
+
+Extra energy terms (the contact barrier) go in `solve(..., potentials=[...])`.
 """
 
 from fem.assembly import ElasticModel
