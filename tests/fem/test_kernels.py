@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from fem import (Displacement, ElasticModel, Fixed, MooneyRivlin, NeoHookean, SolverOptions, Yeoh, mesh_polygon,
+from fem import (Displacement, ElasticModel, MooneyRivlin, NeoHookean, SolverOptions, Yeoh, mesh_polygon,
                  rectangle_mesh, solve)
 from shapely.geometry import box
 
