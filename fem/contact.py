@@ -14,8 +14,6 @@ Units follow the FEM (mm, N, MPa): ``dhat`` in mm and ``kappa`` in N/mm^3, so
 that ``kappa * b`` (b in mm^4) is an energy in N mm.
 """
 
-import dataclasses
-
 import ipctk
 import numpy as np
 import scipy.sparse as sp
@@ -23,6 +21,7 @@ import warp as wp
 from scipy.spatial import cKDTree
 
 from fem import _contact_kernels as _k
+from fem.materials import DRAGON_SKIN_10_C10
 
 _DEVICE = "cpu"
 
@@ -46,14 +45,6 @@ def barrier_stiffness(mu: float, dhat: float, thickness: float = 1.0, scale: flo
     return scale * mu * thickness / dhat**2
 
 
-@dataclasses.dataclass(frozen=True)
-class _Pairs:
-    """Point-edge candidates at one configuration and their evaluations."""
-
-    nodes: np.ndarray  # (m, 3) int32: vertex, edge start, edge end (global node ids)
-    x: np.ndarray  # configuration they were found at, (n_nodes, 2)
-
-
 class BarrierContact:
     """IPC barrier between all boundary vertices and non-incident boundary edges.
 
@@ -70,7 +61,9 @@ class BarrierContact:
             picks half the median boundary edge length (capped below the
             smallest rest gap). Must be below the smallest rest distance of a
             vertex to a non-incident edge, or the rest state would be loaded.
-        kappa: barrier stiffness, N/mm^3 (see :func:`barrier_stiffness`).
+        kappa: barrier stiffness, N/mm^3; ``None`` =
+            ``barrier_stiffness(mu, dhat)`` for Dragon Skin 10 (mu = 2 C10) at
+            1 mm thickness. Pass :func:`barrier_stiffness` of your material.
         friction: Coulomb coefficient (0 = frictionless; the paper uses 1.0).
         slip_eps: slip length, mm, below which friction is a smooth stick
             (the ``f1`` mollifier); ``None`` = ``0.01 * dhat``.
@@ -85,7 +78,7 @@ class BarrierContact:
         rest_points: np.ndarray,
         boundary_edges: np.ndarray,
         dhat: float | None = None,
-        kappa: float = 1.0,
+        kappa: float | None = None,
         friction: float = 0.0,
         slip_eps: float | None = None,
         project: bool = True,
@@ -102,7 +95,7 @@ class BarrierContact:
             )
         if np.any(edges[:, 0] == edges[:, 1]):
             raise ValueError("boundary_edges: an edge joins a node to itself")
-        if not kappa > 0:
+        if kappa is not None and not kappa > 0:
             raise ValueError(f"kappa={kappa!r} must be > 0 (N/mm^3)")
         if not friction >= 0:
             raise ValueError(f"friction={friction!r} must be >= 0")
@@ -112,7 +105,6 @@ class BarrierContact:
         lengths = np.linalg.norm(points[edges[:, 1]] - points[edges[:, 0]], axis=1)
         if lengths.min() <= 0:
             raise ValueError("boundary_edges: an edge has zero length at rest")
-        self._kappa = float(kappa)
         gap = self._min_rest_gap(points, lengths)
         if dhat is None:
             dhat = min(0.5 * float(np.median(lengths)), 0.5 * gap)
@@ -122,6 +114,7 @@ class BarrierContact:
                 "between a boundary vertex and a non-incident boundary edge"
             )
         self._dhat = float(dhat)
+        self._kappa = float(barrier_stiffness(2 * DRAGON_SKIN_10_C10, self._dhat) if kappa is None else kappa)
         self._rest = points
         self._ipc_mesh = ipctk.CollisionMesh.build_from_full_mesh(
             np.asfortranarray(points), np.asfortranarray(edges.astype(np.int32))
@@ -134,7 +127,7 @@ class BarrierContact:
             self.friction = Friction(self, friction, 0.01 * self._dhat if slip_eps is None else slip_eps)
 
     @classmethod
-    def from_mesh(cls, mesh, dhat=None, kappa=1.0, friction=0.0, slip_eps=None, project=True, parts=None):
+    def from_mesh(cls, mesh, dhat=None, kappa=None, friction=0.0, slip_eps=None, project=True, parts=None):
         """Contact on a :class:`fem.mesh.Mesh`'s boundary.
 
         ``parts``: names in ``mesh.node_sets``; only boundary edges with both

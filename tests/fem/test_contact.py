@@ -222,7 +222,9 @@ def test_default_dhat_and_stiffness():
     assert c.dhat == pytest.approx(0.05)  # half the 0.1 mm edge
     assert c.kappa == pytest.approx(0.1556 / 0.05**2)
     tight, edges2, _ = _boxes(0.04, n=10)
-    assert BarrierContact(tight, edges2).dhat == pytest.approx(0.02)  # half the rest gap
+    default = BarrierContact(tight, edges2)
+    assert default.dhat == pytest.approx(0.02)  # half the rest gap
+    assert default.kappa == pytest.approx(barrier_stiffness(2 * 0.0778, 0.02))  # Dragon Skin 10, 1 mm
 
 
 def test_bad_input_names_the_argument():

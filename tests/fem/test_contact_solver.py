@@ -120,12 +120,7 @@ def _dragged_blocks(mu):
     return mesh, res, top
 
 
-@pytest.mark.parametrize("mu", [
-    0.0,
-    pytest.param(0.3, marks=pytest.mark.xfail(
-        reason="fem.solver calls hessian(x) without project=: its non-descent fallback cannot project the "
-               "contact block, so the exact barrier Hessian stalls Newton (passes when it passes project)")),
-])
+@pytest.mark.parametrize("mu", [0.0, 0.3])
 def test_sliding_contact_transmits_coulomb_friction(mu):
     mesh, res, top = _dragged_blocks(mu)
     assert res.converged, res.reason
