@@ -19,6 +19,7 @@ Units: mm, N, MPa, s, tonne.
 
 from __future__ import annotations
 
+import inspect
 import time
 from dataclasses import dataclass
 from typing import Protocol, Sequence
@@ -41,7 +42,15 @@ LINEAR_SOLVERS = ("qdldl", "splu")
 
 
 class Potential(Protocol):
-    """An extra energy term, evaluated at the current node positions x (n, 2), mm."""
+    """An extra energy term, evaluated at the current node positions x (n, 2), mm.
+
+    energy (N mm), gradient (n, 2) N, hessian (2n, 2n) in DOF order [x0, y0, x1, ...];
+    max_step: the largest collision-free fraction in (0, 1] of a step dx (n, 2);
+    update: called after each accepted iterate and each converged step.
+    `hessian` returns a PSD matrix, or takes a keyword `project` and returns
+    its PSD projection when `project=True`: the solver asks for that in its
+    non-descent fallback, together with the projected elastic blocks.
+    """
 
     def energy(self, x: np.ndarray) -> float: ...
     def gradient(self, x: np.ndarray) -> np.ndarray: ...
@@ -186,6 +195,9 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
     wire_rows, wire_cols = (trip[0], trip[1]) if trip is not None else (np.zeros(0, int), np.zeros(0, int))
     reducer = _Reducer(model.pattern, red.dof_map, red.n_unknowns, wire_rows, wire_cols)
     factor = _Factorization(options.linear_solver)
+    # A potential whose hessian takes `project=` is asked for its PSD projection
+    # when the elastic blocks are projected (the non-descent fallback).
+    projectable_potentials = [("project" in inspect.signature(p.hessian).parameters) for p in potentials]
     mass = np.repeat(model.lumped_mass, 2)
     x0 = mesh.points
     size = np.sqrt(np.abs(model.area).sum())
@@ -224,9 +236,10 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
             data = data.copy()
             data[reducer.diag] += mass[reducer.diag_rows] / h**2
         k = reducer(data, None if trip is None else trip[2])
-        for p in potentials:
+        for p, projectable in zip(potentials, projectable_potentials):
             g += np.asarray(p.gradient(x)).ravel()
-            k = k + reducer.restrict(p.hessian(x))
+            hp = p.hessian(x, project=True) if project and projectable else p.hessian(x)
+            k = k + reducer.restrict(hp)
         stats["assembly_seconds"] += time.perf_counter() - t0
         return e_el, g, k
 
