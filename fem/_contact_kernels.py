@@ -7,6 +7,8 @@ barrier is ``kappa * b(s, dhat^2)`` with ``b(s, t) = -(s - t)^2 ln(s / t)``.
 
 import warp as wp
 
+# No autodiff here (derivatives are hand-written), and Warp 1.19 cannot build
+# adjoints of in-place element writes to float64 local matrices.
 wp.set_module_options({"enable_backward": False})
 
 vec6d = wp.types.vector(length=6, dtype=wp.float64)
@@ -20,28 +22,28 @@ _JACOBI_TOL = wp.constant(wp.float64(1.0e-28))
 _JACOBI_SWEEPS = wp.constant(16)
 
 # Closest-point types of a point against an edge.
-TYPE_A = wp.constant(0)
-TYPE_B = wp.constant(1)
-TYPE_EDGE = wp.constant(2)
+_TYPE_A = wp.constant(0)
+_TYPE_B = wp.constant(1)
+_TYPE_EDGE = wp.constant(2)
 
 
 @wp.func
 def _closest_type(p: wp.vec2d, a: wp.vec2d, b: wp.vec2d):
     e = b - a
     alpha = wp.dot(p - a, e) / wp.dot(e, e)
-    kind = TYPE_EDGE
+    kind = _TYPE_EDGE
     if alpha <= wp.float64(0.0):
-        kind = TYPE_A
+        kind = _TYPE_A
     elif alpha >= wp.float64(1.0):
-        kind = TYPE_B
+        kind = _TYPE_B
     return kind, alpha
 
 
 @wp.func
 def _sq_distance(p: wp.vec2d, a: wp.vec2d, b: wp.vec2d, kind: int):
-    if kind == TYPE_A:
+    if kind == _TYPE_A:
         return wp.length_sq(p - a)
-    if kind == TYPE_B:
+    if kind == _TYPE_B:
         return wp.length_sq(p - b)
     e = b - a
     r = p - a
@@ -105,9 +107,9 @@ def _point_line(p: wp.vec2d, a: wp.vec2d, b: wp.vec2d):
 
 @wp.func
 def _sq_distance_derivatives(p: wp.vec2d, a: wp.vec2d, b: wp.vec2d, kind: int):
-    if kind == TYPE_A:
+    if kind == _TYPE_A:
         return _point_point(p, a, 1)
-    if kind == TYPE_B:
+    if kind == _TYPE_B:
         return _point_point(p, b, 2)
     return _point_line(p, a, b)
 
@@ -330,11 +332,11 @@ def _friction_basis(
         wa = wp.float64(0.0)
         wb = wp.float64(0.0)
         tangent = wp.vec2d()
-        if kind == TYPE_A:
+        if kind == _TYPE_A:
             wa = wp.float64(1.0)
             n = wp.normalize(p - a)
             tangent = wp.vec2d(-n[1], n[0])
-        elif kind == TYPE_B:
+        elif kind == _TYPE_B:
             wb = wp.float64(1.0)
             n = wp.normalize(p - b)
             tangent = wp.vec2d(-n[1], n[0])
