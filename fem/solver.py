@@ -111,31 +111,29 @@ class _Factorization:
     def __init__(self, kind: str):
         self.kind = kind
         self._solver = None
-        self._source = None
+        self._source = None  # the pattern analysed last: indices, indptr, upper-triangle cut
+        self._indptr = None
         self._cut = None
-
-    def _upper(self, a: sp.csr_matrix) -> sp.csc_matrix:
-        if self._source is not a.indices:
-            rows = np.repeat(np.arange(a.shape[0]), np.diff(a.indptr))
-            mask = a.indices <= rows
-            indptr = np.concatenate([[0], np.cumsum(np.bincount(rows[mask], minlength=a.shape[0]))])
-            self._cut = (mask, a.indices[mask], indptr.astype(a.indptr.dtype))
-            self._source = a.indices
-        mask, indices, indptr = self._cut
-        return sp.csc_matrix((a.data[mask], indices, indptr), shape=a.shape)
 
     def solve(self, a: sp.csr_matrix, b: np.ndarray) -> np.ndarray:
         if self.kind == "splu":
             lu = spla.splu(a.tocsc(), permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True})
             return lu.solve(b)
-        upper = self._upper(a)
-        same = (self._solver is not None and np.array_equal(upper.indptr, self._pattern[0])
-                and np.array_equal(upper.indices, self._pattern[1]))
+        same = self._source is not None and (self._source is a.indices or (
+            len(self._source) == len(a.indices) and np.array_equal(self._indptr, a.indptr)
+            and np.array_equal(self._source, a.indices)))
         if same:
+            # The same pattern again: new values only, symbolic analysis kept.
+            mask, upper = self._cut
+            upper.data = a.data[mask]
             self._solver.update(upper, upper=True)
-        else:
-            self._solver = qdldl.Solver(upper, upper=True)
-            self._pattern = (upper.indptr, upper.indices)
+            return self._solver.solve(b)
+        rows = np.repeat(np.arange(a.shape[0]), np.diff(a.indptr))
+        mask = a.indices <= rows
+        indptr = np.concatenate([[0], np.cumsum(np.bincount(rows[mask], minlength=a.shape[0]))])
+        upper = sp.csc_matrix((a.data[mask], a.indices[mask], indptr.astype(a.indptr.dtype)), shape=a.shape)
+        self._solver = qdldl.Solver(upper, upper=True)
+        self._source, self._indptr, self._cut = a.indices, a.indptr, (mask, upper)
         return self._solver.solve(b)
 
 
