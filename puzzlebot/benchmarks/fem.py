@@ -49,8 +49,18 @@ def _block(size):
 def _case(name, fn, repeats, dofs, extra=None):
     from puzzlebot.timing import median_seconds
 
-    seconds, times, res = median_seconds(fn, repeats)
-    out = {"name": name, "seconds": seconds, "newton_iterations": res.newton_iterations,
+    cpu = []
+
+    def timed():
+        # CPU time of this process too: on the shared machine, wall time includes waiting for a core.
+        c0 = time.process_time()
+        r = fn()
+        cpu.append(time.process_time() - c0)
+        return r
+
+    seconds, times, res = median_seconds(timed, repeats)
+    out = {"name": name, "seconds": seconds, "cpu_seconds": float(np.median(cpu[1:])),
+           "newton_iterations": res.newton_iterations,
            "linear_solve_share": res.stats["linear_solve_seconds"] / times[-1],
            "assembly_share": res.stats["assembly_seconds"] / times[-1],
            "dofs": dofs, "converged": res.converged, "linear_solver": res.stats["linear_solver"]}
