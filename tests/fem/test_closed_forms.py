@@ -86,3 +86,16 @@ def test_mooney_rivlin_uniaxial():
     res = solve(ElasticModel(mesh, mat, THICKNESS), loads, options=OPTIONS)
     exact = 2 * (stretch - stretch**-2) * (mat.c10 + mat.c01 / stretch)
     assert _nominal_stress_x(res, right, HEIGHT * THICKNESS) == pytest.approx(exact, rel=5e-3)
+
+
+@pytest.mark.parametrize("shear", [0.5, 1.5])
+def test_simple_shear_stress_is_linear_in_the_shear(shear):
+    # Incompressible Neo-Hookean: P12 = mu gamma at any gamma.
+    mesh, left, right, bottom, top = _strip()
+    mat = NeoHookean()
+    b = mesh.nodes("boundary")
+    loads = [Displacement([i], (shear * mesh.points[i, 1], 0.0)) for i in b]
+    res = solve(ElasticModel(mesh, mat, THICKNESS), loads, options=OPTIONS)
+    assert res.converged, res.reason
+    p12 = res.reactions[-1][top, 0].sum() / (LENGTH * THICKNESS)
+    assert p12 == pytest.approx(2 * mat.c10 * shear, rel=5e-3)
