@@ -7,7 +7,10 @@ The total potential at pseudo-time t is
 with E the strain energy (Warp kernels), f the dead loads, the SMA wires'
 constant tension times their length, the extra potentials (e.g. the contact
 barrier) and, optionally, an inertia term that makes each step an
-incremental potential of implicit Euler. Each Newton step solves with the
+incremental potential of implicit Euler. A step starts from the secant
+predictor along the last two converged states (the tangent predictor of
+the prescribed motion when there is no history, or the last state), if it
+neither inverts nor collides. Each Newton step solves with the
 exact tangent; when that is not a descent direction (past a bifurcation) it
 is re-solved with every element's stress derivative projected to PSD. The
 line search starts at the largest collision-free fraction the potentials
@@ -46,7 +49,8 @@ class Potential(Protocol):
 
     energy (N mm), gradient (n, 2) N, hessian (2n, 2n) in DOF order [x0, y0, x1, ...];
     max_step: the largest collision-free fraction in (0, 1] of a step dx (n, 2);
-    update: called after each accepted iterate and each converged step.
+    update: called after each accepted iterate and each converged step, and
+        with the last converged state when a failed step is cut.
     `hessian` returns a PSD matrix, or takes a keyword `project` and returns
     its PSD projection when `project=True`: the solver asks for that in its
     non-descent fallback, together with the projected elastic blocks.
