@@ -137,12 +137,20 @@ def _boundary_edges(tri: np.ndarray) -> np.ndarray:
 
 
 def as_polygon(geometry, name: str = "geometry") -> Polygon | MultiPolygon:
-    """A valid shapely (Multi)Polygon from a polygon, a closed ring or an (k, 2) array of a closed outline.
+    """A valid shapely (Multi)Polygon from a polygon, a trimesh Path2D, a closed ring or a closed (k, 2) outline.
 
     An outline given as vertices must close: its last vertex equals its first.
     """
     if isinstance(geometry, (Polygon, MultiPolygon)):
         poly = geometry
+    elif hasattr(geometry, "polygons_closed"):
+        # A trimesh Path2D: its closed loops, nested by even-odd (a loop inside another is a hole).
+        loops = [p for p in geometry.polygons_closed if p is not None]
+        if not loops:
+            raise MeshError(f"{name} (a trimesh path) has no closed loop; a polygon outline must end where it starts")
+        poly = loops[0]
+        for loop in loops[1:]:
+            poly = poly.symmetric_difference(loop)
     elif isinstance(geometry, BaseGeometry):
         if not isinstance(geometry, (LineString, LinearRing)):
             raise MeshError(f"{name} is a {geometry.geom_type}; expected Polygon, MultiPolygon or a closed ring")
@@ -170,7 +178,7 @@ def mesh_polygon(geometry, size: float, regions: Mapping[str, BaseGeometry] | No
                  min_angle: float = 30.0) -> Mesh:
     """Mesh a polygon with holes (or several) into quality triangles of edge length about `size` mm.
 
-    geometry: shapely Polygon / MultiPolygon, a closed ring, or a closed (k, 2) outline.
+    geometry: shapely Polygon / MultiPolygon, trimesh Path2D, a closed ring, or a closed (k, 2) outline.
     size: target edge length, mm; triangles are no larger than an equilateral one of this edge.
     regions: name -> shapely geometry. Areal regions (polygons) put their
         boundaries into the mesh as element edges and give an element set

@@ -112,3 +112,11 @@ def test_reentrant_lattice_with_patches_meshes():
     assert signed_areas(mesh.points, mesh.triangles)[mesh.element_sets["patch"]].sum() == pytest.approx(
         patch.intersection(body).area, rel=1e-9)
     assert _angles(mesh).min() > 10  # input angles (patch line on a slanted edge) bound it below 30
+
+
+def test_trimesh_path_with_a_hole():
+    import trimesh
+
+    poly = box(0, 0, 2, 1).difference(Point(1, 0.5).buffer(0.2))
+    mesh = mesh_polygon(trimesh.load_path(poly), size=0.2)
+    assert signed_areas(mesh.points, mesh.triangles).sum() == pytest.approx(poly.area, rel=1e-9)
