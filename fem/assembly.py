@@ -9,7 +9,6 @@ Degrees of freedom are interleaved: [x0, y0, x1, y1, ...].
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Mapping
 
 import numpy as np
@@ -44,7 +43,6 @@ def sparsity(triangles: np.ndarray, n_nodes: int) -> tuple[sp.csr_matrix, np.nda
     return pattern, inv.reshape(-1, 36).astype(np.int32)
 
 
-@dataclass(frozen=True, eq=False)
 class ElasticModel:
     """A mesh, its materials and section, ready for kernel launches.
 
@@ -52,23 +50,24 @@ class ElasticModel:
     material: one material, or element-set name -> material (every element
         covered exactly once).
     thickness: out-of-plane thickness, mm (for plane strain, the depth).
+
+    Derived, read-only: area (m,) mm^2, shear_modulus (largest initial mu,
+    MPa), pattern (the CSR sparsity of the Hessian), lumped_mass (n,) t. The
+    Warp buffers are allocated here once; `energy` and `assemble` reuse them,
+    so one model serves one solve at a time.
     """
 
-    mesh: Mesh
-    material: Material | Mapping[str, Material]
-    thickness: float = 1.0
-
-    def __post_init__(self):
-        if not (np.isfinite(self.thickness) and self.thickness > 0):
-            raise MaterialError(f"thickness = {self.thickness} is outside the valid range (0, inf) mm")
-        mesh = self.mesh
+    def __init__(self, mesh: Mesh, material: Material | Mapping[str, Material], thickness: float = 1.0):
+        if not (np.isfinite(thickness) and thickness > 0):
+            raise MaterialError(f"thickness = {thickness} is outside the valid range (0, inf) mm")
+        self.mesh, self.material, self.thickness = mesh, material, float(thickness)
         m = mesh.n_elements
         mode = np.full(m, -1, np.int32)
         prm = np.zeros((m, 5))
         density = np.zeros(m)
         mu = 0.0
-        mats = self.material if isinstance(self.material, Mapping) else None
-        for name, mat in (mats.items() if mats is not None else [(None, self.material)]):
+        mats = material.items() if isinstance(material, Mapping) else [(None, material)]
+        for name, mat in mats:
             idx = np.arange(m) if name is None else mesh.element_sets.get(name)
             if idx is None:
                 raise MeshError(f"material element set {name!r} does not exist; "
@@ -83,26 +82,22 @@ class ElasticModel:
         p = mesh.points
         t = mesh.triangles
         dm = np.stack([p[t[:, 1]] - p[t[:, 0]], p[t[:, 2]] - p[t[:, 0]]], axis=2)
-        area = 0.5 * np.linalg.det(dm)
-        pattern, slots = sparsity(t, mesh.n_nodes)
-        mass = np.zeros(mesh.n_nodes)
-        np.add.at(mass, t.ravel(), np.repeat(density * area * self.thickness / 3.0, 3))
-        put = object.__setattr__
-        put(self, "area", area)
-        put(self, "shear_modulus", mu)
-        put(self, "pattern", pattern)
-        put(self, "lumped_mass", mass)
-        put(self, "_x", wp.zeros(mesh.n_nodes, dtype=wp.vec2d, device=_DEVICE))
-        put(self, "_tri", wp.array(t, dtype=wp.vec3i, device=_DEVICE))
-        put(self, "_dm_inv", wp.array(np.linalg.inv(dm), dtype=wp.mat22d, device=_DEVICE))
-        put(self, "_vol", wp.array(area * self.thickness, dtype=wp.float64, device=_DEVICE))
-        put(self, "_mode", wp.array(mode, dtype=wp.int32, device=_DEVICE))
-        put(self, "_prm", wp.array(prm, dtype=kernels.vec5d, device=_DEVICE))
-        put(self, "_slots", wp.array(slots, dtype=wp.int32, device=_DEVICE))
-        put(self, "_energy", wp.zeros(m, dtype=wp.float64, device=_DEVICE))
-        put(self, "_inverted", wp.zeros(m, dtype=wp.int32, device=_DEVICE))
-        put(self, "_grad", wp.zeros(mesh.n_nodes, dtype=wp.vec2d, device=_DEVICE))
-        put(self, "_hess", wp.zeros(pattern.nnz, dtype=wp.float64, device=_DEVICE))
+        self.area = 0.5 * np.linalg.det(dm)
+        self.shear_modulus = mu
+        self.pattern, slots = sparsity(t, mesh.n_nodes)
+        self.lumped_mass = np.zeros(mesh.n_nodes)
+        np.add.at(self.lumped_mass, t.ravel(), np.repeat(density * self.area * self.thickness / 3.0, 3))
+        self._x = wp.zeros(mesh.n_nodes, dtype=wp.vec2d, device=_DEVICE)
+        self._tri = wp.array(t, dtype=wp.vec3i, device=_DEVICE)
+        self._dm_inv = wp.array(np.linalg.inv(dm), dtype=wp.mat22d, device=_DEVICE)
+        self._vol = wp.array(self.area * self.thickness, dtype=wp.float64, device=_DEVICE)
+        self._mode = wp.array(mode, dtype=wp.int32, device=_DEVICE)
+        self._prm = wp.array(prm, dtype=kernels.vec5d, device=_DEVICE)
+        self._slots = wp.array(slots, dtype=wp.int32, device=_DEVICE)
+        self._energy = wp.zeros(m, dtype=wp.float64, device=_DEVICE)
+        self._inverted = wp.zeros(m, dtype=wp.int32, device=_DEVICE)
+        self._grad = wp.zeros(mesh.n_nodes, dtype=wp.vec2d, device=_DEVICE)
+        self._hess = wp.zeros(self.pattern.nnz, dtype=wp.float64, device=_DEVICE)
 
     def _load(self, x: np.ndarray) -> None:
         # Copy into the preallocated array: no allocation per call.
