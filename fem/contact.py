@@ -228,8 +228,11 @@ class BarrierContact:
             g += self.friction.gradient(x)
         return g
 
-    def hessian(self, x: np.ndarray, project: bool | None = None) -> sp.csr_matrix:
+    def hessian(self, x: np.ndarray, project: bool | None = None) -> sp.coo_matrix:
         """Hessian of :meth:`energy`, (2 n_nodes, 2 n_nodes), DOFs [x0, y0, x1, ...], N/mm.
+
+        A COO matrix whose duplicate entries add up: the caller's own
+        conversion (``.tocsr()``) sums them once.
 
         With ``project`` True each pair's 6x6 block is projected to PSD
         (negative eigenvalues clamped to zero); False gives the exact Hessian;
@@ -241,10 +244,10 @@ class BarrierContact:
         """
         x = self._check(x)
         pairs, _, blocks = self._derivatives(x, self._project if project is None else bool(project))
-        H = _assemble(pairs, blocks, self._n)
         if self.friction is not None:
-            H = H + self.friction.hessian(x)
-        return H
+            pairs = np.concatenate([pairs, self.friction._pairs])
+            blocks = np.concatenate([blocks, self.friction._eval(x)[2]])
+        return _assemble(pairs, blocks, self._n)
 
     def max_step(self, x: np.ndarray, dx: np.ndarray) -> float:
         """Largest fraction in (0, 1] of step ``dx`` along which no vertex crosses an edge.
@@ -414,8 +417,8 @@ class Friction:
         """Friction force (negated), (n_nodes, 2), N."""
         return self._eval(x)[1]
 
-    def hessian(self, x: np.ndarray) -> sp.csr_matrix:
-        """Friction Hessian (PSD by construction in 2D), N/mm."""
+    def hessian(self, x: np.ndarray) -> sp.coo_matrix:
+        """Friction Hessian (PSD by construction in 2D), N/mm, COO with duplicates."""
         return _assemble(self._pairs, self._eval(x)[2], self._contact._n)
 
 
@@ -423,12 +426,10 @@ def _vec2(x: np.ndarray) -> wp.array:
     return wp.array(np.ascontiguousarray(x, dtype=np.float64), dtype=wp.vec2d, device=_DEVICE)
 
 
-def _assemble(pairs: np.ndarray, blocks: np.ndarray, n_nodes: int) -> sp.csr_matrix:
-    """Sum (m, 6, 6) pair blocks into the (2n, 2n) matrix, DOF 2*node + axis."""
+def _assemble(pairs: np.ndarray, blocks: np.ndarray, n_nodes: int) -> sp.coo_matrix:
+    """(m, 6, 6) pair blocks as one (2n, 2n) COO matrix, DOF 2*node + axis, duplicates unsummed."""
     size = 2 * n_nodes
-    if len(pairs) == 0:
-        return sp.csr_matrix((size, size))
-    dofs = (2 * pairs[:, :, None] + np.arange(2)).reshape(len(pairs), 6)
-    rows = np.broadcast_to(dofs[:, :, None], blocks.shape).ravel()
-    cols = np.broadcast_to(dofs[:, None, :], blocks.shape).ravel()
-    return sp.csr_matrix((blocks.ravel(), (rows, cols)), shape=(size, size))
+    dofs = (2 * pairs[:, :, None].astype(np.int64) + np.arange(2)).reshape(len(pairs), 6)
+    rows = np.broadcast_to(dofs[:, :, None], (len(pairs), 6, 6)).ravel()
+    cols = np.broadcast_to(dofs[:, None, :], (len(pairs), 6, 6)).ravel()
+    return sp.coo_matrix((blocks.reshape(-1), (rows, cols)), shape=(size, size))
