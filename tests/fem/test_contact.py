@@ -162,26 +162,32 @@ def test_no_energy_beyond_dhat_and_infinite_at_contact():
 
 def _first_crossing(x0, x1, edges, verts, t_max):
     """Exact earliest time in [0, t_max] a vertex lies on a non-incident edge, or None."""
+    v, e = np.meshgrid(verts, np.arange(len(edges)), indexing="ij")
+    v, e = v.ravel(), e.ravel()
+    keep = (v != edges[e, 0]) & (v != edges[e, 1])
+    v, a, b = v[keep], edges[e[keep], 0], edges[e[keep], 1]
+    u0, du = x0[b] - x0[a], (x1[b] - x0[b]) - (x1[a] - x0[a])
+    w0, dw = x0[v] - x0[a], (x1[v] - x0[v]) - (x1[a] - x0[a])
+
+    def cross(p, q):
+        return p[:, 0] * q[:, 1] - p[:, 1] * q[:, 0]
+
+    # cross(b - a, p - a) = c2 t^2 + c1 t + c0 vanishes when the vertex is on the edge's line.
+    c2, c1, c0 = cross(du, dw), cross(u0, dw) + cross(du, w0), cross(u0, w0)
+    disc = c1**2 - 4 * c2 * c0
+    real = disc >= 0
+    sq = np.sqrt(np.where(real, disc, 0.0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        quad = np.abs(c2) > 1e-14 * (np.abs(c1) + np.abs(c0))
+        roots = [np.where(quad, (-c1 - sq) / (2 * c2), -c0 / c1), np.where(quad, (-c1 + sq) / (2 * c2), np.nan)]
     first = None
-    for e in edges:
-        for v in verts:
-            if v in e:
-                continue
-            p0, a0, b0 = x0[v], x0[e[0]], x0[e[1]]
-            dp, da, db = x1[v] - p0, x1[e[0]] - a0, x1[e[1]] - b0
-            # cross(b - a, p - a) is quadratic in t.
-            u0, du = b0 - a0, db - da
-            w0, dw = p0 - a0, dp - da
-            c2 = du[0] * dw[1] - du[1] * dw[0]
-            c1 = u0[0] * dw[1] - u0[1] * dw[0] + du[0] * w0[1] - du[1] * w0[0]
-            c0 = u0[0] * w0[1] - u0[1] * w0[0]
-            roots = np.roots([c2, c1, c0]) if abs(c2) > 1e-300 else ([-c0 / c1] if c1 else [])
-            for t in np.real(roots[np.isreal(roots)] if len(roots) else roots):
-                if 0 <= t <= t_max:
-                    u, w = u0 + t * du, w0 + t * dw
-                    alpha = np.dot(w, u) / np.dot(u, u)
-                    if -1e-12 <= alpha <= 1 + 1e-12:
-                        first = t if first is None else min(first, t)
+    for t in roots:
+        ok = real & np.isfinite(t) & (t >= 0) & (t <= t_max)
+        u, w = u0 + t[:, None] * du, w0 + t[:, None] * dw
+        alpha = np.sum(u * w, axis=1) / np.sum(u * u, axis=1)
+        ok &= (alpha >= -1e-12) & (alpha <= 1 + 1e-12)
+        if ok.any():
+            first = min(t[ok].min(), first if first is not None else np.inf)
     return first
 
 
@@ -206,6 +212,22 @@ def test_max_step_never_lets_a_vertex_cross_an_edge():
             blocked += 1
             assert t < hit
     assert blocked >= 6, "most trajectories must cross without the step limit"
+
+
+def test_max_step_stops_a_body_folding_through_itself():
+    pts, edges = _comb()
+    c = BarrierContact(pts, edges, dhat=0.05, kappa=1.0)
+    verts = np.unique(edges)
+    rng = np.random.default_rng(2)
+    arm = pts[:, 0] > 1.5
+    for trial in range(4):
+        dx = rng.normal(scale=0.02, size=pts.shape)
+        dx[arm, 0] -= rng.uniform(0.3, 0.6) * np.clip(pts[arm, 1] / 2.0, 0, 1)  # right arm swings through the left
+        t = c.max_step(pts, dx)
+        hit = _first_crossing(pts, pts + dx, edges, verts, 1.0)
+        assert hit is not None
+        assert t < hit
+        assert not c.has_intersections(pts + t * dx)
 
 
 def test_max_step_is_one_for_a_free_step():
