@@ -49,7 +49,8 @@ class BarrierContact:
     """IPC barrier between all boundary vertices and non-incident boundary edges.
 
     Implements the solver's potential interface: ``energy``, ``gradient``,
-    ``hessian`` (PSD-projected), ``max_step`` and ``update``. Candidate pairs
+    ``hessian`` (exact, or PSD-projected with ``project=True``), ``max_step``
+    and ``update``. Candidate pairs
     are rebuilt at every new configuration, so line-search trial states never
     miss a pair. With ``friction > 0`` the energy also holds lagged smoothed
     Coulomb friction (see :class:`Friction`).
@@ -67,10 +68,11 @@ class BarrierContact:
         friction: Coulomb coefficient (0 = frictionless; the paper uses 1.0).
         slip_eps: slip length, mm, below which friction is a smooth stick
             (the ``f1`` mollifier); ``None`` = ``0.01 * dhat``.
-        project: what :meth:`hessian` returns by default: True, each pair's
-            block projected to PSD (always a descent direction); False, the
-            exact Hessian (far fewer Newton iterations while the elastic
-            stiffness keeps the tangent positive definite).
+        project: what :meth:`hessian` returns when not told: False (default),
+            the exact Hessian, for far fewer Newton iterations while the
+            elastic stiffness keeps the tangent positive definite (the solver
+            asks for ``project=True`` when a step is not a descent direction);
+            True, each pair's block projected to PSD.
     """
 
     def __init__(
@@ -81,7 +83,7 @@ class BarrierContact:
         kappa: float | None = None,
         friction: float = 0.0,
         slip_eps: float | None = None,
-        project: bool = True,
+        project: bool = False,
     ):
         points = np.ascontiguousarray(rest_points, dtype=np.float64)
         edges = np.ascontiguousarray(boundary_edges, dtype=np.int64)
@@ -127,7 +129,7 @@ class BarrierContact:
             self.friction = Friction(self, friction, 0.01 * self._dhat if slip_eps is None else slip_eps)
 
     @classmethod
-    def from_mesh(cls, mesh, dhat=None, kappa=None, friction=0.0, slip_eps=None, project=True, parts=None):
+    def from_mesh(cls, mesh, dhat=None, kappa=None, friction=0.0, slip_eps=None, project=False, parts=None):
         """Contact on a :class:`fem.mesh.Mesh`'s boundary.
 
         ``parts``: names in ``mesh.node_sets``; only boundary edges with both
@@ -238,9 +240,10 @@ class BarrierContact:
         (negative eigenvalues clamped to zero); False gives the exact Hessian;
         None takes the constructor's choice. The exact Hessian makes
         Newton converge far faster when the elastic stiffness keeps the total
-        positive definite (39 instead of 447 iterations on two pressed
-        blocks), so a solver should ask for ``project=False`` first and fall
-        back to the projection when the step is not a descent direction.
+        positive definite (39 instead of 446 iterations on two pressed
+        blocks, 118 instead of 885 on an 11k-DOF collapsing lattice), so a
+        solver should use it first and ask for the projection when the step
+        is not a descent direction.
         """
         x = self._check(x)
         pairs, _, blocks = self._derivatives(x, self._project if project is None else bool(project))

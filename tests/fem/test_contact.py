@@ -88,7 +88,7 @@ def test_energy_gradient_and_hessian_match_ipctk(case):
     assert c.energy(x) == pytest.approx(e_ref, rel=_MATCH)
     g = c.gradient(x)
     assert np.abs(g - g_ref).max() <= _MATCH * np.abs(g_ref).max()
-    h = c.hessian(x)
+    h = c.hessian(x, project=True)
     assert abs(h - h_ref).max() <= _MATCH * abs(h_ref).max()
 
 
@@ -140,9 +140,12 @@ def test_gradient_and_hessian_match_finite_differences_on_self_contact():
 def test_projected_hessian_is_psd_and_changes_only_indefinite_blocks():
     pts, edges, x, dhat = _configs()[0]
     c = BarrierContact(pts, edges, dhat=dhat, kappa=1.0)
-    H = c.hessian(x).toarray()
+    H = c.hessian(x, project=True).toarray()
     Hraw = c.hessian(x, project=False).toarray()
     scale = np.abs(Hraw).max()
+    assert np.array_equal(c.hessian(x).toarray(), Hraw), "exact unless asked (the solver asks on non-descent)"
+    projecting = BarrierContact(pts, edges, dhat=dhat, kappa=1.0, project=True)
+    assert np.array_equal(projecting.hessian(x).toarray(), H)
     assert np.linalg.eigvalsh(Hraw).min() < -1e-6 * scale, "raw barrier Hessian is indefinite here"
     assert np.linalg.eigvalsh(H).min() >= -1e-10 * scale
     assert np.allclose(H, H.T, atol=1e-12 * scale)

@@ -114,7 +114,7 @@ def _dragged_blocks(mu):
     top = np.flatnonzero(p[:, 1] > p[:, 1].max() - 1e-9)
     model = ElasticModel(mesh, {"lower": NeoHookean(c10=50 * MATERIAL.c10), "upper": MATERIAL})
     dhat = 0.05
-    contact = BarrierContact.from_mesh(mesh, dhat=dhat, kappa=barrier_stiffness(MU, dhat), friction=mu, project=False)
+    contact = BarrierContact.from_mesh(mesh, dhat=dhat, kappa=barrier_stiffness(MU, dhat), friction=mu)
     res = solve(model, [Fixed(bottom), Displacement(top, (0.8, -0.25))], potentials=[contact],
                 options=SolverOptions(steps=6))
     return mesh, res, top
