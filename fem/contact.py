@@ -14,8 +14,6 @@ Units follow the FEM (mm, N, MPa): ``dhat`` in mm and ``kappa`` in N/mm^3, so
 that ``kappa * b`` (b in mm^4) is an energy in N mm.
 """
 
-import dataclasses
-
 import ipctk
 import numpy as np
 import scipy.sparse as sp
@@ -23,6 +21,7 @@ import warp as wp
 from scipy.spatial import cKDTree
 
 from fem import _contact_kernels as _k
+from fem.materials import DRAGON_SKIN_10_C10
 
 _DEVICE = "cpu"
 
@@ -46,19 +45,12 @@ def barrier_stiffness(mu: float, dhat: float, thickness: float = 1.0, scale: flo
     return scale * mu * thickness / dhat**2
 
 
-@dataclasses.dataclass(frozen=True)
-class _Pairs:
-    """Point-edge candidates at one configuration and their evaluations."""
-
-    nodes: np.ndarray  # (m, 3) int32: vertex, edge start, edge end (global node ids)
-    x: np.ndarray  # configuration they were found at, (n_nodes, 2)
-
-
 class BarrierContact:
     """IPC barrier between all boundary vertices and non-incident boundary edges.
 
     Implements the solver's potential interface: ``energy``, ``gradient``,
-    ``hessian`` (PSD-projected), ``max_step`` and ``update``. Candidate pairs
+    ``hessian`` (exact, or PSD-projected with ``project=True``), ``max_step``
+    and ``update``. Candidate pairs
     are rebuilt at every new configuration, so line-search trial states never
     miss a pair. With ``friction > 0`` the energy also holds lagged smoothed
     Coulomb friction (see :class:`Friction`).
@@ -70,14 +62,17 @@ class BarrierContact:
             picks half the median boundary edge length (capped below the
             smallest rest gap). Must be below the smallest rest distance of a
             vertex to a non-incident edge, or the rest state would be loaded.
-        kappa: barrier stiffness, N/mm^3 (see :func:`barrier_stiffness`).
+        kappa: barrier stiffness, N/mm^3; ``None`` =
+            ``barrier_stiffness(mu, dhat)`` for Dragon Skin 10 (mu = 2 C10) at
+            1 mm thickness. Pass :func:`barrier_stiffness` of your material.
         friction: Coulomb coefficient (0 = frictionless; the paper uses 1.0).
         slip_eps: slip length, mm, below which friction is a smooth stick
             (the ``f1`` mollifier); ``None`` = ``0.01 * dhat``.
-        project: what :meth:`hessian` returns by default: True, each pair's
-            block projected to PSD (always a descent direction); False, the
-            exact Hessian (far fewer Newton iterations while the elastic
-            stiffness keeps the tangent positive definite).
+        project: what :meth:`hessian` returns when not told: False (default),
+            the exact Hessian, for far fewer Newton iterations while the
+            elastic stiffness keeps the tangent positive definite (the solver
+            asks for ``project=True`` when a step is not a descent direction);
+            True, each pair's block projected to PSD.
     """
 
     def __init__(
@@ -85,10 +80,10 @@ class BarrierContact:
         rest_points: np.ndarray,
         boundary_edges: np.ndarray,
         dhat: float | None = None,
-        kappa: float = 1.0,
+        kappa: float | None = None,
         friction: float = 0.0,
         slip_eps: float | None = None,
-        project: bool = True,
+        project: bool = False,
     ):
         points = np.ascontiguousarray(rest_points, dtype=np.float64)
         edges = np.ascontiguousarray(boundary_edges, dtype=np.int64)
@@ -102,7 +97,7 @@ class BarrierContact:
             )
         if np.any(edges[:, 0] == edges[:, 1]):
             raise ValueError("boundary_edges: an edge joins a node to itself")
-        if not kappa > 0:
+        if kappa is not None and not kappa > 0:
             raise ValueError(f"kappa={kappa!r} must be > 0 (N/mm^3)")
         if not friction >= 0:
             raise ValueError(f"friction={friction!r} must be >= 0")
@@ -112,7 +107,6 @@ class BarrierContact:
         lengths = np.linalg.norm(points[edges[:, 1]] - points[edges[:, 0]], axis=1)
         if lengths.min() <= 0:
             raise ValueError("boundary_edges: an edge has zero length at rest")
-        self._kappa = float(kappa)
         gap = self._min_rest_gap(points, lengths)
         if dhat is None:
             dhat = min(0.5 * float(np.median(lengths)), 0.5 * gap)
@@ -122,6 +116,7 @@ class BarrierContact:
                 "between a boundary vertex and a non-incident boundary edge"
             )
         self._dhat = float(dhat)
+        self._kappa = float(barrier_stiffness(2 * DRAGON_SKIN_10_C10, self._dhat) if kappa is None else kappa)
         self._rest = points
         self._ipc_mesh = ipctk.CollisionMesh.build_from_full_mesh(
             np.asfortranarray(points), np.asfortranarray(edges.astype(np.int32))
@@ -134,7 +129,7 @@ class BarrierContact:
             self.friction = Friction(self, friction, 0.01 * self._dhat if slip_eps is None else slip_eps)
 
     @classmethod
-    def from_mesh(cls, mesh, dhat=None, kappa=1.0, friction=0.0, slip_eps=None, project=True, parts=None):
+    def from_mesh(cls, mesh, dhat=None, kappa=None, friction=0.0, slip_eps=None, project=False, parts=None):
         """Contact on a :class:`fem.mesh.Mesh`'s boundary.
 
         ``parts``: names in ``mesh.node_sets``; only boundary edges with both
@@ -235,23 +230,27 @@ class BarrierContact:
             g += self.friction.gradient(x)
         return g
 
-    def hessian(self, x: np.ndarray, project: bool | None = None) -> sp.csr_matrix:
+    def hessian(self, x: np.ndarray, project: bool | None = None) -> sp.coo_matrix:
         """Hessian of :meth:`energy`, (2 n_nodes, 2 n_nodes), DOFs [x0, y0, x1, ...], N/mm.
+
+        A COO matrix whose duplicate entries add up: the caller's own
+        conversion (``.tocsr()``) sums them once.
 
         With ``project`` True each pair's 6x6 block is projected to PSD
         (negative eigenvalues clamped to zero); False gives the exact Hessian;
         None takes the constructor's choice. The exact Hessian makes
         Newton converge far faster when the elastic stiffness keeps the total
-        positive definite (39 instead of 447 iterations on two pressed
-        blocks), so a solver should ask for ``project=False`` first and fall
-        back to the projection when the step is not a descent direction.
+        positive definite (39 instead of 446 iterations on two pressed
+        blocks, 118 instead of 885 on an 11k-DOF collapsing lattice), so a
+        solver should use it first and ask for the projection when the step
+        is not a descent direction.
         """
         x = self._check(x)
         pairs, _, blocks = self._derivatives(x, self._project if project is None else bool(project))
-        H = _assemble(pairs, blocks, self._n)
         if self.friction is not None:
-            H = H + self.friction.hessian(x)
-        return H
+            pairs = np.concatenate([pairs, self.friction._pairs])
+            blocks = np.concatenate([blocks, self.friction._eval(x)[2]])
+        return _assemble(pairs, blocks, self._n)
 
     def max_step(self, x: np.ndarray, dx: np.ndarray) -> float:
         """Largest fraction in (0, 1] of step ``dx`` along which no vertex crosses an edge.
@@ -421,8 +420,8 @@ class Friction:
         """Friction force (negated), (n_nodes, 2), N."""
         return self._eval(x)[1]
 
-    def hessian(self, x: np.ndarray) -> sp.csr_matrix:
-        """Friction Hessian (PSD by construction in 2D), N/mm."""
+    def hessian(self, x: np.ndarray) -> sp.coo_matrix:
+        """Friction Hessian (PSD by construction in 2D), N/mm, COO with duplicates."""
         return _assemble(self._pairs, self._eval(x)[2], self._contact._n)
 
 
@@ -430,12 +429,10 @@ def _vec2(x: np.ndarray) -> wp.array:
     return wp.array(np.ascontiguousarray(x, dtype=np.float64), dtype=wp.vec2d, device=_DEVICE)
 
 
-def _assemble(pairs: np.ndarray, blocks: np.ndarray, n_nodes: int) -> sp.csr_matrix:
-    """Sum (m, 6, 6) pair blocks into the (2n, 2n) matrix, DOF 2*node + axis."""
+def _assemble(pairs: np.ndarray, blocks: np.ndarray, n_nodes: int) -> sp.coo_matrix:
+    """(m, 6, 6) pair blocks as one (2n, 2n) COO matrix, DOF 2*node + axis, duplicates unsummed."""
     size = 2 * n_nodes
-    if len(pairs) == 0:
-        return sp.csr_matrix((size, size))
-    dofs = (2 * pairs[:, :, None] + np.arange(2)).reshape(len(pairs), 6)
-    rows = np.broadcast_to(dofs[:, :, None], blocks.shape).ravel()
-    cols = np.broadcast_to(dofs[:, None, :], blocks.shape).ravel()
-    return sp.csr_matrix((blocks.ravel(), (rows, cols)), shape=(size, size))
+    dofs = (2 * pairs[:, :, None].astype(np.int64) + np.arange(2)).reshape(len(pairs), 6)
+    rows = np.broadcast_to(dofs[:, :, None], (len(pairs), 6, 6)).ravel()
+    cols = np.broadcast_to(dofs[:, None, :], (len(pairs), 6, 6)).ravel()
+    return sp.coo_matrix((blocks.reshape(-1), (rows, cols)), shape=(size, size))

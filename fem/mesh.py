@@ -15,7 +15,6 @@ import shapely.validation
 import triangle as _triangle
 from shapely.geometry import LinearRing, LineString, MultiPolygon, Polygon
 from shapely.geometry.base import BaseGeometry
-from shapely.ops import unary_union
 
 # Relative to the squared mean edge length: a triangle this flat (or flatter)
 # is degenerate; relative to the bounding-box size: points this close coincide.
@@ -107,6 +106,10 @@ class Mesh:
             raise MeshError(f"node set {name!r} does not exist; valid names are {sorted(self.node_sets)}")
         return self.node_sets[name]
 
+    def interface(self, a: str, b: str) -> np.ndarray:
+        """Nodes shared by the node sets `a` and `b` (e.g. the lattice-shell interface of the objective)."""
+        return np.intersect1d(self.nodes(a), self.nodes(b)).astype(np.int32)
+
     def nodes_where(self, predicate) -> np.ndarray:
         """Indices of the nodes whose coordinates satisfy `predicate(x, y) -> bool array`."""
         return np.flatnonzero(predicate(self.points[:, 0], self.points[:, 1])).astype(np.int32)
@@ -134,12 +137,20 @@ def _boundary_edges(tri: np.ndarray) -> np.ndarray:
 
 
 def as_polygon(geometry, name: str = "geometry") -> Polygon | MultiPolygon:
-    """A valid shapely (Multi)Polygon from a polygon, a closed ring or an (k, 2) array of a closed outline.
+    """A valid shapely (Multi)Polygon from a polygon, a trimesh Path2D, a closed ring or a closed (k, 2) outline.
 
     An outline given as vertices must close: its last vertex equals its first.
     """
     if isinstance(geometry, (Polygon, MultiPolygon)):
         poly = geometry
+    elif hasattr(geometry, "polygons_closed"):
+        # A trimesh Path2D: its closed loops, nested by even-odd (a loop inside another is a hole).
+        loops = [p for p in geometry.polygons_closed if p is not None]
+        if not loops:
+            raise MeshError(f"{name} (a trimesh path) has no closed loop; a polygon outline must end where it starts")
+        poly = loops[0]
+        for loop in loops[1:]:
+            poly = poly.symmetric_difference(loop)
     elif isinstance(geometry, BaseGeometry):
         if not isinstance(geometry, (LineString, LinearRing)):
             raise MeshError(f"{name} is a {geometry.geom_type}; expected Polygon, MultiPolygon or a closed ring")
@@ -167,7 +178,7 @@ def mesh_polygon(geometry, size: float, regions: Mapping[str, BaseGeometry] | No
                  min_angle: float = 30.0) -> Mesh:
     """Mesh a polygon with holes (or several) into quality triangles of edge length about `size` mm.
 
-    geometry: shapely Polygon / MultiPolygon, a closed ring, or a closed (k, 2) outline.
+    geometry: shapely Polygon / MultiPolygon, trimesh Path2D, a closed ring, or a closed (k, 2) outline.
     size: target edge length, mm; triangles are no larger than an equilateral one of this edge.
     regions: name -> shapely geometry. Areal regions (polygons) put their
         boundaries into the mesh as element edges and give an element set
@@ -190,9 +201,15 @@ def mesh_polygon(geometry, size: float, regions: Mapping[str, BaseGeometry] | No
             lines.append(geom.boundary.intersection(poly))
         elif geom.geom_type in ("LineString", "MultiLineString", "LinearRing"):
             lines.append(geom.intersection(poly))
-    # unary_union nodes the linework: crossing lines are split at their intersection.
-    linework = unary_union([g for g in lines if not g.is_empty and g.length > 0])
-    vertices, segments = _pslg(linework, tol=_TOLERANCE * max(1.0, max(np.ptp(np.asarray(poly.bounds).reshape(2, 2), axis=0))))
+    # union_all on a fine precision grid nodes the linework robustly: lines
+    # that cross or touch are split at one shared, snapped vertex (a T-junction
+    # left unsplit by round-off makes Triangle fail or refine without end).
+    # A power of ten keeps round coordinates exact; it is far above round-off
+    # and far below any feature.
+    extent = max(1.0, float(np.max(np.ptp(np.asarray(poly.bounds).reshape(2, 2), axis=0))))
+    grid = 10.0 ** np.floor(np.log10(0.1 * _TOLERANCE * extent))
+    linework = shapely.union_all([g for g in lines if not g.is_empty and g.length > 0], grid_size=grid)
+    vertices, segments = _pslg(linework)
     holes = [np.asarray(Polygon(r).representative_point().coords[0])
              for p in getattr(poly, "geoms", [poly]) for r in p.interiors]
     spec = {"vertices": vertices, "segments": segments}
@@ -229,22 +246,20 @@ def mesh_polygon(geometry, size: float, regions: Mapping[str, BaseGeometry] | No
     return Mesh(pts, tri, None, node_sets, element_sets)
 
 
-def _pslg(linework: BaseGeometry, tol: float) -> tuple[np.ndarray, np.ndarray]:
-    # Vertices (merged within tol) and segments of noded linework.
+def _pslg(linework: BaseGeometry) -> tuple[np.ndarray, np.ndarray]:
+    # Vertices and segments of noded, grid-snapped linework (equal coordinates are one vertex).
     parts = getattr(linework, "geoms", [linework])
     coords, segs = [], []
+    start = 0
     for part in parts:
         if part.geom_type not in ("LineString", "LinearRing"):
             continue
         c = np.asarray(part.coords)
-        start = sum(len(x) for x in coords)
         coords.append(c)
         idx = np.arange(start, start + len(c))
         segs.append(np.stack([idx[:-1], idx[1:]], axis=1))
-    allc = np.concatenate(coords)
-    key = np.round(allc / tol).astype(np.int64)
-    _, first, inv = np.unique(key, axis=0, return_index=True, return_inverse=True)
-    vertices = allc[first]
+        start += len(c)
+    vertices, inv = np.unique(np.concatenate(coords), axis=0, return_inverse=True)
     seg = inv.ravel()[np.concatenate(segs)]
     seg = seg[seg[:, 0] != seg[:, 1]]
     seg = np.unique(np.sort(seg, axis=1), axis=0)

@@ -7,7 +7,10 @@ The total potential at pseudo-time t is
 with E the strain energy (Warp kernels), f the dead loads, the SMA wires'
 constant tension times their length, the extra potentials (e.g. the contact
 barrier) and, optionally, an inertia term that makes each step an
-incremental potential of implicit Euler. Each Newton step solves with the
+incremental potential of implicit Euler. A step starts from the secant
+predictor along the last two converged states (the tangent predictor of
+the prescribed motion when there is no history, or the last state), if it
+neither inverts nor collides. Each Newton step solves with the
 exact tangent; when that is not a descent direction (past a bifurcation) it
 is re-solved with every element's stress derivative projected to PSD. The
 line search starts at the largest collision-free fraction the potentials
@@ -19,6 +22,7 @@ Units: mm, N, MPa, s, tonne.
 
 from __future__ import annotations
 
+import inspect
 import time
 from dataclasses import dataclass
 from typing import Protocol, Sequence
@@ -41,7 +45,16 @@ LINEAR_SOLVERS = ("qdldl", "splu")
 
 
 class Potential(Protocol):
-    """An extra energy term, evaluated at the current node positions x (n, 2), mm."""
+    """An extra energy term, evaluated at the current node positions x (n, 2), mm.
+
+    energy (N mm), gradient (n, 2) N, hessian (2n, 2n) in DOF order [x0, y0, x1, ...];
+    max_step: the largest collision-free fraction in (0, 1] of a step dx (n, 2);
+    update: called after each accepted iterate and each converged step, and
+        with the last converged state when a failed step is cut.
+    `hessian` returns a PSD matrix, or takes a keyword `project` and returns
+    its PSD projection when `project=True`: the solver asks for that in its
+    non-descent fallback, together with the projected elastic blocks.
+    """
 
     def energy(self, x: np.ndarray) -> float: ...
     def gradient(self, x: np.ndarray) -> np.ndarray: ...
@@ -102,55 +115,67 @@ class _Factorization:
     def __init__(self, kind: str):
         self.kind = kind
         self._solver = None
-        self._source = None
+        self._source = None  # the pattern analysed last: indices, indptr, upper-triangle cut
+        self._indptr = None
         self._cut = None
-
-    def _upper(self, a: sp.csr_matrix) -> sp.csc_matrix:
-        if self._source is not a.indices:
-            rows = np.repeat(np.arange(a.shape[0]), np.diff(a.indptr))
-            mask = a.indices <= rows
-            indptr = np.concatenate([[0], np.cumsum(np.bincount(rows[mask], minlength=a.shape[0]))])
-            self._cut = (mask, a.indices[mask], indptr.astype(a.indptr.dtype))
-            self._source = a.indices
-        mask, indices, indptr = self._cut
-        return sp.csc_matrix((a.data[mask], indices, indptr), shape=a.shape)
 
     def solve(self, a: sp.csr_matrix, b: np.ndarray) -> np.ndarray:
         if self.kind == "splu":
             lu = spla.splu(a.tocsc(), permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True})
             return lu.solve(b)
-        upper = self._upper(a)
-        same = (self._solver is not None and np.array_equal(upper.indptr, self._pattern[0])
-                and np.array_equal(upper.indices, self._pattern[1]))
+        same = self._source is not None and (self._source is a.indices or (
+            len(self._source) == len(a.indices) and np.array_equal(self._indptr, a.indptr)
+            and np.array_equal(self._source, a.indices)))
         if same:
+            # The same pattern again: new values only, symbolic analysis kept.
+            mask, upper = self._cut
+            upper.data = a.data[mask]
             self._solver.update(upper, upper=True)
-        else:
-            self._solver = qdldl.Solver(upper, upper=True)
-            self._pattern = (upper.indptr, upper.indices)
+            return self._solver.solve(b)
+        rows = np.repeat(np.arange(a.shape[0]), np.diff(a.indptr))
+        mask = a.indices <= rows
+        indptr = np.concatenate([[0], np.cumsum(np.bincount(rows[mask], minlength=a.shape[0]))])
+        upper = sp.csc_matrix((a.data[mask], a.indices[mask], indptr.astype(a.indptr.dtype)), shape=a.shape)
+        self._solver = qdldl.Solver(upper, upper=True)
+        self._source, self._indptr, self._cut = a.indices, a.indptr, (mask, upper)
         return self._solver.solve(b)
 
 
 class _Reducer:
-    # Maps the fixed full pattern to the pattern of P' H P once; each call is then one bincount.
-    def __init__(self, pattern: sp.csr_matrix, dof_map: np.ndarray, n: int):
+    # Maps the fixed full pattern (elastic entries, then fixed extra entries
+    # such as the wires') to the pattern of P' H P once; each call is then one
+    # bincount. Each node DOF maps to at most one unknown, so P' H P just sums
+    # the entries that land on the same pair of unknowns.
+    def __init__(self, pattern: sp.csr_matrix, dof_map: np.ndarray, n: int, extra_rows: np.ndarray,
+                 extra_cols: np.ndarray):
         rows = np.repeat(np.arange(pattern.shape[0]), np.diff(pattern.indptr))
-        r, c = dof_map[rows], dof_map[pattern.indices]
+        r = dof_map[np.concatenate([rows, extra_rows])]
+        c = dof_map[np.concatenate([pattern.indices, extra_cols])]
         keep = (r >= 0) & (c >= 0)
-        key = r[keep] * n + c[keep]
-        uniq, inv = np.unique(key, return_inverse=True)
+        uniq, inv = np.unique(r[keep] * n + c[keep], return_inverse=True)
         self.keep = np.flatnonzero(keep)
         self.target = inv.ravel()
         rr, cc = uniq // n, uniq % n
-        indptr = np.concatenate([[0], np.cumsum(np.bincount(rr, minlength=n))])
         self.indices = cc.astype(np.int32)
-        self.indptr = indptr.astype(np.int32)
+        self.indptr = np.concatenate([[0], np.cumsum(np.bincount(rr, minlength=n))]).astype(np.int32)
         self.n = n
+        self.n_extra = len(extra_rows)
+        self.dof_map = dof_map
         self.diag = np.flatnonzero(pattern.indices == rows)
         self.diag_rows = rows[self.diag]
 
-    def __call__(self, data: np.ndarray) -> sp.csr_matrix:
+    def __call__(self, data: np.ndarray, extra: np.ndarray | None = None) -> sp.csr_matrix:
+        if self.n_extra:
+            data = np.concatenate([data, np.zeros(self.n_extra) if extra is None else extra])
         vals = np.bincount(self.target, weights=data[self.keep], minlength=len(self.indices))
         return sp.csr_matrix((vals, self.indices, self.indptr), shape=(self.n, self.n))
+
+    def restrict(self, h: sp.spmatrix) -> sp.csr_matrix:
+        # P' H P of a matrix with its own pattern.
+        h = sp.coo_matrix(h)
+        r, c = self.dof_map[h.row], self.dof_map[h.col]
+        keep = (r >= 0) & (c >= 0)
+        return sp.csr_matrix((h.data[keep], (r[keep], c[keep])), shape=(self.n, self.n))
 
 
 def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Potential] = (),
@@ -168,15 +193,18 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
     red = ls.reduction
     if red.n_unknowns == 0:
         raise LoadError("loads constrain every DOF; valid: at least one free DOF")
-    n_dof = 2 * mesh.n_nodes
-    reducer = _Reducer(model.pattern, red.dof_map, red.n_unknowns)
+    trip = ls.wire_terms(mesh.points, 1.0, mesh)[2]
+    wire_rows, wire_cols = (trip[0], trip[1]) if trip is not None else (np.zeros(0, int), np.zeros(0, int))
+    reducer = _Reducer(model.pattern, red.dof_map, red.n_unknowns, wire_rows, wire_cols)
     factor = _Factorization(options.linear_solver)
+    # A potential whose hessian takes `project=` is asked for its PSD projection
+    # when the elastic blocks are projected (the non-descent fallback).
+    projectable_potentials = [("project" in inspect.signature(p.hessian).parameters) for p in potentials]
     mass = np.repeat(model.lumped_mass, 2)
     x0 = mesh.points
-    mu = max(np.max(np.abs(model._prm.numpy()[:, :2]).sum(axis=1)) * 2.0, np.finfo(float).tiny)
     size = np.sqrt(np.abs(model.area).sum())
     # Residuals below this (N) are round-off for this mesh and material.
-    atol = 1e3 * np.finfo(np.float64).eps * mu * model.thickness * size
+    atol = 1e3 * np.finfo(np.float64).eps * model.shear_modulus * model.thickness * size
     stats = {"assembly_seconds": 0.0, "linear_solve_seconds": 0.0, "line_search_seconds": 0.0,
              "cuts": 0, "projected_steps": 0, "linear_solver": options.linear_solver}
 
@@ -189,12 +217,12 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
         e_el = model.energy(x)
         if not np.isfinite(e_el):
             return np.inf, e_el
-        total = e_el - ls.external_force(t) @ u.ravel() + ls.wire_terms(x, t, mesh)[0]
+        total = e_el - _dot(ls.external_force(t), u.ravel()) + ls.wire_terms(x, t, mesh)[0]
         total += sum(p.energy(x) for p in potentials)
         if inertia is not None:
             xt, h = inertia
             d = (x - xt).ravel()
-            total += 0.5 * d @ (mass * d) / h**2
+            total += 0.5 * _dot(d, mass * d) / h**2
         return total, e_el
 
     def full_gradient(x, u, t, inertia, project):
@@ -209,17 +237,11 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
             g += mass * (x - xt).ravel() / h**2
             data = data.copy()
             data[reducer.diag] += mass[reducer.diag_rows] / h**2
-        k = reducer(data)
-        extra = None
-        if trip is not None:
-            extra = sp.csr_matrix((trip[2], (trip[0], trip[1])), shape=(n_dof, n_dof))
-        for p in potentials:
+        k = reducer(data, None if trip is None else trip[2])
+        for p, projectable in zip(potentials, projectable_potentials):
             g += np.asarray(p.gradient(x)).ravel()
-            hp = sp.csr_matrix(p.hessian(x))
-            extra = hp if extra is None else extra + hp
-        if extra is not None:
-            pr = red.prolongation
-            k = (k + (pr.T @ extra @ pr)).tocsr()
+            hp = p.hessian(x, project=True) if project and projectable else p.hessian(x)
+            k = k + reducer.restrict(hp)
         stats["assembly_seconds"] += time.perf_counter() - t0
         return e_el, g, k
 
@@ -279,9 +301,9 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
             project = options.projection == "always"
             e_el, g, k = full_gradient(x, u, t, inertia, project)
             gr = red.restrict(g)
-            gnorm = np.linalg.norm(gr)
+            gnorm = _norm(gr)
             # Force scale: the loads, or the internal forces including reactions.
-            ref = max(np.linalg.norm(g + ls.external_force(t)), np.linalg.norm(ls.external_force(t)), atol)
+            ref = max(_norm(g + ls.external_force(t)), _norm(ls.external_force(t)), atol)
             if gnorm <= max(options.rtol * ref, atol):
                 converged_gradient[0] = g
                 return q, spent + it - 1, None
@@ -328,7 +350,7 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
                 p.update(xn)
         x, u = state(q, t)
         g = full_gradient(x, u, t, inertia, False)[1]
-        if np.linalg.norm(red.restrict(g)) <= max(options.rtol * ref, atol):
+        if _norm(red.restrict(g)) <= max(options.rtol * ref, atol):
             converged_gradient[0] = g
             return q, spent + options.max_iterations, None
         return q, spent + options.max_iterations, "iteration limit"
@@ -375,12 +397,16 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
                 for p in potentials:
                     p.update(xn)
                 sub = min(2 * sub, dt)
-            elif cuts < options.max_cuts:
-                cuts += 1
-                stats["cuts"] += 1
-                sub = 0.5 * (t_next - t_cur)
             else:
-                reason, failed_time = why, t_next
+                # Roll the potentials' lagged state (e.g. friction) back to the last converged state.
+                for p in potentials:
+                    p.update(x_prev)
+                if cuts < options.max_cuts:
+                    cuts += 1
+                    stats["cuts"] += 1
+                    sub = 0.5 * (t_next - t_cur)
+                else:
+                    reason, failed_time = why, t_next
         if reason is not None:
             break
         t_cur = t_target
@@ -402,6 +428,16 @@ def _direction(k: sp.csr_matrix, gr: np.ndarray, factor: _Factorization, stats: 
     stats["linear_solve_seconds"] += time.perf_counter() - t0
     # LDL' without pivoting on a singular or badly indefinite tangent returns
     # garbage rather than failing: check the residual of the solve.
-    if not np.all(np.isfinite(dq)) or np.linalg.norm(k @ dq + gr) > _SOLVE_RTOL * np.linalg.norm(gr):
+    if not np.all(np.isfinite(dq)) or _norm(k @ dq + gr) > _SOLVE_RTOL * _norm(gr):
         return None, None
-    return dq, float(gr @ dq)
+    return dq, _dot(gr, dq)
+
+
+# Vector reductions without BLAS: on a shared machine OpenBLAS' threads make a
+# 10k-element dot product cost 0.1-3 ms instead of 10 us.
+def _dot(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.einsum("i,i", a, b))
+
+
+def _norm(a: np.ndarray) -> float:
+    return float(np.sqrt(np.einsum("i,i", a, a)))

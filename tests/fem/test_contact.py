@@ -6,8 +6,10 @@ import pytest
 
 from fem.contact import BarrierContact, barrier_stiffness
 
-# Relative tolerance of float64 sums of O(100) barrier terms against ipctk.
+# Relative agreement with ipctk: round-off of float64 sums of O(100) barrier terms (seen: 1e-13).
 _MATCH = 1e-10
+# Relative error of central differences with step 1e-7 mm on O(1) coordinates (seen: 6e-10).
+_FD = 1e-7
 
 
 def _loop(corners, n):
@@ -86,8 +88,8 @@ def test_energy_gradient_and_hessian_match_ipctk(case):
     assert c.energy(x) == pytest.approx(e_ref, rel=_MATCH)
     g = c.gradient(x)
     assert np.abs(g - g_ref).max() <= _MATCH * np.abs(g_ref).max()
-    h = c.hessian(x)
-    assert abs(h - h_ref).max() <= 1e-9 * abs(h_ref).max()
+    h = c.hessian(x, project=True)
+    assert abs(h - h_ref).max() <= _MATCH * abs(h_ref).max()
 
 
 def _fd_gradient(f, x, h):
@@ -115,10 +117,10 @@ def test_gradient_and_hessian_match_finite_differences_per_distance_type(kind):
     assert 0 < c.min_distance(x) < c.dhat
     g = c.gradient(x)
     g_fd = _fd_gradient(c.energy, x, 1e-7)
-    assert np.abs(g - g_fd).max() <= 1e-6 * np.abs(g).max()
+    assert np.abs(g - g_fd).max() <= _FD * np.abs(g).max()
     H = c.hessian(x, project=False).toarray()
     H_fd = np.stack([_fd_gradient(lambda y, i=i: c.gradient(y).ravel()[i], x, 1e-7).ravel() for i in range(x.size)])
-    assert np.abs(H - H_fd).max() <= 1e-5 * np.abs(H).max()
+    assert np.abs(H - H_fd).max() <= _FD * np.abs(H).max()
     assert np.allclose(H, H.T, rtol=0, atol=1e-12 * np.abs(H).max())
 
 
@@ -129,18 +131,21 @@ def test_gradient_and_hessian_match_finite_differences_on_self_contact():
     v = rng.normal(size=x.shape)
     h = 1e-7
     slope = (c.energy(x + h * v) - c.energy(x - h * v)) / (2 * h)
-    assert slope == pytest.approx(np.sum(c.gradient(x) * v), rel=1e-6)
+    assert slope == pytest.approx(np.sum(c.gradient(x) * v), rel=_FD)
     Hv = c.hessian(x, project=False) @ v.ravel()
     Hv_fd = ((c.gradient(x + h * v) - c.gradient(x - h * v)) / (2 * h)).ravel()
-    assert np.abs(Hv - Hv_fd).max() <= 1e-5 * np.abs(Hv).max()
+    assert np.abs(Hv - Hv_fd).max() <= _FD * np.abs(Hv).max()
 
 
 def test_projected_hessian_is_psd_and_changes_only_indefinite_blocks():
     pts, edges, x, dhat = _configs()[0]
     c = BarrierContact(pts, edges, dhat=dhat, kappa=1.0)
-    H = c.hessian(x).toarray()
+    H = c.hessian(x, project=True).toarray()
     Hraw = c.hessian(x, project=False).toarray()
     scale = np.abs(Hraw).max()
+    assert np.array_equal(c.hessian(x).toarray(), Hraw), "exact unless asked (the solver asks on non-descent)"
+    projecting = BarrierContact(pts, edges, dhat=dhat, kappa=1.0, project=True)
+    assert np.array_equal(projecting.hessian(x).toarray(), H)
     assert np.linalg.eigvalsh(Hraw).min() < -1e-6 * scale, "raw barrier Hessian is indefinite here"
     assert np.linalg.eigvalsh(H).min() >= -1e-10 * scale
     assert np.allclose(H, H.T, atol=1e-12 * scale)
@@ -160,26 +165,32 @@ def test_no_energy_beyond_dhat_and_infinite_at_contact():
 
 def _first_crossing(x0, x1, edges, verts, t_max):
     """Exact earliest time in [0, t_max] a vertex lies on a non-incident edge, or None."""
+    v, e = np.meshgrid(verts, np.arange(len(edges)), indexing="ij")
+    v, e = v.ravel(), e.ravel()
+    keep = (v != edges[e, 0]) & (v != edges[e, 1])
+    v, a, b = v[keep], edges[e[keep], 0], edges[e[keep], 1]
+    u0, du = x0[b] - x0[a], (x1[b] - x0[b]) - (x1[a] - x0[a])
+    w0, dw = x0[v] - x0[a], (x1[v] - x0[v]) - (x1[a] - x0[a])
+
+    def cross(p, q):
+        return p[:, 0] * q[:, 1] - p[:, 1] * q[:, 0]
+
+    # cross(b - a, p - a) = c2 t^2 + c1 t + c0 vanishes when the vertex is on the edge's line.
+    c2, c1, c0 = cross(du, dw), cross(u0, dw) + cross(du, w0), cross(u0, w0)
+    disc = c1**2 - 4 * c2 * c0
+    real = disc >= 0
+    sq = np.sqrt(np.where(real, disc, 0.0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        quad = np.abs(c2) > 1e-14 * (np.abs(c1) + np.abs(c0))
+        roots = [np.where(quad, (-c1 - sq) / (2 * c2), -c0 / c1), np.where(quad, (-c1 + sq) / (2 * c2), np.nan)]
     first = None
-    for e in edges:
-        for v in verts:
-            if v in e:
-                continue
-            p0, a0, b0 = x0[v], x0[e[0]], x0[e[1]]
-            dp, da, db = x1[v] - p0, x1[e[0]] - a0, x1[e[1]] - b0
-            # cross(b - a, p - a) is quadratic in t.
-            u0, du = b0 - a0, db - da
-            w0, dw = p0 - a0, dp - da
-            c2 = du[0] * dw[1] - du[1] * dw[0]
-            c1 = u0[0] * dw[1] - u0[1] * dw[0] + du[0] * w0[1] - du[1] * w0[0]
-            c0 = u0[0] * w0[1] - u0[1] * w0[0]
-            roots = np.roots([c2, c1, c0]) if abs(c2) > 1e-300 else ([-c0 / c1] if c1 else [])
-            for t in np.real(roots[np.isreal(roots)] if len(roots) else roots):
-                if 0 <= t <= t_max:
-                    u, w = u0 + t * du, w0 + t * dw
-                    alpha = np.dot(w, u) / np.dot(u, u)
-                    if -1e-12 <= alpha <= 1 + 1e-12:
-                        first = t if first is None else min(first, t)
+    for t in roots:
+        ok = real & np.isfinite(t) & (t >= 0) & (t <= t_max)
+        u, w = u0 + t[:, None] * du, w0 + t[:, None] * dw
+        alpha = np.sum(u * w, axis=1) / np.sum(u * u, axis=1)
+        ok &= (alpha >= -1e-12) & (alpha <= 1 + 1e-12)
+        if ok.any():
+            first = min(t[ok].min(), first if first is not None else np.inf)
     return first
 
 
@@ -206,6 +217,22 @@ def test_max_step_never_lets_a_vertex_cross_an_edge():
     assert blocked >= 6, "most trajectories must cross without the step limit"
 
 
+def test_max_step_stops_a_body_folding_through_itself():
+    pts, edges = _comb()
+    c = BarrierContact(pts, edges, dhat=0.05, kappa=1.0)
+    verts = np.unique(edges)
+    rng = np.random.default_rng(2)
+    arm = pts[:, 0] > 1.5
+    for trial in range(4):
+        dx = rng.normal(scale=0.02, size=pts.shape)
+        dx[arm, 0] -= rng.uniform(0.3, 0.6) * np.clip(pts[arm, 1] / 2.0, 0, 1)  # right arm swings through the left
+        t = c.max_step(pts, dx)
+        hit = _first_crossing(pts, pts + dx, edges, verts, 1.0)
+        assert hit is not None
+        assert t < hit
+        assert not c.has_intersections(pts + t * dx)
+
+
 def test_max_step_is_one_for_a_free_step():
     pts, edges, n1 = _boxes(0.5)
     c = BarrierContact(pts, edges, dhat=0.05, kappa=1.0)
@@ -220,7 +247,9 @@ def test_default_dhat_and_stiffness():
     assert c.dhat == pytest.approx(0.05)  # half the 0.1 mm edge
     assert c.kappa == pytest.approx(0.1556 / 0.05**2)
     tight, edges2, _ = _boxes(0.04, n=10)
-    assert BarrierContact(tight, edges2).dhat == pytest.approx(0.02)  # half the rest gap
+    default = BarrierContact(tight, edges2)
+    assert default.dhat == pytest.approx(0.02)  # half the rest gap
+    assert default.kappa == pytest.approx(barrier_stiffness(2 * 0.0778, 0.02))  # Dragon Skin 10, 1 mm
 
 
 def test_bad_input_names_the_argument():
@@ -250,10 +279,10 @@ def test_friction_derivatives_match_finite_differences():
     v = rng.normal(size=x.shape)
     h = 1e-7
     slope = (f.energy(y + h * v) - f.energy(y - h * v)) / (2 * h)
-    assert slope == pytest.approx(np.sum(f.gradient(y) * v), rel=1e-6)
+    assert slope == pytest.approx(np.sum(f.gradient(y) * v), rel=_FD)
     Hv = f.hessian(y) @ v.ravel()
     Hv_fd = ((f.gradient(y + h * v) - f.gradient(y - h * v)) / (2 * h)).ravel()
-    assert np.abs(Hv - Hv_fd).max() <= 1e-5 * np.abs(Hv).max()
+    assert np.abs(Hv - Hv_fd).max() <= _FD * np.abs(Hv).max()
 
 
 def _newton_rigid(c, x, force, moving, tol):
@@ -320,3 +349,21 @@ def test_friction_resists_sliding_with_exactly_mu_times_the_normal_force():
     work = np.array([c.friction.energy(x0 + u * shift) for u in slips])
     # Beyond the stick zone the dissipation grows as mu N |u| (+ eps / 3 - eps).
     assert np.allclose(np.diff(work) / np.diff(slips), mu * N, rtol=1e-9)
+
+
+def test_from_mesh_restricts_contact_to_named_parts():
+    from shapely.geometry import box
+
+    from fem import mesh_polygon
+
+    lower, upper = box(0.0, 0.0, 2.0, 1.0), box(0.5, 1.1, 1.5, 2.1)
+    mesh = mesh_polygon(lower.union(upper), 0.25, regions={"lower": lower, "upper": upper})
+    x = mesh.points.copy()
+    x[x[:, 1] > 1.05, 1] -= 0.08  # 0.02 mm apart
+    both = BarrierContact.from_mesh(mesh, dhat=0.05)
+    only_upper = BarrierContact.from_mesh(mesh, dhat=0.05, parts=["upper"])
+    assert both.energy(x) > 0
+    assert only_upper.energy(x) == 0.0
+    assert set(np.unique(only_upper.boundary_edges)) <= set(mesh.node_sets["upper"])
+    with pytest.raises(ValueError, match="parts"):
+        BarrierContact.from_mesh(mesh, parts=["shell"])

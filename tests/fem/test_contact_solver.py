@@ -114,18 +114,13 @@ def _dragged_blocks(mu):
     top = np.flatnonzero(p[:, 1] > p[:, 1].max() - 1e-9)
     model = ElasticModel(mesh, {"lower": NeoHookean(c10=50 * MATERIAL.c10), "upper": MATERIAL})
     dhat = 0.05
-    contact = BarrierContact.from_mesh(mesh, dhat=dhat, kappa=barrier_stiffness(MU, dhat), friction=mu, project=False)
+    contact = BarrierContact.from_mesh(mesh, dhat=dhat, kappa=barrier_stiffness(MU, dhat), friction=mu)
     res = solve(model, [Fixed(bottom), Displacement(top, (0.8, -0.25))], potentials=[contact],
                 options=SolverOptions(steps=6))
     return mesh, res, top
 
 
-@pytest.mark.parametrize("mu", [
-    0.0,
-    pytest.param(0.3, marks=pytest.mark.xfail(
-        reason="fem.solver calls hessian(x) without project=: its non-descent fallback cannot project the "
-               "contact block, so the exact barrier Hessian stalls Newton (passes when it passes project)")),
-])
+@pytest.mark.parametrize("mu", [0.0, 0.3])
 def test_sliding_contact_transmits_coulomb_friction(mu):
     mesh, res, top = _dragged_blocks(mu)
     assert res.converged, res.reason
