@@ -46,8 +46,9 @@ class DockingParams:
     """Self-contact of every boundary (IPC barrier)."""
     dhat: float | None = None
     """Barrier distance, mm; None picks it from the mesh (half the closest rest gap)."""
-    contact_scale: float = 1.0
-    """Barrier stiffness as a multiple of mu x thickness / dhat^2."""
+    contact_scale: float = 0.1
+    """Barrier stiffness as a multiple of mu x thickness / dhat^2 (0.1 needed the fewest Newton
+    iterations on collapsing lattices; the barrier is a numerical device, so its stiffness is not physics)."""
     friction: float = 0.0
     """Self-contact friction coefficient (the paper's Abaqus model used 1.0)."""
     steps: int = 10

@@ -81,6 +81,51 @@ def _cold_compile_seconds() -> float | None:
         return None
 
 
+def _contact_lattice_case(repeats: int) -> dict:
+    """A 4 x 3 mm block with slots that close under 0.9 mm of compression: IPC self-contact in the solve."""
+    import shapely
+    from shapely.geometry import Point, box
+
+    import fem._contact_kernels
+    import warp as wp
+    from fem import Displacement, ElasticModel, Fixed, NeoHookean, SolverOptions, mesh_polygon, solve
+    from fem.contact import BarrierContact, barrier_stiffness
+
+    wp.load_module(fem._contact_kernels, device="cpu")
+    slots = [box(x0, y0, x0 + 1.3, y0 + 0.25) for y0 in (0.9, 1.85) for x0 in (0.5, 2.2)]
+    hole = Point(2.0, 1.42).buffer(0.2, quad_segs=3)
+    mesh = mesh_polygon(box(0.0, 0.0, 4.0, 3.0).difference(shapely.union_all(slots + [hole])), 0.12)
+    bottom = mesh.nodes_where(lambda x, y: y < 1e-9)
+    top = mesh.nodes_where(lambda x, y: y > 3.0 - 1e-9)
+    mat = NeoHookean()
+    loads = [Fixed(bottom), Displacement(top, (0.0, -0.9))]
+
+    def solve_once():
+        contact = BarrierContact.from_mesh(mesh, dhat=0.05, kappa=barrier_stiffness(mat.mu, 0.05, scale=0.1))
+        res = solve(ElasticModel(mesh, mat), loads, [contact], SolverOptions(steps=6, max_iterations=80))
+        res.stats["intersections"] = contact.has_intersections(res.positions)
+        return res
+
+    case, _ = _case("lattice-3k-contact", solve_once, repeats, 2 * mesh.n_nodes,
+                    lambda r: {"intersection_free": not r.stats["intersections"]})
+    return case
+
+
+def _docking_case(name: str, position: str, repeats: int) -> dict:
+    """One docking evaluation at the model's default resolution (issue 4's target: under 0.5 s warm)."""
+    from models.docking import DockingParams, simulate
+    from models.lattice import Design
+    from puzzlebot.timing import median_seconds
+
+    params = DockingParams()
+    seconds, times, sim = median_seconds(lambda: simulate(Design.uniform(), position, params), repeats)
+    r = sim.result
+    return {"name": name, "seconds": seconds, "newton_iterations": r.newton_iterations,
+            "linear_solve_share": r.stats["linear_solve_seconds"] / times[-1],
+            "assembly_share": r.stats["assembly_seconds"] / times[-1], "dofs": 2 * sim.mesh.n_nodes,
+            "converged": r.converged, "objective": sim.objective, "mesh_size": params.mesh_size}
+
+
 def run(args: argparse.Namespace) -> dict:
     import warp as wp
 
@@ -154,6 +199,9 @@ def run(args: argparse.Namespace) -> dict:
     cant, _ = _case("cantilever", lambda: solve(c_model, c_loads, options=SolverOptions(steps=10)),
                     max(1, args.repeats // 2), 2 * c_mesh.n_nodes, elastica)
     cases.append(cant)
+
+    cases.append(_contact_lattice_case(args.repeats))
+    cases.append(_docking_case("docking_upper", "upper", max(1, args.repeats // 2)))
 
     result = {
         "cases": cases,
