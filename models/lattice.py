@@ -4,7 +4,12 @@ Eight design variables: row heights `h1..h3` (bottom row first, from the
 tab's neck toward its tip; they sum to H) and column widths `w1..w5` (left to
 right along the edge; they sum to L). Cell (r, c) is a bow-tie in the box of
 its row and column: horizontal top and bottom, the two side walls pushed in at
-mid-height by `kappa * h_r`. The beams are those centre-lines thickened by
+mid-height by `kappa * min(h_r, w_c)`. NOTES.md suggests `kappa * h_r`; that
+is the same wherever a cell is at least as wide as it is tall, but it makes a
+tall narrow cell's two walls cross (waist `w - 2 kappa h <= t`), which rules
+out most of Eq. 5's feasible set (10 of 16 random feasible designs in a first
+optimisation run). Bounding the depth by the width keeps every design that
+satisfies Eq. 5 buildable. The beams are those centre-lines thickened by
 `t / 2` on each side; the lattice is the part of the H x L box they cover.
 Coordinates are the box's: x in [0, L], y in [0, H], mm.
 """
@@ -41,7 +46,7 @@ class LatticeSpec:
     t: float = 0.95
     """Beam thickness as simulated: 0.85 mm designed, 0.95 mm as fabricated (NOTES.md 3)."""
     kappa: float = 0.25
-    """Re-entrant depth of a cell's side walls, as a fraction of its row height."""
+    """Re-entrant depth of a cell's side walls, as a fraction of the smaller of its height and width."""
     h_bounds: tuple[float, float] = (3.5, 8.0)
     """Common bounds [h_l, h_u] of every row height; the upper one is what the sum and the minimum imply."""
     w_bounds: tuple[float, float] = (3.5, 11.0)
@@ -112,16 +117,25 @@ def check_design(design: Design, spec: LatticeSpec = LatticeSpec()) -> None:
         if len(bad):
             i = int(bad[0])
             raise DesignError(f"bounds of {name}", f"{name[0]}{i + 1} = {v[i]:g} mm is outside [{lo:g}, {hi:g}] mm")
-    # A cell's two re-entrant walls meet if the waist w - 2 kappa h is not wider than a beam.
-    waist = w[None, :] - 2 * spec.kappa * h[:, None]
+    # A cell's two re-entrant walls meet if its waist is not wider than a beam,
+    # and neighbouring cells' walls meet if the gap between them is not.
+    depth = reentrant_depth(design, spec)
+    waist = w[None, :] - 2 * depth
     r, c = np.unravel_index(np.argmin(waist), waist.shape)
     if waist[r, c] <= spec.t:
         raise DesignError("overlapping beams",
-                          f"cell (row {r + 1}, column {c + 1}): waist w{c + 1} - 2 kappa h{r + 1} = "
-                          f"{w[c]:g} - 2*{spec.kappa:g}*{h[r]:g} = {waist[r, c]:.3g} mm; must exceed t = {spec.t:g} mm")
-    if 2 * spec.kappa * h.min() <= spec.t:
-        raise DesignError("overlapping beams", f"the gap between columns 2 kappa h = {2 * spec.kappa * h.min():.3g} mm "
-                                               f"must exceed t = {spec.t:g} mm")
+                          f"cell (row {r + 1}, column {c + 1}): waist w{c + 1} - 2 kappa min(h{r + 1}, w{c + 1}) = "
+                          f"{w[c]:g} - 2*{depth[r, c]:g} = {waist[r, c]:.3g} mm; must exceed t = {spec.t:g} mm")
+    gap = depth[:, :-1] + depth[:, 1:]
+    if gap.size and gap.min() <= spec.t:
+        r, c = np.unravel_index(np.argmin(gap), gap.shape)
+        raise DesignError("overlapping beams", f"between columns {c + 1} and {c + 2} of row {r + 1}: the gap "
+                                               f"{gap[r, c]:.3g} mm must exceed t = {spec.t:g} mm")
+
+
+def reentrant_depth(design: Design, spec: LatticeSpec = LatticeSpec()) -> np.ndarray:
+    """How far each cell's side walls are pushed in at mid-height, (rows, cols), mm."""
+    return spec.kappa * np.minimum(np.array(design.heights)[:, None], np.array(design.widths)[None, :])
 
 
 def row_edges(design: Design) -> np.ndarray:
@@ -137,12 +151,13 @@ def column_edges(design: Design) -> np.ndarray:
 def centrelines(design: Design, spec: LatticeSpec = LatticeSpec()) -> MultiLineString:
     """The beams' centre-lines: every cell's bow-tie outline."""
     ys, xs = row_edges(design), column_edges(design)
+    depth = reentrant_depth(design, spec)
     lines = []
     for r in range(spec.rows):
         y0, y1 = ys[r], ys[r + 1]
-        ym, d = (y0 + y1) / 2, spec.kappa * (y1 - y0)
+        ym = (y0 + y1) / 2
         for c in range(spec.cols):
-            x0, x1 = xs[c], xs[c + 1]
+            x0, x1, d = xs[c], xs[c + 1], depth[r, c]
             lines.append(LineString([(x0, y0), (x1, y0), (x1 - d, ym), (x1, y1), (x0, y1), (x0 + d, ym), (x0, y0)]))
     return MultiLineString(lines)
 

@@ -75,7 +75,6 @@ def test_marker_interpolation_is_exact_for_linear_fields():
 @pytest.mark.parametrize("x, constraint", [
     ([5, 5, 6, 5, 5, 5, 5, 5], "sum of heights"),
     ([5, 5, 5, 3, 5.5, 5.5, 5.5, 5.5], "bounds of widths"),
-    ([8, 3.5, 3.5, 3.5, 3.5, 3.5, 3.5, 11], "overlapping beams"),
 ])
 def test_infeasible_designs_are_rejected_with_the_constraint(x, constraint):
     out = evaluate(x, "upper", COARSE)

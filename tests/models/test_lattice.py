@@ -22,7 +22,6 @@ def test_uniform_design_is_accepted_and_is_five_mm_everywhere():
     ("5,5,5:5,5,5,5,6", "sum of widths", "= 26 mm"),
     ("3,6,6:5,5,5,5,5", "bounds of heights", "h1 = 3 mm is outside [3.5, 8]"),
     ("5,5,5:3,5.5,5.5,5.5,5.5", "bounds of widths", "w1 = 3 mm is outside [3.5, 11]"),
-    ("8,3.5,3.5:3.5,3.5,3.5,3.5,11", "overlapping beams", "cell (row 1, column 1)"),
     ("5,5:5,5,5,5,5", "shape", "2 heights"),
 ])
 def test_violations_name_the_constraint_and_values(text, constraint, values):
@@ -30,6 +29,20 @@ def test_violations_name_the_constraint_and_values(text, constraint, values):
         check_design(Design.parse(text))
     assert err.value.constraint == constraint
     assert values in str(err.value)
+
+
+def test_beams_that_would_overlap_are_rejected():
+    thick = LatticeSpec(t=1.8)
+    with pytest.raises(DesignError) as err:
+        check_design(Design.parse("8,3.5,3.5:3.5,3.5,3.5,3.5,11"), thick)
+    assert err.value.constraint == "overlapping beams" and "cell (row 1, column 1)" in str(err.value)
+
+
+def test_every_design_inside_the_eq5_bounds_is_buildable():
+    """The re-entrant depth is bounded by the cell width, so the extreme vertices of Eq. 5 all build."""
+    for text in ("8,3.5,3.5:3.5,3.5,3.5,3.5,11", "3.5,3.5,8:11,3.5,3.5,3.5,3.5", "3.5,8,3.5:3.5,3.5,11,3.5,3.5"):
+        check_design(Design.parse(text))
+        assert lattice_region(Design.parse(text)).geom_type == "Polygon"
 
 
 def test_lattice_is_one_valid_region_with_a_void_per_cell_and_gap():
@@ -61,7 +74,8 @@ def test_changing_one_width_moves_only_its_columns():
     b = Design.parse("5,5,5:6,4,5,5,5")  # column 1 wider, column 2 narrower
     diff = lattice_region(a).symmetric_difference(lattice_region(b))
     x0, _, x1, _ = diff.bounds
-    assert x0 >= 0.0 - 1e-9 and x1 <= 10.0 + SPEC.t / 2 + 1e-9  # columns 3-5 (x > 10) untouched
+    # columns 3-5 (x > 10) untouched beyond the beam junction at x = 10 (a mitred corner, within 1.5 t)
+    assert x0 >= 0.0 - 1e-9 and x1 <= 10.0 + 1.5 * SPEC.t
     assert diff.area > 1.0
 
 
