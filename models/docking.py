@@ -40,12 +40,15 @@ class DockingParams:
     """Out-of-plane thickness of the plane-stress model, mm (the module's thickness; not in the paper)."""
     material: object = field(default_factory=fem.NeoHookean)
     """Dragon Skin 10, incompressible Neo-Hookean in plane stress, by default."""
-    mesh_size: float = 0.6
-    """Target element edge length, mm."""
+    mesh_size: float = 0.4
+    """Target element edge length, mm (0.4: the upper uniform design's objective is within 0.5 % of
+    its value at 0.3 mm and 1.1 % of 0.5 mm; at 0.6 it is 10 % off, linear triangles being stiff in
+    bending with under two elements across a 0.95 mm beam)."""
     contact: bool = True
     """Self-contact of every boundary (IPC barrier)."""
-    dhat: float | None = None
-    """Barrier distance, mm; None picks it from the mesh (half the closest rest gap)."""
+    dhat: float | None = 0.05
+    """Barrier distance, mm. Fixed rather than derived from the mesh, so that refining the mesh
+    does not also change the contact model; None picks it from the mesh (half the closest rest gap)."""
     contact_scale: float = 0.1
     """Barrier stiffness as a multiple of mu x thickness / dhat^2 (0.1 needed the fewest Newton
     iterations on collapsing lattices; the barrier is a numerical device, so its stiffness is not physics)."""
@@ -178,10 +181,9 @@ def simulate(design: Design, position: str, params: DockingParams = DockingParam
     model = fem.ElasticModel(mesh, params.material, thickness=params.thickness)
     potentials = []
     if params.contact:
-        dhat = params.dhat
-        contact = BarrierContact.from_mesh(mesh, dhat=dhat, friction=params.friction, kappa=1.0)
-        kappa = barrier_stiffness(params.material.mu, contact.dhat, params.thickness, params.contact_scale)
-        potentials.append(BarrierContact.from_mesh(mesh, dhat=contact.dhat, kappa=kappa, friction=params.friction))
+        dhat = params.dhat or BarrierContact.from_mesh(mesh).dhat
+        kappa = barrier_stiffness(params.material.mu, dhat, params.thickness, params.contact_scale)
+        potentials.append(BarrierContact.from_mesh(mesh, dhat=dhat, kappa=kappa, friction=params.friction))
     t1 = time.perf_counter()
     result = fem.solve(model, _loads(mech, mesh, params, forces), potentials, fem.SolverOptions(steps=params.steps))
     t_solve = time.perf_counter() - t1

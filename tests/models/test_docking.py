@@ -133,3 +133,19 @@ def test_a_lattice_that_does_not_fit_the_tab_is_rejected():
     small = MechanismParams(topology=TopologyParams(edge=150.0))
     with pytest.raises(ParameterError, match="lattice"):
         build_mechanism(Design.uniform(), "upper", small)
+
+
+def test_objective_is_mesh_converged_at_the_default_resolution():
+    """Refining the default 0.4 mm elements to 0.3 mm moves the objective by under 2 % (upper, uniform design).
+
+    The full halving to 0.2 mm could not be shown: at 0.25 mm the solve stops at 84 % of the load
+    (iteration limit), see the issue's closing note.
+    """
+    from dataclasses import replace
+
+    default = DockingParams()
+    coarse_value = simulate(Design.uniform(), "upper", default)
+    fine_value = simulate(Design.uniform(), "upper", replace(default, mesh_size=0.75 * default.mesh_size))
+    assert coarse_value.result.converged and fine_value.result.converged
+    assert fine_value.mesh.n_nodes > 1.5 * coarse_value.mesh.n_nodes
+    assert abs(fine_value.objective / coarse_value.objective - 1) < 0.02
