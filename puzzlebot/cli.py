@@ -24,6 +24,7 @@ log = logging.getLogger("puzzlebot")
 COMMANDS = {
     "topology": "puzzlebot.commands.topology",
     "simulate": "puzzlebot.commands.simulate",
+    "calibrate": "puzzlebot.commands.calibrate",
     "bench": "puzzlebot.commands.bench",
     "demo": "puzzlebot.commands.demo",
 }

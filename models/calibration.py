@@ -1,0 +1,403 @@
+"""Model against measurement: compare, diagnose the missing effect, add effects and watch the error fall.
+
+The engine knows nothing of the FEM. A *model* is any object with
+
+    effects: a sequence of `models.effects.Effect` (the candidates it can switch on),
+    observations: an `Observations` (measured values, their one-sigma uncertainty, and labels),
+    predict(values: dict) -> (n,) predictions, values keyed "effect.param" (missing = the model's baseline),
+
+and optionally `probes()`, `predict_probe(values, probe)`, `describe_probe(probe)` for the extra
+measurements that could separate two effects. The docking markers are one such model
+(`models.docking_calibration.DockingMarkerModel`); a gait's slip series can be another.
+
+Statistics: residuals are weighted by the observations' sigma, chi2 = sum(((y - f) / sigma)^2).
+Effects are ranked by BIC = chi2 + k ln n (k fitted parameters). An effect is claimed only if its
+chi2 drop passes a likelihood-ratio test at the family-wise level `ALPHA` (Bonferroni over the
+candidates) and what is left is consistent with the noise (chi2 goodness of fit at `FIT_ALPHA`).
+Two claims whose BIC differ by less than `TIE_BIC` cannot be told apart by these data.
+
+Few model evaluations: one finite-difference column per parameter at the baseline (cached and reused
+for the linearised fits of every candidate and pair, the intervals and "which sites it moves"), then
+`scipy.optimize.least_squares` with bounds on the real model for the leading candidates, its Jacobian
+kept up to date by Broyden updates instead of new finite differences.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import optimize, stats
+
+ALPHA = 0.01  # family-wise false-claim rate of the likelihood-ratio test
+FIT_ALPHA = 1e-3  # a fit whose chi2 goodness-of-fit p-value is below this leaves residual unexplained
+TIE_BIC = 2.0  # BIC difference below which two explanations are indistinguishable
+REFINE = 4  # candidates refined on the real model after the linearised ranking
+MAX_NFEV = 8  # model evaluations per refined fit
+LEAD_BIC = 10.0  # only candidates whose linearised BIC is within this of the best are refined
+BROYDEN_MIN = 0.1  # secant updates of the Jacobian need a step of at least this many parameter steps
+Z95 = 1.959964  # two-sided 95% normal quantile
+
+
+@dataclass(frozen=True, eq=False)
+class Observations:
+    """Measured values with their uncertainty and labels; the layout of a model's predictions.
+
+    values, sigma: (n,) in the model's unit (mm for markers); sigma is one sigma, > 0.
+    site: (n,) where (a marker id); condition: (n,) when (a load level); component: (n,) which
+    coordinate. Errors are vector norms over the components of one (site, condition).
+    """
+
+    values: np.ndarray
+    sigma: np.ndarray
+    site: np.ndarray
+    condition: np.ndarray
+    component: np.ndarray
+
+    def __post_init__(self):
+        n = len(self.values)
+        for name in ("sigma", "site", "condition", "component"):
+            if len(getattr(self, name)) != n:
+                raise ValueError(f"Observations.{name} has {len(getattr(self, name))} entries; need {n}")
+        if not np.all(np.asarray(self.sigma) > 0):
+            raise ValueError("Observations.sigma must be > 0 everywhere")
+
+    @property
+    def points(self) -> list[tuple[str, str]]:
+        """The (site, condition) pairs in order of first appearance."""
+        return list(dict.fromkeys(zip(self.site.tolist(), self.condition.tolist())))
+
+    def vectors(self, r: np.ndarray) -> np.ndarray:
+        """Norm of r over the components of each (site, condition): (points,)."""
+        key = list(zip(self.site.tolist(), self.condition.tolist()))
+        idx = {p: i for i, p in enumerate(self.points)}
+        out = np.zeros(len(idx))
+        np.add.at(out, [idx[k] for k in key], np.asarray(r, float) ** 2)
+        return np.sqrt(out)
+
+    def noise_floor(self) -> float:
+        """Expected mean error from the noise alone: the mean of a Rayleigh-like |e| per point, sigma sqrt(pi/2)."""
+        s2 = self.vectors(self.sigma) ** 2 / np.maximum(self.vectors(np.ones(len(self.sigma))) ** 2, 1)
+        return float(np.mean(np.sqrt(s2) * np.sqrt(np.pi / 2)))
+
+
+def error_summary(obs: Observations, pred: np.ndarray) -> dict:
+    """Mean (the paper's metric: mean marker displacement error), RMS and max error, and where it concentrates."""
+    r = obs.values - pred
+    e = obs.vectors(r)
+    pts = obs.points
+    sites = list(dict.fromkeys(s for s, _ in pts))
+    conds = list(dict.fromkeys(c for _, c in pts))
+    per_site = {s: float(np.mean([e[i] for i, p in enumerate(pts) if p[0] == s])) for s in sites}
+    per_cond = {c: float(np.mean([e[i] for i, p in enumerate(pts) if p[1] == c])) for c in conds}
+    share = e**2 / max(np.sum(e**2), np.finfo(float).tiny)
+    order = np.argsort(-share)
+    k = int(np.searchsorted(np.cumsum(share[order]), 0.8) + 1)
+    return {"mean_error_mm": float(np.mean(e)), "rms_error_mm": float(np.sqrt(np.mean(e**2))),
+            "max_error_mm": float(np.max(e)), "noise_floor_mm": obs.noise_floor(),
+            "chi2": float(np.sum((r / obs.sigma) ** 2)), "n": len(r),
+            "per_site_mm": per_site, "per_condition_mm": per_cond,
+            "concentrated_at": [{"site": pts[i][0], "condition": pts[i][1], "error_mm": float(e[i]),
+                                 "share": float(share[i])} for i in order[:k]]}
+
+
+@dataclass(frozen=True, eq=False)
+class Fit:
+    """One fitted set of effects."""
+
+    effects: tuple[str, ...]
+    keys: tuple[str, ...]
+    values: np.ndarray
+    ci95: np.ndarray
+    """(k, 2) 95% confidence interval of each value (chi2-scaled when the fit is worse than the noise)."""
+    chi2: float
+    k: int
+    n: int
+    pred: np.ndarray
+    refined: bool
+    """True when fitted on the model itself, False for the linearised fit on the baseline sensitivities."""
+    nfev: int = 0
+
+    @property
+    def bic(self) -> float:
+        return self.chi2 + self.k * np.log(self.n)
+
+    @property
+    def fit_p(self) -> float:
+        """Goodness of fit: P(chi2 >= observed) for n - k degrees of freedom."""
+        return float(stats.chi2.sf(self.chi2, max(self.n - self.k, 1)))
+
+    def value_dict(self) -> dict[str, float]:
+        return dict(zip(self.keys, self.values.tolist()))
+
+
+class Calibration:
+    """The engine for one model: cached baseline, sensitivities, fits, diagnose and ladder."""
+
+    def __init__(self, model):
+        self.model = model
+        self.obs: Observations = model.observations
+        self.effects = {e.name: e for e in model.effects}
+        self.params = {f"{e.name}.{p.name}": p for e in model.effects for p in e.params}
+        self._f0 = None
+        self._cols: dict[str, np.ndarray] = {}
+        self.evaluations = 0
+
+    # -- evaluations -------------------------------------------------------------------------------
+    def predict(self, values: dict) -> np.ndarray:
+        self.evaluations += 1
+        return np.asarray(self.model.predict(values), float)
+
+    @property
+    def f0(self) -> np.ndarray:
+        """Prediction of the baseline model (no candidate effect switched on)."""
+        if self._f0 is None:
+            self._f0 = self.predict({})
+        return self._f0
+
+    def column(self, key: str) -> np.ndarray:
+        """d prediction / d parameter at the baseline, one-sided finite difference with the parameter's step."""
+        if key not in self._cols:
+            p = self.params[key]
+            lo, hi = p.bounds
+            h = (hi - p.off) if p.discrete else (p.step if p.off + p.step <= hi else -p.step)
+            self._cols[key] = (self.predict({key: p.off + h}) - self.f0) / h
+        return self._cols[key]
+
+    def chi2(self, pred) -> float:
+        return float(np.sum(((self.obs.values - pred) / self.obs.sigma) ** 2))
+
+    # -- fits --------------------------------------------------------------------------------------
+    def none(self) -> Fit:
+        """The baseline as a fit with no parameters."""
+        return Fit((), (), np.zeros(0), np.zeros((0, 2)), self.chi2(self.f0), 0, len(self.f0), self.f0, True)
+
+    def fit(self, names, refine: bool = True) -> Fit:
+        """Fit the parameters of the named effects together: linearised, then (refine) on the model."""
+        names = tuple(names)
+        keys = [k for n in names for k in self.effects[n].keys()]
+        disc = [k for k in keys if self.params[k].discrete]
+        best = None
+        for on in itertools.product(*[(False, True) for _ in disc]):
+            fixed = {k: (self.params[k].bounds[1] if o else self.params[k].off) for k, o in zip(disc, on)}
+            if disc and not any(on):
+                continue  # a switch that is named is switched on
+            f = self._fit_continuous(names, keys, fixed, refine)
+            if best is None or f.chi2 < best.chi2:
+                best = f
+        return best
+
+    def _fit_continuous(self, names, keys, fixed, refine) -> Fit:
+        free = [k for k in keys if k not in fixed]
+        w = 1.0 / self.obs.sigma
+        base = self.f0 + sum((self.column(k) * (v - self.params[k].off) for k, v in fixed.items()),
+                             np.zeros_like(self.f0))
+        off = np.array([self.params[k].off for k in free])
+        lo = np.array([self.params[k].bounds[0] for k in free])
+        hi = np.array([self.params[k].bounds[1] for k in free])
+        J = np.column_stack([self.column(k) for k in free]) if free else np.zeros((len(base), 0))
+        if free:
+            lin = optimize.lsq_linear((w[:, None] * J), w * (self.obs.values - base), bounds=(lo - off, hi - off))
+            x = off + lin.x
+            pred = base + J @ lin.x
+        else:
+            x, pred = off, base
+        nfev = 0
+        if refine:
+            # Exact value of the switches and the linearised point on the model, then least squares from there.
+            vals = lambda xx: {**fixed, **dict(zip(free, xx.tolist()))}  # noqa: E731
+            state = {"x": None, "f": None, "J": J.copy()}
+
+            scale = np.array([self.params[k].step for k in free])
+
+            def fun(xx):
+                nonlocal nfev
+                nfev += 1
+                try:
+                    f = self.predict(vals(xx))
+                except RuntimeError:  # a solve the model cannot carry: steer away
+                    f = self.f0 + 1e3 * self.obs.sigma
+                if state["x"] is not None:
+                    dx = xx - state["x"]
+                    # Secants shorter than a tenth of the steps would measure the remeshing noise, not the slope.
+                    if np.linalg.norm(dx / scale) > BROYDEN_MIN:
+                        state["J"] += np.outer(f - state["f"] - state["J"] @ dx, dx) / (dx @ dx)
+                state["x"], state["f"] = xx.copy(), f
+                return w * (self.obs.values - f)
+
+            if free:
+                res = optimize.least_squares(fun, np.clip(x, lo, hi), jac=lambda xx: -w[:, None] * state["J"],
+                                             bounds=(lo, hi), x_scale=scale, max_nfev=MAX_NFEV, method="trf")
+                x = res.x
+                pred = self.obs.values - res.fun / w if np.allclose(state["x"], x) else self.predict(vals(x))
+                J = state["J"]
+            else:
+                pred = self.predict(vals(x))
+                nfev = 1
+        chi2 = self.chi2(pred)
+        n, k = len(pred), len(keys)
+        ci = np.zeros((len(keys), 2))
+        values = np.array([fixed.get(key, np.nan) for key in keys])
+        for i, key in enumerate(keys):
+            if key in fixed:
+                ci[i] = fixed[key]
+        if free:
+            jw = w[:, None] * J
+            cov = np.linalg.pinv(jw.T @ jw) * max(1.0, chi2 / max(n - k, 1))
+            half = Z95 * np.sqrt(np.maximum(np.diag(cov), 0))
+            sysv = getattr(self.model, "systematic", None)
+            if sysv is not None:
+                # The model's own systematic error moves the fitted values by J+ (its weighted vector).
+                shift = np.linalg.pinv(jw) @ (w * np.asarray(sysv))
+                half = np.sqrt(half**2 + shift**2)
+            half[np.all(jw == 0, axis=0)] = np.inf
+            for j, key in enumerate(free):
+                i = keys.index(key)
+                values[i] = x[j]
+                ci[i] = (x[j] - half[j], x[j] + half[j])
+        return Fit(names, tuple(keys), values, ci, chi2, k, n, pred, refine, nfev)
+
+    # -- reporting ---------------------------------------------------------------------------------
+    def moves(self, fit: Fit) -> list[dict]:
+        """Sites the fitted effect's sensitivity moves most (share of the predicted change, >= 80% total)."""
+        change = np.zeros_like(self.f0)
+        for key, v in zip(fit.keys, fit.values):
+            p = self.params[key]
+            dv = v - p.off if abs(v - p.off) > 0 else p.step
+            change += self.column(key) * dv
+        pts = self.obs.points
+        e = self.obs.vectors(change)
+        by_site: dict[str, float] = {}
+        for (s, _), v in zip(pts, e):
+            by_site[s] = by_site.get(s, 0.0) + v**2
+        total = max(sum(by_site.values()), np.finfo(float).tiny)
+        out, acc = [], 0.0
+        for s, v in sorted(by_site.items(), key=lambda t: -t[1]):
+            out.append({"site": s, "share": v / total, "moved_mm": float(np.sqrt(v / len(set(c for _, c in pts))))})
+            acc += v / total
+            if acc >= 0.8:
+                break
+        return out
+
+    def significant(self, fit: Fit, against: Fit, tests: int) -> bool:
+        """Likelihood-ratio test of `fit` against the nested `against`, Bonferroni over `tests` candidates."""
+        dk = max(fit.k - against.k, 1)
+        return against.chi2 - fit.chi2 > stats.chi2.isf(ALPHA / max(tests, 1), dk)
+
+    def fit_report(self, fit: Fit, against: Fit) -> dict:
+        err = error_summary(self.obs, fit.pred)
+        return {"effect": "+".join(fit.effects) or None, "effects": list(fit.effects),
+                "params": {k: {"value": float(v), "ci95": [float(a), float(b)], "unit": self.params[k].unit}
+                           for k, v, (a, b) in zip(fit.keys, fit.values, fit.ci95)},
+                "error_after_mm": err["mean_error_mm"], "rms_after_mm": err["rms_error_mm"],
+                "score": float(fit.bic), "delta_bic": float(fit.bic - against.bic), "chi2": fit.chi2,
+                "fit_p": fit.fit_p, "residual_explained": 1.0 - fit.chi2 / max(against.chi2, np.finfo(float).tiny),
+                "refined": fit.refined, "kind": sorted({self.effects[n].kind for n in fit.effects}),
+                "moves": self.moves(fit) if fit.k else []}
+
+    def separation(self, a: Fit, b: Fit) -> dict | None:
+        """The extra measurement (from the model's probes) where the two fitted explanations differ most."""
+        if not hasattr(self.model, "probes"):
+            return None
+        sigma = float(np.sqrt(np.mean(self.obs.sigma**2)))
+        best = None
+        for probe in self.model.probes():
+            try:
+                d = self.model.predict_probe(a.value_dict(), probe) - self.model.predict_probe(b.value_dict(), probe)
+            except (RuntimeError, ValueError):
+                continue
+            score = float(np.max(np.abs(d)) / sigma)
+            if best is None or score > best["separation_sigma"]:
+                best = {"measurement": self.model.describe_probe(probe), "probe": probe,
+                        "difference_mm": float(np.max(np.abs(d))), "separation_sigma": score}
+        return best
+
+    # -- the loop ----------------------------------------------------------------------------------
+    def diagnose(self, pairs: bool = True) -> dict:
+        """Fit every candidate (and pairs), rank them, and say which one explains the residual, if any."""
+        none = self.none()
+        names = list(self.effects)
+        lin = {n: self.fit([n], refine=False) for n in names}
+        order = sorted(names, key=lambda n: lin[n].bic)
+        lead = [n for n in order[:REFINE] if lin[n].bic <= lin[order[0]].bic + LEAD_BIC]
+        fits = {n: (self.fit([n]) if n in lead else lin[n]) for n in names}
+        singles = sorted(fits.values(), key=lambda f: f.bic)
+        tests = len(names)
+        pair_fits = []
+        if pairs:
+            plin = [self.fit(p, refine=False) for p in itertools.combinations(names, 2)]
+            plin.sort(key=lambda f: f.bic)
+            if plin and plin[0].bic < singles[0].bic:
+                plin[0] = self.fit(plin[0].effects)
+            pair_fits = sorted(plin, key=lambda f: f.bic)
+            tests += len(plin)
+        best = singles[0]
+        verdict, status = None, "consistent with the noise"
+        claim = best if self.significant(best, none, tests) else None
+        if pair_fits and self.significant(pair_fits[0], claim or none, tests) \
+                and (claim is None or pair_fits[0].bic < claim.bic):
+            claim = pair_fits[0]
+        if claim is None:
+            if none.fit_p < FIT_ALPHA:
+                status = "no candidate explains the residual"
+        elif claim.fit_p < FIT_ALPHA:
+            status = (f"no candidate explains the residual: {'+'.join(claim.effects)} takes "
+                      f"{100 * (1 - claim.chi2 / none.chi2):.0f}% of it, the rest is unexplained")
+        else:
+            verdict = "+".join(claim.effects)
+            status = f"explained by {verdict}"
+        ties = []
+        if claim is not None:
+            for other in singles + pair_fits[:3]:
+                a, b = set(other.effects), set(claim.effects)
+                if a <= b or b <= a:
+                    continue  # nested: the same explanation with or without an extra effect
+                if abs(other.bic - claim.bic) < TIE_BIC and self.significant(other, none, tests):
+                    ties.append((claim, other))
+        indist = []
+        for a, b in ties:
+            indist.append({"pair": ["+".join(a.effects), "+".join(b.effects)], "separate_by": self.separation(a, b)})
+        if indist and verdict is not None:
+            status = f"{verdict} and {indist[0]['pair'][1]} explain the data equally well; they cannot be told apart"
+        return {"verdict": verdict if not indist else None, "status": status,
+                "claimed": None if claim is None else list(claim.effects),
+                "baseline": {**error_summary(self.obs, none.pred), "score": none.bic, "fit_p": none.fit_p},
+                "ranking": [self.fit_report(f, none) for f in singles],
+                "pairs": [self.fit_report(f, none) for f in pair_fits[:5]],
+                "indistinguishable": [d["pair"] for d in indist], "separations": indist,
+                "left": error_summary(self.obs, (claim or none).pred),
+                "model_evaluations": self.evaluations}
+
+    def ladder(self, order=None, max_steps: int = 4) -> dict:
+        """Add effects in turn (the given order, or greedily the best next) and report the error after each."""
+        steps = [{"added": None, "effects": [], **self._step(self.none())}]
+        chosen, current = [], self.none()
+        names = list(self.effects)
+        for i in range(len(order) if order else max_steps):
+            if order:
+                nxt = self.fit(chosen + [order[i]])
+            else:
+                rest = [n for n in names if n not in chosen]
+                lin = sorted((self.fit(chosen + [n], refine=False) for n in rest), key=lambda f: f.bic)
+                cand = [self.fit(f.effects) for f in lin[:2]]
+                nxt = min(cand, key=lambda f: f.bic)
+                if not self.significant(nxt, current, len(rest)):
+                    break
+            chosen = list(nxt.effects)
+            current = nxt
+            steps.append({"added": chosen[-1], "effects": list(chosen), **self._step(nxt)})
+            if not order and nxt.fit_p >= FIT_ALPHA and not self.significant_remaining(nxt, names, chosen):
+                break
+        return {"steps": steps, "effects": chosen, "model_evaluations": self.evaluations}
+
+    def significant_remaining(self, fit: Fit, names, chosen) -> bool:
+        rest = [n for n in names if n not in chosen]
+        return any(self.significant(self.fit(chosen + [n], refine=False), fit, len(rest)) for n in rest)
+
+    def _step(self, fit: Fit) -> dict:
+        err = error_summary(self.obs, fit.pred)
+        return {"mean_error_mm": err["mean_error_mm"], "rms_error_mm": err["rms_error_mm"],
+                "max_error_mm": err["max_error_mm"], "noise_floor_mm": err["noise_floor_mm"],
+                "score": float(fit.bic), "fit_p": fit.fit_p,
+                "params": {k: float(v) for k, v in zip(fit.keys, fit.values)}}

@@ -1,0 +1,345 @@
+"""The docking markers as a calibration model: effects applied to the forward model, cached solves, synthetic data.
+
+`DockingMarkerModel` is one "model" of `models.calibration`: a callable from
+effect parameters ("effect.param" -> value) to the predicted marker
+displacements of a measurement (levels x markers x (x, y), mm), with the
+measurement's noise. Physical effects change the FEM problem (geometry,
+wire forces, material, extra loads); measurement effects (the camera) act on
+the predicted displacements only, so they cost no solve.
+
+The forward model is `models.docking`'s, rebuilt here from its public pieces
+because some effects need hooks `simulate` does not have (gravity, substrate
+friction, an extra load): `build_mechanism`, `mesh_mechanism`, its loads, the
+contact barrier and `fem.solve`. One addition: the ends of the wires' rigid
+patches are inserted as vertices of the outline before meshing, so a patch
+covers exactly its length whatever the mesh, and a shifted wire moves its
+load continuously instead of by whole elements.
+
+Solves are cached per process (`_solve`), keyed by everything that defines
+them; the displacement field is kept, so new marker places cost an
+interpolation only.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field, replace
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import scipy.sparse as sp
+import shapely
+from shapely.geometry import Polygon
+
+import fem
+from fem.contact import BarrierContact, barrier_stiffness
+from models.docking import DockingParams, _interpolate, _loads, mesh_mechanism
+from models.effects import PARAMS, REGISTRY, check_values
+from models.lattice import Design
+from models.measurement import Measurement
+from models.mechanism import build_mechanism
+from models.sma import wire_forces
+
+G = 9810.0  # mm/s^2
+PLANE_STRAIN_NU = 0.45  # Poisson's ratio of the compressible law the plane-strain effect switches to
+FRICTION_SLIP = 0.01  # mm: slip below which substrate friction is a smooth stick
+MODEL_MESH = 0.8  # mm: the calibration model's default element size (a few seconds per solve)
+DATA_MESH = 0.7  # mm: synthetic data come from this finer mesh by default
+CHECK_MESH = 0.75  # the model's discretisation error is estimated against a mesh this much finer
+DATA_CURRENTS = (0.2, 0.3)  # A: below the buckling of the uniform upper design, where meshes agree
+
+
+@dataclass(frozen=True)
+class Physics:
+    """Everything that defines one FEM solve (hashable, the cache key). Offsets in mm, forces in N."""
+
+    position: str
+    design: tuple[float, ...]
+    current: float
+    mesh_size: float
+    beam_offset: float = 0.0
+    shell_offset: float = 0.0
+    gain: float = 1.0
+    imbalance: float = 0.0
+    wire_shift: float = 0.0
+    c20: float = 0.0
+    plane_strain: bool = False
+    gravity: tuple[float, float] = (0.0, 0.0)
+    friction: float = 0.0
+    extra_force: tuple = ()
+    """((x, y) point, (fx, fy) N): a dead force on the node nearest the point, outside every effect (for tests)."""
+
+
+def physics_of(values: dict, position: str, design, current: float, mesh_size: float, extra_force=()) -> Physics:
+    """The solve that the effect values (full 'effect.param' keys, missing = off) call for."""
+    v = {k: p.off for k, p in PARAMS.items()}
+    v.update(values)
+    return Physics(position=position, design=tuple(float(x) for x in design), current=float(current),
+                   mesh_size=float(mesh_size), beam_offset=v["beam_thickness.offset_mm"],
+                   shell_offset=v["shell_thickness.offset_mm"], gain=v["sma_gain.gain"],
+                   imbalance=v["wire_imbalance.d"], wire_shift=v["wire_shift.dy_mm"], c20=v["stiffening.c20_mpa"],
+                   plane_strain=v["plane_strain.on"] > 0.5, gravity=(v["gravity.gx_g"], v["gravity.gy_g"]),
+                   friction=v["substrate_friction.mu"], extra_force=tuple(extra_force))
+
+
+def camera(values: dict, u: np.ndarray) -> np.ndarray:
+    """Displacements (..., 2) as the camera effects make them appear."""
+    s = 1.0 + values.get("camera_scale.s", 0.0)
+    a = np.radians(values.get("camera_rotation.angle_deg", 0.0))
+    rot = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+    off = np.array([values.get("camera_offset.dx_mm", 0.0), values.get("camera_offset.dy_mm", 0.0)])
+    return s * u @ rot.T + off
+
+
+class SubstrateFriction:
+    """Smoothed Coulomb friction of each node's weight against the table: mu m g sqrt(|u|^2 + eps^2).
+
+    A potential of the total slip from the rest state, which is exact for a monotonic load ramp (every
+    node slides one way); the `fem.solve` Potential protocol.
+    """
+
+    def __init__(self, rest: np.ndarray, weight: np.ndarray, mu: float, eps: float = FRICTION_SLIP):
+        self.rest, self.w, self.eps = rest, mu * weight, eps
+
+    def _s(self, x):
+        u = x - self.rest
+        return u, np.sqrt((u**2).sum(axis=1) + self.eps**2)
+
+    def energy(self, x):
+        u, s = self._s(x)
+        return float(self.w @ (s - self.eps))
+
+    def gradient(self, x):
+        u, s = self._s(x)
+        return ((self.w / s)[:, None] * u).ravel()
+
+    def hessian(self, x):
+        u, s = self._s(x)
+        n = len(x)
+        blocks = (self.w / s)[:, None, None] * (np.eye(2)[None] - u[:, :, None] * u[:, None, :] / (s**2)[:, None, None])
+        rows = (2 * np.arange(n)[:, None] + np.arange(2)[None]).repeat(2, axis=1).ravel()
+        cols = np.tile(2 * np.arange(n)[:, None] + np.arange(2)[None], (1, 2)).ravel()
+        return sp.csr_matrix((blocks.ravel(), (rows, cols)), shape=(2 * n, 2 * n))
+
+    def max_step(self, x, dx):
+        return 1.0
+
+    def update(self, x):
+        pass
+
+
+def _with_vertices(poly: Polygon, points) -> Polygon:
+    """The polygon with extra vertices on its exterior at the given boundary points."""
+    ring = shapely.LineString(poly.exterior.coords)
+    coords = [np.asarray(c) for c in ring.coords]
+    ss = sorted((ring.project(shapely.Point(p)), tuple(p)) for p in points)
+    cum = np.concatenate([[0.0], np.cumsum([np.linalg.norm(b - a) for a, b in zip(coords, coords[1:])])])
+    out, j = [coords[0]], 0
+    for k in range(1, len(coords)):
+        while j < len(ss) and ss[j][0] < cum[k] - 1e-9:
+            if ss[j][0] > cum[k - 1] + 1e-9:
+                out.append(np.asarray(ring.interpolate(ss[j][0]).coords[0]))
+            j += 1
+        out.append(coords[k])
+    return Polygon(out, [h.coords for h in poly.interiors])
+
+
+def _material(ph: Physics):
+    mu = 2 * fem.materials.DRAGON_SKIN_10_C10
+    if ph.plane_strain:
+        bulk = 2 * mu * (1 + PLANE_STRAIN_NU) / (3 * (1 - 2 * PLANE_STRAIN_NU))
+        return fem.Yeoh(c20=ph.c20, d1=2.0 / bulk, plane="strain")
+    return fem.Yeoh(c20=ph.c20) if ph.c20 else fem.NeoHookean()
+
+
+@lru_cache(maxsize=512)
+def _solve(ph: Physics):
+    """Mesh and displacement field (n, 2) of one solve, and whether it converged."""
+    base = DockingParams()
+    spec = base.mechanism.lattice
+    mp = replace(base.mechanism, lattice=replace(spec, t=spec.t + ph.beam_offset), shell=base.mechanism.shell + ph.shell_offset,
+                 wire_heights=(base.mechanism.wire_heights[0], base.mechanism.wire_heights[1] + ph.wire_shift / spec.H))
+    mech = build_mechanism(Design.from_vector(ph.design, mp.lattice), ph.position, mp)
+    ends = [np.asarray(c) for a, b in mech.patches for line in (a, b) for c in (line.coords[0], line.coords[-1])]
+    mech = replace(mech, region=_with_vertices(mech.region, ends))
+    mesh = mesh_mechanism(mech, ph.mesh_size)
+    params = replace(base, mechanism=mp, current=ph.current, material=_material(ph), mesh_size=ph.mesh_size,
+                     wire_gains=(1 + ph.imbalance, 1 - ph.imbalance))
+    sma = replace(params.sma, k=params.sma.k * ph.gain)
+    forces = wire_forces(ph.current, mech.wire_lengths, sma, params.wire_gains)
+    loads = _loads(mech, mesh, params, forces)
+    if any(ph.gravity):
+        loads.append(fem.Gravity((G * ph.gravity[0], G * ph.gravity[1])))
+    if ph.extra_force:
+        point, force = ph.extra_force
+        node = int(np.argmin(np.linalg.norm(mesh.points - np.asarray(point), axis=1)))
+        loads.append(fem.NodalForce(np.array([node]), tuple(force), ramp="smooth"))
+    model = fem.ElasticModel(mesh, params.material, thickness=params.thickness)
+    contact = BarrierContact.from_mesh(mesh, dhat=None, friction=0.0, kappa=1.0)
+    kappa = barrier_stiffness(params.material.mu, contact.dhat, params.thickness, params.contact_scale)
+    potentials = [BarrierContact.from_mesh(mesh, dhat=contact.dhat, kappa=kappa, friction=0.0)]
+    if ph.friction:
+        potentials.append(SubstrateFriction(mesh.points, model.lumped_mass * G, ph.friction))
+    result = fem.solve(model, loads, potentials, fem.SolverOptions(steps=params.steps))
+    return mesh, result.displacement, bool(result.converged), mech
+
+
+def displacement_at(ph: Physics, points: np.ndarray) -> np.ndarray:
+    """Displacement (m, 2), mm, at points of the reference mesh, relative to the rest state under the same
+    dead loads (the reference image is taken with gravity already acting)."""
+    mesh, u, ok, _ = _solve(ph)
+    if not ok:
+        raise SolveFailed(ph)
+    d = _interpolate(mesh, u, np.asarray(points, float))
+    if any(ph.gravity) or ph.extra_force:
+        rest = replace(ph, current=0.0, extra_force=())
+        if any(rest.gravity):
+            mesh0, u0, _, _ = _solve(rest)
+            d = d - _interpolate(mesh0, u0, np.asarray(points, float))
+    return d
+
+
+class SolveFailed(RuntimeError):
+    """A solve of the forward model did not converge (the parameters drive it past what it can carry)."""
+
+    def __init__(self, ph: Physics):
+        self.physics = ph
+        super().__init__(f"the docking solve did not converge for {ph}")
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """The user's model: element size and the effects switched on ('effect.param' -> value)."""
+
+    mesh_size: float = MODEL_MESH
+    effects: dict = field(default_factory=dict)
+    model_error_mm: float | None = None
+    """One-sigma discretisation error of the model per coordinate, mm; None estimates it (two extra solves)."""
+
+    @classmethod
+    def from_toml(cls, path) -> "ModelConfig":
+        """Read `[model] mesh_size, model_error_mm` and `[effects.NAME] PARAM = VALUE` tables."""
+        data = tomllib.loads(Path(path).read_text())
+        unknown = set(data) - {"model", "effects"}
+        if unknown:
+            raise ValueError(f"model config {path}: unknown table {sorted(unknown)[0]!r}; valid: [model], [effects.NAME]")
+        model = data.get("model", {})
+        bad = set(model) - {"mesh_size", "model_error_mm"}
+        if bad:
+            raise ValueError(f"model config {path}: [model] has unknown key {sorted(bad)[0]!r}; "
+                             f"valid: mesh_size, model_error_mm")
+        values = {}
+        for name, table in data.get("effects", {}).items():
+            if not isinstance(table, dict):
+                raise ValueError(f"model config {path}: effects.{name} must be a table of PARAM = VALUE")
+            for param, v in table.items():
+                values[f"{name}.{param}"] = float(v)
+        return cls(mesh_size=float(model.get("mesh_size", MODEL_MESH)), effects=check_values(values),
+                   model_error_mm=model.get("model_error_mm"))
+
+
+class DockingMarkerModel:
+    """The markers of a measurement predicted by the docking model, for `models.calibration`.
+
+    predict(values) -> (levels x markers x 2,) displacements, mm, for 'effect.param' values on top of the
+    configured baseline. `observations` gives the layout, the measured values and their uncertainty.
+    """
+
+    def __init__(self, data: Measurement, config: ModelConfig = ModelConfig()):
+        from models.calibration import Observations
+
+        self.data, self.config = data, config
+        self.effects = REGISTRY
+        lv = len(data.currents)
+        m = len(data.marker_ids)
+        self.systematic = self._discretisation()
+        self.model_error = (config.model_error_mm if config.model_error_mm is not None
+                            else float(np.sqrt(np.mean(self.systematic**2))))
+        sigma = np.sqrt(np.broadcast_to(data.sigma[None, :, None], (lv, m, 2)) ** 2 + self.model_error**2)
+        self.observations = Observations(
+            values=data.displacement.ravel(), sigma=sigma.ravel(),
+            site=np.repeat(np.tile(np.array(data.marker_ids), lv), 2),
+            condition=np.repeat(np.repeat([f"{c:g} A" for c in data.currents], m), 2),
+            component=np.tile(["x", "y"], lv * m))
+        self.noise = float(np.sqrt(np.mean(data.sigma**2)))
+
+    def _physics(self, values, current, mesh_size=None):
+        v = {**self.config.effects, **values}
+        return physics_of(v, self.data.position, self.data.design, current, mesh_size or self.config.mesh_size)
+
+    def fields(self, values: dict, points=None, currents=None) -> np.ndarray:
+        """(levels, points, 2) displacements as measured (camera included), mm."""
+        v = {**self.config.effects, **values}
+        points = self.data.reference if points is None else points
+        currents = self.data.currents if currents is None else currents
+        return np.stack([camera(v, displacement_at(self._physics(values, c), points)) for c in currents])
+
+    def predict(self, values: dict) -> np.ndarray:
+        return self.fields(values).ravel()
+
+    def mesh(self, values: dict | None = None, level: int = -1):
+        """The reference mesh, displacement field and mechanism of a level (for figures)."""
+        mesh, u, _, mech = _solve(self._physics(values or {}, self.data.currents[level]))
+        return mesh, u, mech
+
+    def probes(self) -> list[dict]:
+        """Extra measurements that could separate two effects: markers at other places, another current level."""
+        _, _, mech = self.mesh()
+        box = np.array(mech.lattice_box.bounds)
+        ys = np.linspace(box[1] + 0.5, box[3] - 0.5, 5)
+        places = [(x, y) for x in (box[0], box[2]) for y in ys] + [(x, box[3]) for x in np.linspace(box[0], box[2], 5)]
+        tip = mech.tab.tip.mean(axis=0)
+        places.append((tip[0], tip[1] - 0.5))
+        lo, hi = min(self.data.currents), max(self.data.currents)
+        return ([{"kind": "marker", "point": p} for p in places]
+                + [{"kind": "level", "current": c} for c in (0.5 * lo, min(1.25 * hi, 0.45))])
+
+    def predict_probe(self, values: dict, probe: dict) -> np.ndarray:
+        if probe["kind"] == "marker":
+            return self.fields(values, points=np.array([probe["point"]])).ravel()
+        return self.fields(values, currents=[probe["current"]]).ravel()
+
+    def describe_probe(self, probe: dict) -> str:
+        if probe["kind"] == "marker":
+            x, y = probe["point"]
+            return f"a marker at ({x:.1f}, {y:.1f}) mm (tab frame) at the measured levels"
+        return f"another current level, {probe['current']:.3g} A, at the same markers"
+
+    def _discretisation(self) -> np.ndarray:
+        """Baseline markers on the model's mesh minus on a mesh CHECK_MESH times finer: (n,), mm.
+
+        The model's discretisation error (convergence and remeshing noise), which every prediction carries:
+        its RMS is the model's own sigma, added to the markers' in quadrature, and the engine propagates
+        the vector itself into the parameters' intervals as a systematic error.
+        """
+        fine = self.config.mesh_size * CHECK_MESH
+        d = [displacement_at(self._physics({}, c), self.data.reference)
+             - displacement_at(self._physics({}, c, fine), self.data.reference) for c in self.data.currents]
+        return np.asarray(d).ravel()
+
+
+def synthesize(values: dict, *, position: str = "upper", design=(5, 5, 5, 5, 5, 5, 5, 5),
+               currents=DATA_CURRENTS, noise_mm: float = 0.02, placement_mm: float = 0.05, seed: int = 0,
+               mesh_size: float = DATA_MESH, extra_force=()) -> Measurement:
+    """A measurement made by the forward model with hidden effects, on a finer mesh, with noise.
+
+    Markers sit at the lattice-shell interface points of the true geometry, each placed with an error
+    (placement_mm, one sigma); positions are then read with noise (noise_mm, one sigma per coordinate).
+    The file records the noise level, never the effects.
+    """
+    values = check_values(dict(values))
+    rng = np.random.default_rng(seed)
+    ph = physics_of(values, position, design, currents[0], mesh_size, extra_force)
+    mech = _solve(ph)[3]
+    true_ref = mech.markers + rng.normal(0.0, placement_mm, mech.markers.shape)
+    disp = np.stack([camera(values, displacement_at(replace(ph, current=c), true_ref)) for c in currents])
+    ref = true_ref + rng.normal(0.0, noise_mm, true_ref.shape)
+    measured = true_ref[None] + disp + rng.normal(0.0, noise_mm, disp.shape)
+    ids = [f"{side}{k + 1}" for side in "LR" for k in range(len(mech.markers) // 2)]
+    # The reference reading's noise enters every displacement: the per-coordinate sigma of a displacement.
+    return Measurement(position=position, design=tuple(float(x) for x in design), currents=tuple(currents),
+                       marker_ids=tuple(ids), reference=ref, measured=measured,
+                       sigma=np.full(len(ids), noise_mm * np.sqrt(2.0)),
+                       nominal={"beam_thickness_mm": 0.95, "shell_mm": 1.5, "out_of_plane_thickness_mm": 10.0},
+                       notes=f"synthetic: {len(currents)} levels, marker noise {noise_mm:g} mm (seed {seed})")

@@ -1,0 +1,230 @@
+"""Marker measurements of a docking specimen: the versioned JSON format and the CSV import.
+
+Format `puzzlebot-measurement`, version 1 (JSON object; lengths in mm, currents in A):
+
+    {
+      "format": "puzzlebot-measurement",
+      "version": 1,
+      "specimen": {
+        "position": "upper",                      # docking position, "upper" or "lower"
+        "design": [5, 5, 5, 5, 5, 5, 5, 5],       # [h1, h2, h3, w1..w5], mm
+        "nominal": {"beam_thickness_mm": 0.95}    # optional: the parameters the specimen was made to
+      },
+      "actuation": {"currents_a": [0.2, 0.35]},   # one or more current levels, A
+      "noise_mm": 0.02,                           # optional: default marker uncertainty (1 sigma, per axis)
+      "markers": [
+        {"id": "L1",
+         "reference": [x, y],                     # at rest, in the tab frame, mm
+         "measured": [[x, y], [x, y]],            # one position per current level, mm
+         "sigma_mm": 0.02}                        # optional: this marker's uncertainty, mm
+      ],
+      "notes": "free text"                        # optional
+    }
+
+The tab frame is `models.mechanism`'s: origin at the middle of the neck line,
+x along the edge, y toward the free end. Every marker needs an uncertainty,
+either its own `sigma_mm` or the file's `noise_mm`; nothing is guessed.
+A malformed file raises `MeasurementError` naming the field.
+
+CSV import (`from_csv`): one row per marker and level, with the header
+`marker,current_a,x_ref_mm,y_ref_mm,x_mm,y_mm[,sigma_mm]`; the specimen
+(position, design) is given separately, since a marker table does not hold it.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+FORMAT = "puzzlebot-measurement"
+VERSION = 1
+POSITIONS = ("upper", "lower")
+CSV_COLUMNS = ("marker", "current_a", "x_ref_mm", "y_ref_mm", "x_mm", "y_mm")
+
+
+class MeasurementError(ValueError):
+    """A measurement file or table that does not follow the format; the message names the field."""
+
+    def __init__(self, field_: str, problem: str):
+        self.field = field_
+        super().__init__(f"measurement field '{field_}': {problem}")
+
+
+@dataclass(frozen=True, eq=False)
+class Measurement:
+    """Reference and measured marker positions of one specimen at one or more current levels (mm, A)."""
+
+    position: str
+    design: tuple[float, ...]
+    """[h1, h2, h3, w1..w5], mm."""
+    currents: tuple[float, ...]
+    """Current level of each measured state, A."""
+    marker_ids: tuple[str, ...]
+    reference: np.ndarray
+    """(markers, 2) positions at rest, tab frame, mm."""
+    measured: np.ndarray
+    """(levels, markers, 2) positions at each level, mm."""
+    sigma: np.ndarray
+    """(markers,) one-sigma uncertainty of each coordinate of a marker, mm."""
+    nominal: dict = field(default_factory=dict)
+    notes: str = ""
+
+    @property
+    def displacement(self) -> np.ndarray:
+        """(levels, markers, 2) measured displacement, mm."""
+        return self.measured - self.reference[None]
+
+    def to_json(self) -> dict:
+        """The format's JSON object (per-marker sigma always written)."""
+        return {
+            "format": FORMAT, "version": VERSION,
+            "specimen": {"position": self.position, "design": list(self.design), "nominal": dict(self.nominal)},
+            "actuation": {"currents_a": list(self.currents)},
+            "markers": [{"id": m, "reference": self.reference[i].tolist(),
+                         "measured": self.measured[:, i].tolist(), "sigma_mm": float(self.sigma[i])}
+                        for i, m in enumerate(self.marker_ids)],
+            "notes": self.notes,
+        }
+
+    def save(self, path) -> Path:
+        from puzzlebot.io import write_json_atomic
+
+        return write_json_atomic(path, self.to_json())
+
+
+def _number(name: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+        raise MeasurementError(name, f"{value!r} is not a finite number")
+    return float(value)
+
+
+def _point(name: str, value) -> np.ndarray:
+    if not isinstance(value, (list, tuple)) or len(value) != 2:
+        raise MeasurementError(name, f"{value!r} is not a pair [x, y] of numbers in mm")
+    return np.array([_number(f"{name}[{k}]", v) for k, v in enumerate(value)])
+
+
+def _require(obj: dict, key: str, where: str, kind):
+    name = f"{where}.{key}" if where else key
+    if key not in obj:
+        raise MeasurementError(name, "missing")
+    if not isinstance(obj[key], kind):
+        raise MeasurementError(name, f"{obj[key]!r} is not a {kind.__name__ if isinstance(kind, type) else 'value of the right type'}")
+    return obj[key]
+
+
+def from_json(obj) -> Measurement:
+    """Validate a parsed JSON object of the format and build the Measurement."""
+    if not isinstance(obj, dict):
+        raise MeasurementError("(top level)", "is not a JSON object")
+    if obj.get("format") != FORMAT:
+        raise MeasurementError("format", f"{obj.get('format')!r}; expected {FORMAT!r}")
+    if obj.get("version") != VERSION:
+        raise MeasurementError("version", f"{obj.get('version')!r}; this reader knows version {VERSION}")
+    spec = _require(obj, "specimen", "", dict)
+    position = _require(spec, "position", "specimen", str)
+    if position not in POSITIONS:
+        raise MeasurementError("specimen.position", f"{position!r}; expected one of {POSITIONS}")
+    design = _require(spec, "design", "specimen", list)
+    if len(design) != 8:
+        raise MeasurementError("specimen.design", f"has {len(design)} values; expected 8 ([h1, h2, h3, w1..w5], mm)")
+    design = tuple(_number(f"specimen.design[{i}]", v) for i, v in enumerate(design))
+    nominal = spec.get("nominal", {})
+    if not isinstance(nominal, dict):
+        raise MeasurementError("specimen.nominal", f"{nominal!r} is not an object")
+    act = _require(obj, "actuation", "", dict)
+    currents = _require(act, "currents_a", "actuation", list)
+    if not currents:
+        raise MeasurementError("actuation.currents_a", "is empty; give one or more current levels in A")
+    currents = tuple(_number(f"actuation.currents_a[{i}]", c) for i, c in enumerate(currents))
+    if any(c <= 0 for c in currents):
+        raise MeasurementError("actuation.currents_a", f"{list(currents)}; every level must be > 0 A")
+    noise = obj.get("noise_mm")
+    if noise is not None and not _number("noise_mm", noise) > 0:
+        raise MeasurementError("noise_mm", f"{noise!r}; must be > 0 mm")
+    markers = _require(obj, "markers", "", list)
+    if not markers:
+        raise MeasurementError("markers", "is empty")
+    ids, ref, meas, sig = [], [], [], []
+    for i, m in enumerate(markers):
+        where = f"markers[{i}]"
+        if not isinstance(m, dict):
+            raise MeasurementError(where, "is not an object")
+        mid = _require(m, "id", where, str)
+        if mid in ids:
+            raise MeasurementError(f"{where}.id", f"{mid!r} repeats an earlier marker's id")
+        ids.append(mid)
+        ref.append(_point(f"{where}.reference", _require(m, "reference", where, list)))
+        levels = _require(m, "measured", where, list)
+        if len(levels) != len(currents):
+            raise MeasurementError(f"{where}.measured", f"has {len(levels)} positions; expected one per current "
+                                                        f"level ({len(currents)})")
+        meas.append([_point(f"{where}.measured[{k}]", p) for k, p in enumerate(levels)])
+        s = m.get("sigma_mm", noise)
+        if s is None:
+            raise MeasurementError(f"{where}.sigma_mm", "missing, and the file gives no 'noise_mm' default")
+        if not _number(f"{where}.sigma_mm", s) > 0:
+            raise MeasurementError(f"{where}.sigma_mm", f"{s!r}; must be > 0 mm")
+        sig.append(float(s))
+    return Measurement(position=position, design=design, currents=currents, marker_ids=tuple(ids),
+                       reference=np.array(ref), measured=np.array(meas).transpose(1, 0, 2), sigma=np.array(sig),
+                       nominal=dict(nominal), notes=str(obj.get("notes", "")))
+
+
+def load(path) -> Measurement:
+    """Read and validate a measurement JSON file."""
+    path = Path(path)
+    try:
+        obj = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise MeasurementError("(file)", f"{path} is not valid JSON: {exc}") from None
+    return from_json(obj)
+
+
+def from_csv(path, position: str, design, noise_mm: float | None = None) -> Measurement:
+    """Import a marker table (see the module docstring) for a specimen at `position` with `design` (8 values, mm)."""
+    path = Path(path)
+    with open(path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    if not rows:
+        raise MeasurementError("(csv)", f"{path} has no data rows")
+    missing = [c for c in CSV_COLUMNS if c not in rows[0]]
+    if missing:
+        raise MeasurementError(f"(csv column) {missing[0]}", f"missing; the header must hold {', '.join(CSV_COLUMNS)}")
+
+    def num(row, line, col):
+        try:
+            return float(row[col])
+        except (TypeError, ValueError):
+            raise MeasurementError(f"(csv line {line}) {col}", f"{row[col]!r} is not a number") from None
+
+    currents, markers = [], {}
+    for line, row in enumerate(rows, start=2):
+        c = num(row, line, "current_a")
+        if c not in currents:
+            currents.append(c)
+        m = markers.setdefault(row["marker"], {"reference": [num(row, line, "x_ref_mm"), num(row, line, "y_ref_mm")],
+                                               "levels": {}})
+        if c in m["levels"]:
+            raise MeasurementError(f"(csv line {line}) marker", f"{row['marker']!r} at {c} A appears twice")
+        m["levels"][c] = [num(row, line, "x_mm"), num(row, line, "y_mm")]
+        if row.get("sigma_mm") not in (None, ""):
+            m["sigma_mm"] = num(row, line, "sigma_mm")
+    obj = {"format": FORMAT, "version": VERSION,
+           "specimen": {"position": position, "design": [float(v) for v in design]},
+           "actuation": {"currents_a": currents}, "markers": [], "notes": f"imported from {path.name}"}
+    if noise_mm is not None:
+        obj["noise_mm"] = noise_mm
+    for mid, m in markers.items():
+        lost = [c for c in currents if c not in m["levels"]]
+        if lost:
+            raise MeasurementError("(csv) marker", f"{mid!r} has no row at {lost[0]} A")
+        entry = {"id": mid, "reference": m["reference"], "measured": [m["levels"][c] for c in currents]}
+        if "sigma_mm" in m:
+            entry["sigma_mm"] = m["sigma_mm"]
+        obj["markers"].append(entry)
+    return from_json(obj)
