@@ -36,6 +36,7 @@ import fem
 from fem.contact import BarrierContact, barrier_stiffness
 from models.docking import DockingParams, _interpolate, _loads, mesh_mechanism
 from models.effects import PARAMS, REGISTRY, check_values
+from models.errors import ParameterError
 from models.lattice import Design
 from models.measurement import Measurement
 from models.mechanism import build_mechanism
@@ -117,7 +118,8 @@ class SubstrateFriction:
     def hessian(self, x):
         u, s = self._s(x)
         n = len(x)
-        blocks = (self.w / s)[:, None, None] * (np.eye(2)[None] - u[:, :, None] * u[:, None, :] / (s**2)[:, None, None])
+        outer = u[:, :, None] * u[:, None, :] / (s**2)[:, None, None]
+        blocks = (self.w / s)[:, None, None] * (np.eye(2)[None] - outer)
         rows = (2 * np.arange(n)[:, None] + np.arange(2)[None]).repeat(2, axis=1).ravel()
         cols = np.tile(2 * np.arange(n)[:, None] + np.arange(2)[None], (1, 2)).ravel()
         return sp.csr_matrix((blocks.ravel(), (rows, cols)), shape=(2 * n, 2 * n))
@@ -158,8 +160,10 @@ def _solve(ph: Physics):
     """Mesh and displacement field (n, 2) of one solve, and whether it converged."""
     base = DockingParams()
     spec = base.mechanism.lattice
-    mp = replace(base.mechanism, lattice=replace(spec, t=spec.t + ph.beam_offset), shell=base.mechanism.shell + ph.shell_offset,
-                 wire_heights=(base.mechanism.wire_heights[0], base.mechanism.wire_heights[1] + ph.wire_shift / spec.H))
+    heights = base.mechanism.wire_heights
+    mp = replace(base.mechanism, lattice=replace(spec, t=spec.t + ph.beam_offset),
+                 shell=base.mechanism.shell + ph.shell_offset,
+                 wire_heights=(heights[0], heights[1] + ph.wire_shift / spec.H))
     mech = build_mechanism(Design.from_vector(ph.design, mp.lattice), ph.position, mp)
     ends = [np.asarray(c) for a, b in mech.patches for line in (a, b) for c in (line.coords[0], line.coords[-1])]
     mech = replace(mech, region=_with_vertices(mech.region, ends))
@@ -188,7 +192,10 @@ def _solve(ph: Physics):
 def displacement_at(ph: Physics, points: np.ndarray) -> np.ndarray:
     """Displacement (m, 2), mm, at points of the reference mesh, relative to the rest state under the same
     dead loads (the reference image is taken with gravity already acting)."""
-    mesh, u, ok, _ = _solve(ph)
+    try:
+        mesh, u, ok, _ = _solve(ph)
+    except ParameterError as exc:  # the effect values give no valid mechanism (e.g. no side shell left)
+        raise SolveFailed(ph, str(exc)) from None
     if not ok:
         raise SolveFailed(ph)
     d = _interpolate(mesh, u, np.asarray(points, float))
@@ -201,11 +208,11 @@ def displacement_at(ph: Physics, points: np.ndarray) -> np.ndarray:
 
 
 class SolveFailed(RuntimeError):
-    """A solve of the forward model did not converge (the parameters drive it past what it can carry)."""
+    """No solution for these effect values: the solve did not converge, or the geometry cannot be built."""
 
-    def __init__(self, ph: Physics):
+    def __init__(self, ph: Physics, why: str = "the solve did not converge"):
         self.physics = ph
-        super().__init__(f"the docking solve did not converge for {ph}")
+        super().__init__(f"no docking solution for {ph}: {why}")
 
 
 @dataclass(frozen=True)
@@ -223,7 +230,8 @@ class ModelConfig:
         data = tomllib.loads(Path(path).read_text())
         unknown = set(data) - {"model", "effects"}
         if unknown:
-            raise ValueError(f"model config {path}: unknown table {sorted(unknown)[0]!r}; valid: [model], [effects.NAME]")
+            raise ValueError(f"model config {path}: unknown table {sorted(unknown)[0]!r}; "
+                             f"valid: [model], [effects.NAME]")
         model = data.get("model", {})
         bad = set(model) - {"mesh_size", "model_error_mm"}
         if bad:
@@ -341,5 +349,5 @@ def synthesize(values: dict, *, position: str = "upper", design=(5, 5, 5, 5, 5, 
     return Measurement(position=position, design=tuple(float(x) for x in design), currents=tuple(currents),
                        marker_ids=tuple(ids), reference=ref, measured=measured,
                        sigma=np.full(len(ids), noise_mm * np.sqrt(2.0)),
-                       nominal={"beam_thickness_mm": 0.95, "shell_mm": 1.5, "out_of_plane_thickness_mm": 10.0},
+                       nominal={"lattice_beam_mm": 0.95, "top_shell_mm": 1.5, "out_of_plane_mm": 10.0},
                        notes=f"synthetic: {len(currents)} levels, marker noise {noise_mm:g} mm (seed {seed})")

@@ -8,7 +8,7 @@ Format `puzzlebot-measurement`, version 1 (JSON object; lengths in mm, currents 
       "specimen": {
         "position": "upper",                      # docking position, "upper" or "lower"
         "design": [5, 5, 5, 5, 5, 5, 5, 5],       # [h1, h2, h3, w1..w5], mm
-        "nominal": {"beam_thickness_mm": 0.95}    # optional: the parameters the specimen was made to
+        "nominal": {"lattice_beam_mm": 0.95}      # optional: the parameters the specimen was made to
       },
       "actuation": {"currents_a": [0.2, 0.35]},   # one or more current levels, A
       "noise_mm": 0.02,                           # optional: default marker uncertainty (1 sigma, per axis)
@@ -108,12 +108,15 @@ def _point(name: str, value) -> np.ndarray:
     return np.array([_number(f"{name}[{k}]", v) for k, v in enumerate(value)])
 
 
+_KINDS = {dict: "object", list: "array", str: "string"}
+
+
 def _require(obj: dict, key: str, where: str, kind):
     name = f"{where}.{key}" if where else key
     if key not in obj:
         raise MeasurementError(name, "missing")
     if not isinstance(obj[key], kind):
-        raise MeasurementError(name, f"{obj[key]!r} is not a {kind.__name__ if isinstance(kind, type) else 'value of the right type'}")
+        raise MeasurementError(name, f"{obj[key]!r} is not a JSON {_KINDS.get(kind, kind.__name__)}")
     return obj[key]
 
 

@@ -110,6 +110,8 @@ def _model(args):
 
 
 def _compare(args) -> dict:
+    import numpy as np
+
     from models.calibration import error_summary
     from models.calibration_figures import plot_compare
     from puzzlebot.io import write_json_atomic
@@ -118,9 +120,10 @@ def _compare(args) -> dict:
     pred = model.fields({})
     data = model.data
     result = error_summary(model.observations, pred.ravel())
+    err = data.displacement - pred
     result["markers"] = [{"id": mid, "current_a": c, "measured_mm": data.displacement[k, i].tolist(),
-                          "predicted_mm": pred[k, i].tolist(), "error_mm": (data.displacement[k, i] - pred[k, i]).tolist(),
-                          "error_norm_mm": float(abs(complex(*(data.displacement[k, i] - pred[k, i]))))}
+                          "predicted_mm": pred[k, i].tolist(), "error_mm": err[k, i].tolist(),
+                          "error_norm_mm": float(np.hypot(*err[k, i]))}
                          for k, c in enumerate(data.currents) for i, mid in enumerate(data.marker_ids)]
     result["effects_on"] = model.config.effects
     result["model_error_mm"] = model.model_error

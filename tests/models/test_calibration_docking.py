@@ -1,0 +1,117 @@
+"""Model against measurement on the docking FEM: hidden effects in synthetic data are found, nothing is invented.
+
+The data come from `synthesize` on a finer mesh than the model's (DATA_MESH < MODEL_MESH), with marker
+noise and placement error; the truth is passed only inside the test that hid it. The suite runs a
+representative subset of the registry (one geometric, one load, one camera effect); the benchmark
+`puzzlebot bench calibration` sweeps all of it.
+"""
+
+import functools
+import json
+
+import numpy as np
+import pytest
+
+from models.calibration import Calibration
+from models.docking_calibration import DATA_MESH, MODEL_MESH, DockingMarkerModel, ModelConfig, synthesize
+from models.effects import BY_NAME
+from puzzlebot.cli import main
+
+NOISE = 0.02
+
+
+@functools.cache
+def _data(truth: tuple, seed: int, extra_force=()):
+    return synthesize(dict(truth), noise_mm=NOISE, seed=seed, extra_force=extra_force)
+
+
+@functools.cache
+def _diagnose(truth: tuple, seed: int, extra_force=()):
+    cal = Calibration(DockingMarkerModel(_data(truth, seed, extra_force)))
+    return cal.diagnose()
+
+
+def test_the_data_come_from_another_mesh_and_do_not_name_their_effects(tmp_path):
+    assert DATA_MESH < MODEL_MESH
+    truth = (("beam_thickness.offset_mm", 0.1),)
+    obj = _data(truth, 1).to_json()
+    text = json.dumps(obj)
+    for name in BY_NAME:
+        assert name not in text
+    assert set(obj) == {"format", "version", "specimen", "actuation", "markers", "notes"}
+    assert all(set(m) == {"id", "reference", "measured", "sigma_mm"} for m in obj["markers"])
+
+
+@pytest.mark.parametrize("truth", [
+    (("beam_thickness.offset_mm", 0.1),),             # the paper's thicker beams
+    (("wire_imbalance.d", 0.2),),                      # inconsistent wire lengths
+    (("camera_rotation.angle_deg", 5.0),),             # the camera, not physics
+], ids=lambda t: t[0][0].split(".")[0])
+def test_a_hidden_effect_is_ranked_first_fitted_and_brings_the_error_to_the_noise_floor(truth):
+    diag = _diagnose(truth, 1)
+    name = truth[0][0].split(".")[0]
+    best = diag["ranking"][0]
+    assert best["effect"] == name, [r["effect"] for r in diag["ranking"][:3]]
+    assert diag["verdict"] == name or any(name in pair for pair in diag["indistinguishable"])
+    for key, v in truth:
+        got = best["params"][key]
+        assert abs(got["value"] - v) <= 0.1 * abs(v) or got["ci95"][0] <= v <= got["ci95"][1], got
+    assert diag["baseline"]["mean_error_mm"] > 1.3 * diag["baseline"]["noise_floor_mm"]
+    # the floor is an expectation; one noise draw lands within +-15 % of it
+    assert best["error_after_mm"] <= 1.15 * diag["baseline"]["noise_floor_mm"]
+    assert best["kind"] == [BY_NAME[name].kind]
+
+
+def test_no_hidden_effect_no_claim():
+    diag = _diagnose((), 2)
+    assert diag["verdict"] is None and diag["claimed"] is None
+    assert diag["baseline"]["mean_error_mm"] <= diag["baseline"]["noise_floor_mm"]
+
+
+def test_a_load_no_effect_touches_is_reported_as_unexplained():
+    # a dead force of 0.15 N pushing the middle of the free end sideways: nothing in the registry does that
+    diag = _diagnose((), 3, extra_force=((0.0, 17.5), (0.15, 0.0)))
+    assert diag["verdict"] is None
+    assert "no candidate explains" in diag["status"]
+
+
+def test_the_ladder_finds_two_hidden_effects(tmp_path):
+    truth = (("beam_thickness.offset_mm", 0.1), ("camera_offset.dx_mm", 0.08), ("camera_offset.dy_mm", -0.06))
+    model = DockingMarkerModel(_data(truth, 4))
+    lad = Calibration(model).ladder()
+    assert {"beam_thickness", "camera_offset"} <= set(lad["effects"])
+    errs = [s["mean_error_mm"] for s in lad["steps"]]
+    assert errs[-1] < errs[0] and errs[-1] <= lad["steps"][0]["noise_floor_mm"]
+
+
+def test_switching_the_effect_on_in_the_toml_config_makes_compare_fall(tmp_path):
+    truth = (("beam_thickness.offset_mm", 0.1),)
+    data = tmp_path / "m.json"
+    _data(truth, 1).save(data)
+    cfg = tmp_path / "model.toml"
+    cfg.write_text("[model]\nmesh_size = 0.8\n\n[effects.beam_thickness]\noffset_mm = 0.1\n")
+    out = {}
+    for name, extra in (("plain", []), ("with", ["--config", str(cfg)])):
+        assert main(["calibrate", "compare", "--data", str(data), "--out", str(tmp_path / name), *extra]) == 0
+        out[name] = json.loads((tmp_path / name / "compare.json").read_text())
+        assert (tmp_path / name / "compare.png").exists()
+    assert out["with"]["mean_error_mm"] < 0.7 * out["plain"]["mean_error_mm"]
+    assert out["with"]["effects_on"] == {"beam_thickness.offset_mm": 0.1}
+    assert len(out["plain"]["markers"]) == 12
+    assert {"mean_error_mm", "rms_error_mm", "max_error_mm", "markers"} <= set(out["plain"])
+
+
+def test_cli_contract(tmp_path, capsys):
+    assert main(["calibrate", "effects", "--json"]) == 0
+    eff = json.loads(capsys.readouterr().out)["effects"]
+    assert all({"name", "description", "params"} <= set(e) for e in eff)
+    assert all({"name", "unit", "off", "bounds"} <= set(p) for e in eff for p in e["params"])
+    f = tmp_path / "syn.json"
+    assert main(["calibrate", "synthesize", "--effect", "sma_gain=0.9", "--noise-mm", "0.02", "--seed", "1",
+                 "--out", str(f), "--mesh-size", "0.8", "--json"]) == 0
+    capsys.readouterr()
+    assert json.loads(f.read_text())["format"] == "puzzlebot-measurement"
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({**json.loads(f.read_text()), "version": 7}))
+    assert main(["calibrate", "compare", "--data", str(bad), "--out", str(tmp_path / "c"), "--json"]) == 2
+    assert "version" in capsys.readouterr().err

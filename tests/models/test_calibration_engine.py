@@ -1,0 +1,207 @@
+"""The calibration engine on a cheap analytic model, and the measurement format (no FEM here)."""
+
+import json
+
+import numpy as np
+import pytest
+
+from models.calibration import Calibration, Observations, error_summary
+from models.effects import REGISTRY, Effect, EffectError, Param, check_values, describe, parse_assignment
+from models.measurement import MeasurementError, Measurement, from_csv, from_json, load
+
+SITES = [f"m{i}" for i in range(6)]
+LEVELS = (1.0, 2.0)
+
+
+class Toy:
+    """Six 2D markers on a bending bar at two loads; effects: stiffness, a tip load, a frame shift.
+
+    A fourth 'shadow' effect is a near copy of the stiffness with a different load dependence, so that
+    the two tie on one level and separate on another.
+    """
+
+    effects = (
+        Effect("soft", "bar softer by a factor", (Param("k", "1", 0.0, (-0.5, 0.5), 0.05),)),
+        Effect("tip", "an extra tip load", (Param("f", "N", 0.0, (-1.0, 1.0), 0.1),)),
+        Effect("shift", "frame offset", (Param("dx", "mm", 0.0, (-1, 1), 0.05), Param("dy", "mm", 0.0, (-1, 1), 0.05)),
+               kind="measurement"),
+        Effect("shadow", "softer, saturating with load", (Param("k", "1", 0.0, (-0.5, 0.5), 0.05),)),
+    )
+
+    def __init__(self, y=None, sigma=0.01, levels=LEVELS):
+        self.levels = levels
+        n = len(levels) * len(SITES) * 2
+        self.s = np.linspace(0.2, 1.0, len(SITES))
+        self.observations = Observations(
+            values=np.zeros(n) if y is None else y, sigma=np.full(n, sigma),
+            site=np.repeat(np.tile(SITES, len(levels)), 2),
+            condition=np.repeat(np.repeat([f"{c:g}" for c in levels], len(SITES)), 2),
+            component=np.tile(["x", "y"], len(levels) * len(SITES)))
+        self.calls = 0
+
+    def field(self, v, levels):
+        out = []
+        for P in levels:
+            soft = 1 + v.get("soft.k", 0.0) + v.get("shadow.k", 0.0) * (1.5 - 0.5 * P)
+            ux = soft * P * self.s**2 * (3 - self.s) / 2 + v.get("tip.f", 0.0) * self.s**3
+            uy = 0.1 * soft * P * self.s + 0.5 * v.get("tip.f", 0.0) * self.s
+            out.append(np.column_stack([ux + v.get("shift.dx", 0.0), uy + v.get("shift.dy", 0.0)]))
+        return np.stack(out)
+
+    def predict(self, v):
+        self.calls += 1
+        return self.field(v, self.levels).ravel()
+
+    def probes(self):
+        return [{"kind": "level", "current": 0.5}, {"kind": "level", "current": 3.0}]
+
+    def predict_probe(self, v, probe):
+        return self.field(v, [probe["current"]]).ravel()
+
+    def describe_probe(self, probe):
+        return f"load level {probe['current']}"
+
+
+def toy_data(truth, sigma=0.01, seed=0, levels=LEVELS):
+    m = Toy(levels=levels)
+    y = m.predict(truth) + np.random.default_rng(seed).normal(0, sigma, len(m.observations.values))
+    return Toy(y, sigma, levels)
+
+
+@pytest.mark.parametrize("name, truth", [("soft", {"soft.k": 0.1}), ("tip", {"tip.f": -0.2}),
+                                         ("shift", {"shift.dx": 0.05, "shift.dy": -0.03})])
+def test_engine_recovers_a_hidden_effect(name, truth):
+    diag = Calibration(toy_data(truth)).diagnose()
+    best = diag["ranking"][0]
+    assert diag["verdict"] == name and best["effect"] == name
+    for key, v in truth.items():
+        lo, hi = best["params"][key]["ci95"]
+        assert abs(best["params"][key]["value"] - v) <= 0.1 * abs(v) or lo <= v <= hi
+    assert best["error_after_mm"] < 1.5 * diag["baseline"]["noise_floor_mm"]
+
+
+def test_engine_claims_nothing_without_an_effect():
+    for seed in range(5):
+        diag = Calibration(toy_data({}, seed=seed)).diagnose()
+        assert diag["verdict"] is None and diag["claimed"] is None
+
+
+def test_engine_reports_a_residual_outside_its_effects_as_unexplained():
+    m = toy_data({})
+    # a kink at one marker that no effect can make
+    y = m.observations.values.copy()
+    y[2 * 3] += 0.15
+    y[len(y) // 2 + 2 * 3] += 0.3
+    diag = Calibration(Toy(y)).diagnose()
+    assert diag["verdict"] is None
+    assert diag["left"]["concentrated_at"][0]["site"] == "m3"
+
+
+def test_engine_names_the_measurement_that_separates_two_look_alikes():
+    # on one level, 'soft' and 'shadow' are the same effect; the engine must say so and ask for another level
+    diag = Calibration(toy_data({"soft.k": 0.1}, levels=(1.0,))).diagnose()
+    assert diag["verdict"] is None
+    assert any(set(p) == {"soft", "shadow"} for p in diag["indistinguishable"])
+    sep = diag["separations"][0]["separate_by"]
+    assert sep["measurement"].startswith("load level") and sep["separation_sigma"] > 3
+
+
+def test_ladder_adds_two_hidden_effects_and_the_error_falls():
+    cal = Calibration(toy_data({"soft.k": 0.1, "shift.dx": 0.04, "shift.dy": 0.0}))
+    lad = cal.ladder()
+    assert set(lad["effects"]) == {"soft", "shift"}
+    errs = [s["mean_error_mm"] for s in lad["steps"]]
+    assert all(a > b for a, b in zip(errs, errs[1:]))
+
+
+def test_error_summary_is_the_mean_of_marker_error_norms():
+    m = Toy()
+    pred = np.zeros(len(m.observations.values))
+    pred[0:2] = (0.3, 0.4)  # one marker 0.5 mm off at the first level
+    e = error_summary(Toy(np.zeros_like(pred)).observations, pred)
+    assert e["mean_error_mm"] == pytest.approx(0.5 / 12)
+    assert e["max_error_mm"] == pytest.approx(0.5)
+    assert e["concentrated_at"][0] == {"site": "m0", "condition": "1", "error_mm": pytest.approx(0.5), "share": 1.0}
+
+
+# -- registry ----------------------------------------------------------------------------------------
+
+def test_registry_holds_the_required_effects_with_off_inside_bounds():
+    names = {e.name for e in REGISTRY}
+    assert {"beam_thickness", "shell_thickness", "sma_gain", "wire_imbalance", "wire_shift", "stiffening",
+            "plane_strain", "gravity", "substrate_friction", "camera_scale", "camera_rotation",
+            "camera_offset"} <= names
+    for e in describe():
+        assert e["description"] and e["params"]
+        for p in e["params"]:
+            assert p["bounds"][0] <= p["off"] <= p["bounds"][1] and p["unit"]
+    assert {e.name for e in REGISTRY if e.kind == "measurement"} == {"camera_scale", "camera_rotation",
+                                                                        "camera_offset"}
+
+
+def test_effect_assignments_are_checked():
+    assert parse_assignment("beam_thickness=0.1") == {"beam_thickness.offset_mm": 0.1}
+    assert parse_assignment("gravity.gx_g=1") == {"gravity.gx_g": 1.0}
+    for bad, word in (("nosuch=1", "unknown"), ("gravity=1", "NAME.PARAM"), ("beam_thickness=9", "bounds"),
+                      ("plane_strain=0.5", "switch"), ("beam_thickness", "NAME=VALUE")):
+        with pytest.raises(EffectError, match=word):
+            parse_assignment(bad)
+    with pytest.raises(EffectError, match="unknown"):
+        check_values({"beam_thickness.nope": 1.0})
+
+
+# -- measurement format ------------------------------------------------------------------------------
+
+def _good():
+    return {"format": "puzzlebot-measurement", "version": 1,
+            "specimen": {"position": "upper", "design": [5, 5, 5, 5, 5, 5, 5, 5]},
+            "actuation": {"currents_a": [0.2, 0.3]}, "noise_mm": 0.02,
+            "markers": [{"id": "L1", "reference": [-12.0, 6.9], "measured": [[-11.4, 6.9], [-11.1, 6.9]]},
+                        {"id": "R1", "reference": [13.0, 6.9], "measured": [[12.2, 6.9], [11.8, 7.0]],
+                         "sigma_mm": 0.05}]}
+
+
+def test_measurement_round_trips(tmp_path):
+    m = from_json(_good())
+    assert m.currents == (0.2, 0.3) and m.marker_ids == ("L1", "R1")
+    np.testing.assert_allclose(m.sigma, [0.02, 0.05])
+    np.testing.assert_allclose(m.displacement[1, 1], [-1.2, 0.1])
+    back = load(m.save(tmp_path / "m.json"))
+    np.testing.assert_allclose(back.measured, m.measured)
+    assert back.position == "upper" and back.design == m.design
+
+
+@pytest.mark.parametrize("edit, field", [
+    (lambda o: o.update(version=2), "version"),
+    (lambda o: o.update(format="other"), "format"),
+    (lambda o: o["specimen"].update(position="middle"), "specimen.position"),
+    (lambda o: o["specimen"].update(design=[5, 5, 5]), "specimen.design"),
+    (lambda o: o["actuation"].update(currents_a=[]), "actuation.currents_a"),
+    (lambda o: o["markers"][1].update(measured=[[1, 2]]), "markers[1].measured"),
+    (lambda o: o["markers"][0].update(reference=[1, "a"]), "markers[0].reference[1]"),
+    (lambda o: o["markers"][1].update(id="L1"), "markers[1].id"),
+    (lambda o: o.pop("noise_mm"), "markers[0].sigma_mm"),
+    (lambda o: o.pop("markers"), "markers"),
+])
+def test_malformed_measurements_name_the_field(edit, field):
+    obj = _good()
+    edit(obj)
+    with pytest.raises(MeasurementError) as exc:
+        from_json(json.loads(json.dumps(obj)))
+    assert exc.value.field == field and field in str(exc.value)
+
+
+def test_csv_import(tmp_path):
+    p = tmp_path / "m.csv"
+    p.write_text("marker,current_a,x_ref_mm,y_ref_mm,x_mm,y_mm,sigma_mm\n"
+                 "L1,0.2,-12,6.9,-11.4,6.9,0.03\nL1,0.3,-12,6.9,-11.1,6.9,0.03\n"
+                 "R1,0.2,13,6.9,12.2,6.9,\nR1,0.3,13,6.9,11.8,7.0,\n")
+    m = from_csv(p, "upper", [5] * 8, noise_mm=0.02)
+    assert m.currents == (0.2, 0.3) and isinstance(m, Measurement)
+    np.testing.assert_allclose(m.sigma, [0.03, 0.02])
+    np.testing.assert_allclose(m.measured[1, 1], [11.8, 7.0])
+    with pytest.raises(MeasurementError, match="sigma_mm"):
+        from_csv(p, "upper", [5] * 8)  # R1 has no sigma and no default: nothing is guessed
+    (tmp_path / "bad.csv").write_text("marker,current_a,x_ref_mm,y_ref_mm,x_mm\nL1,0.2,1,2,3\n")
+    with pytest.raises(MeasurementError, match="y_mm"):
+        from_csv(tmp_path / "bad.csv", "upper", [5] * 8)
