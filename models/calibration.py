@@ -370,24 +370,49 @@ class Calibration:
                 "model_evaluations": self.evaluations}
 
     def ladder(self, order=None, max_steps: int = 4) -> dict:
-        """Add effects in turn (the given order, or greedily the best next) and report the error after each."""
+        """Add effects in turn (the given order, or the best next) and report the error after each.
+
+        Without an order, each step weighs adding one effect against adding two at once (two effects that
+        only together explain the data, e.g. one that cancels part of the other); a pair is entered as two
+        rungs, the stronger one first. A step whose alternative is within TIE_BIC names it.
+        """
         steps = [{"added": None, "effects": [], **self._step(self.none())}]
         chosen, current = [], self.none()
         names = list(self.effects)
         for i in range(len(order) if order else max_steps):
             if order:
                 nxt = self.fit(chosen + [order[i]])
-            else:
-                rest = [n for n in names if n not in chosen]
-                lin = sorted((self.fit(chosen + [n], refine=False) for n in rest), key=lambda f: f.bic)
-                cand = [self.fit(f.effects) for f in lin[:2]]
-                nxt = min(cand, key=lambda f: f.bic)
-                if not self.significant(nxt, current, len(rest)):
-                    break
-            chosen = list(nxt.effects)
-            current = nxt
-            steps.append({"added": chosen[-1], "effects": list(chosen), **self._step(nxt)})
-            if not order and nxt.fit_p >= FIT_ALPHA and not self.significant_remaining(nxt, names, chosen):
+                steps.append({"added": order[i], "effects": list(nxt.effects), **self._step(nxt)})
+                chosen, current = list(nxt.effects), nxt
+                continue
+            rest = [n for n in names if n not in chosen]
+            if not rest:
+                break
+            lin1 = {n: self.fit(chosen + [n], refine=False) for n in rest}
+            lin2 = sorted((self.fit(chosen + list(p), refine=False) for p in itertools.combinations(rest, 2)),
+                          key=lambda f: f.bic)
+            tests = len(rest) + len(lin2)
+            ones = [self.fit(f.effects) for f in sorted(lin1.values(), key=lambda f: f.bic)[:2]]
+            twos = [self.fit(f.effects) for f in lin2[:2]]
+            one = min(ones, key=lambda f: f.bic)
+            nxt = one
+            if twos:
+                two = min(twos, key=lambda f: f.bic)
+                if two.bic < one.bic and self.significant(two, one, tests):
+                    nxt = two
+            if not self.significant(nxt, current, tests):
+                break
+            added = sorted((n for n in nxt.effects if n not in chosen), key=lambda n: lin1[n].bic)
+            ties = ["+".join(n for n in f.effects if n not in chosen) for f in ones + twos
+                    if f is not nxt and abs(f.bic - nxt.bic) < TIE_BIC
+                    and not (set(f.effects) <= set(nxt.effects) or set(nxt.effects) <= set(f.effects))]
+            if len(added) == 2:
+                first = self.fit(chosen + added[:1])
+                steps.append({"added": added[0], "effects": list(first.effects), **self._step(first)})
+            steps.append({"added": added[-1], "effects": list(nxt.effects), "indistinguishable_from": ties,
+                          **self._step(nxt)})
+            chosen, current = list(nxt.effects), nxt
+            if nxt.fit_p >= FIT_ALPHA and not self.significant_remaining(nxt, names, chosen):
                 break
         return {"steps": steps, "effects": chosen, "model_evaluations": self.evaluations}
 

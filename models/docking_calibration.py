@@ -48,6 +48,7 @@ FRICTION_SLIP = 0.01  # mm: slip below which substrate friction is a smooth stic
 MODEL_MESH = 0.8  # mm: the calibration model's default element size (a few seconds per solve)
 DATA_MESH = 0.7  # mm: synthetic data come from this finer mesh by default
 CHECK_MESH = 0.75  # the model's discretisation error is estimated against a mesh this much finer
+TARGET_MM = 20.0  # length of the scale bar the "target" probe proposes
 DATA_CURRENTS = (0.2, 0.3)  # A: below the buckling of the uniform upper design, where meshes agree
 
 
@@ -301,14 +302,21 @@ class DockingMarkerModel:
         places.append((tip[0], tip[1] - 0.5))
         lo, hi = min(self.data.currents), max(self.data.currents)
         return ([{"kind": "marker", "point": p} for p in places]
-                + [{"kind": "level", "current": c} for c in (0.5 * lo, min(1.25 * hi, 0.45))])
+                + [{"kind": "level", "current": c} for c in (0.5 * lo, min(1.25 * hi, 0.45))]
+                + [{"kind": "target"}])
 
     def predict_probe(self, values: dict, probe: dict) -> np.ndarray:
+        if probe["kind"] == "target":
+            # A rigid scale bar, TARGET_MM long, lying still beside the tab: it sees the camera only.
+            bar = np.array([[0.0, 0.0], [TARGET_MM, 0.0]])
+            return (camera({**self.config.effects, **values}, bar) - bar).ravel()
         if probe["kind"] == "marker":
             return self.fields(values, points=np.array([probe["point"]])).ravel()
         return self.fields(values, currents=[probe["current"]]).ravel()
 
     def describe_probe(self, probe: dict) -> str:
+        if probe["kind"] == "target":
+            return f"a rigid {TARGET_MM:g} mm scale bar in the images (it measures the camera alone)"
         if probe["kind"] == "marker":
             x, y = probe["point"]
             return f"a marker at ({x:.1f}, {y:.1f}) mm (tab frame) at the measured levels"

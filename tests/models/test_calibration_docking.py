@@ -115,3 +115,13 @@ def test_cli_contract(tmp_path, capsys):
     bad.write_text(json.dumps({**json.loads(f.read_text()), "version": 7}))
     assert main(["calibrate", "compare", "--data", str(bad), "--out", str(tmp_path / "c"), "--json"]) == 2
     assert "version" in capsys.readouterr().err
+
+
+def test_look_alikes_are_reported_with_the_measurement_that_separates_them():
+    # a weaker SMA and a camera scale error both shrink every displacement by about the same factor
+    diag = _diagnose((("sma_gain.gain", 0.85),), 5)
+    assert "sma_gain" in [r["effect"] for r in diag["ranking"][:2]]
+    if diag["verdict"] != "sma_gain":
+        assert diag["verdict"] is None
+        sep = next(s for s in diag["separations"] if "sma_gain" in s["pair"])
+        assert sep["separate_by"]["separation_sigma"] > 3, sep
