@@ -57,7 +57,9 @@ def sweep_case(name: str, truth: dict, noise_mm: float, seed: int) -> dict:
     log.info("%s: rank %d, fitted %s, error %.4f -> %.4f mm, %.0f s", name, names.index(name) + 1, fitted,
              diag["baseline"]["mean_error_mm"], row["error_after_mm"], seconds)
     return {"effect": name, "truth": truth, "rank": names.index(name) + 1, "verdict": diag["verdict"],
-            "status": diag["status"], "indistinguishable": diag["indistinguishable"], "fitted": fitted,
+            "status": diag["status"], "indistinguishable": diag["indistinguishable"],
+            "separate_by": [d["separate_by"]["measurement"] if d["separate_by"] else None for d in diag["separations"]],
+            "fitted": fitted,
             "ci95": {k: v["ci95"] for k, v in row["params"].items()}, "fitted_ok": all(within.values()),
             "error_before_mm": diag["baseline"]["mean_error_mm"], "error_after_mm": row["error_after_mm"],
             "noise_floor_mm": diag["baseline"]["noise_floor_mm"], "seconds": seconds,
