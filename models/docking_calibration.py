@@ -156,7 +156,7 @@ def _material(ph: Physics):
     return fem.Yeoh(c20=ph.c20) if ph.c20 else fem.NeoHookean()
 
 
-@lru_cache(maxsize=512)
+@lru_cache(maxsize=1024)
 def _solve(ph: Physics):
     """Mesh and displacement field (n, 2) of one solve, and whether it converged."""
     base = DockingParams()

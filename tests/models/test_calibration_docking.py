@@ -125,3 +125,22 @@ def test_look_alikes_are_reported_with_the_measurement_that_separates_them():
         assert diag["verdict"] is None
         sep = next(s for s in diag["separations"] if "sma_gain" in s["pair"])
         assert sep["separate_by"]["separation_sigma"] > 3, sep
+
+
+def test_cli_diagnose_and_ladder_contract(tmp_path, capsys):
+    # the same file and model as the beam-thickness case above: the solves are in the process cache
+    truth = (("beam_thickness.offset_mm", 0.1),)
+    data = tmp_path / "m.json"
+    _data(truth, 1).save(data)
+    _diagnose(truth, 1)
+    assert main(["calibrate", "diagnose", "--data", str(data), "--out", str(tmp_path / "d"), "--json"]) == 0
+    diag = json.loads(capsys.readouterr().out)
+    assert diag["verdict"] == "beam_thickness" and diag["indistinguishable"] == []
+    assert all({"effect", "params", "error_after_mm", "score"} <= set(r) for r in diag["ranking"])
+    assert [r["score"] for r in diag["ranking"]] == sorted(r["score"] for r in diag["ranking"])
+    assert main(["calibrate", "ladder", "--data", str(data), "--order", "beam_thickness", "--out",
+                 str(tmp_path / "l"), "--json"]) == 0
+    lad = json.loads(capsys.readouterr().out)
+    assert [s["added"] for s in lad["steps"]] == [None, "beam_thickness"]
+    assert lad["steps"][1]["mean_error_mm"] < lad["steps"][0]["mean_error_mm"]
+    assert (tmp_path / "l" / "ladder.png").exists()
