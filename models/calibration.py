@@ -143,6 +143,8 @@ class Calibration:
         self._f0 = None
         self._cols: dict[str, np.ndarray] = {}
         self.evaluations = 0
+        self.failed: set[str] = set()
+        """Parameters or candidates whose model evaluations failed (reported by diagnose)."""
 
     # -- evaluations -------------------------------------------------------------------------------
     def predict(self, values: dict) -> np.ndarray:
@@ -162,7 +164,11 @@ class Calibration:
             p = self.params[key]
             lo, hi = p.bounds
             h = (hi - p.off) if p.discrete else (p.step if p.off + p.step <= hi else -p.step)
-            self._cols[key] = (self.predict({key: p.off + h}) - self.f0) / h
+            try:
+                self._cols[key] = (self.predict({key: p.off + h}) - self.f0) / h
+            except RuntimeError:  # no solution one step away: no sensitivity known (infinite interval)
+                self.failed.add(key)
+                self._cols[key] = np.zeros_like(self.f0)
         return self._cols[key]
 
     def chi2(self, pred) -> float:
@@ -207,7 +213,7 @@ class Calibration:
         if refine:
             # Exact value of the switches and the linearised point on the model, then least squares from there.
             vals = lambda xx: {**fixed, **dict(zip(free, xx.tolist()))}  # noqa: E731
-            state = {"x": None, "f": None, "J": J.copy()}
+            state = {"x": None, "f": None, "J": J.copy(), "best": None}
 
             scale = np.array([self.params[k].step for k in free])
 
@@ -216,25 +222,32 @@ class Calibration:
                 nfev += 1
                 try:
                     f = self.predict(vals(xx))
-                except RuntimeError:  # a solve the model cannot carry: steer away
-                    f = self.f0 + 1e3 * self.obs.sigma
+                except RuntimeError:  # a solve the model cannot carry: steer away, and learn no slope from it
+                    return w * (self.obs.values - self.f0) + 1e3
                 if state["x"] is not None:
                     dx = xx - state["x"]
                     # Secants shorter than a tenth of the steps would measure the remeshing noise, not the slope.
                     if np.linalg.norm(dx / scale) > BROYDEN_MIN:
                         state["J"] += np.outer(f - state["f"] - state["J"] @ dx, dx) / (dx @ dx)
                 state["x"], state["f"] = xx.copy(), f
+                c2 = self.chi2(f)
+                if state["best"] is None or c2 < state["best"][0]:
+                    state["best"] = (c2, xx.copy(), f)
                 return w * (self.obs.values - f)
 
             if free:
                 res = optimize.least_squares(fun, np.clip(x, lo, hi), jac=lambda xx: -w[:, None] * state["J"],
                                              bounds=(lo, hi), x_scale=scale, max_nfev=MAX_NFEV, method="trf")
-                x = res.x
-                pred = self.obs.values - res.fun / w if np.allclose(state["x"], x) else self.predict(vals(x))
+                if state["best"] is None:  # every point tried failed: the effect cannot be evaluated here
+                    return self._failed(names, keys)
+                _, x, pred = state["best"]
                 J = state["J"]
             else:
-                pred = self.predict(vals(x))
                 nfev = 1
+                try:
+                    pred = self.predict(vals(x))
+                except RuntimeError:
+                    return self._failed(names, keys)
         chi2 = self.chi2(pred)
         n, k = len(pred), len(keys)
         ci = np.zeros((len(keys), 2))
@@ -257,6 +270,13 @@ class Calibration:
                 values[i] = x[j]
                 ci[i] = (x[j] - half[j], x[j] + half[j])
         return Fit(names, tuple(keys), values, ci, chi2, k, n, pred, refine, nfev)
+
+    def _failed(self, names, keys) -> Fit:
+        """A candidate whose model evaluations all failed: ranked last, never claimed."""
+        self.failed.add("+".join(names))
+        nan = np.full(len(keys), np.nan)
+        return Fit(tuple(names), tuple(keys), nan, np.column_stack([nan, nan]), np.inf, len(keys), len(self.f0),
+                   self.f0, True)
 
     # -- reporting ---------------------------------------------------------------------------------
     def moves(self, fit: Fit) -> list[dict]:
@@ -367,7 +387,7 @@ class Calibration:
                 "pairs": [self.fit_report(f, none) for f in pair_fits[:5]],
                 "indistinguishable": [d["pair"] for d in indist], "separations": indist,
                 "left": error_summary(self.obs, (claim or none).pred),
-                "model_evaluations": self.evaluations}
+                "failed": sorted(self.failed), "model_evaluations": self.evaluations}
 
     def ladder(self, order=None, max_steps: int = 4) -> dict:
         """Add effects in turn (the given order, or the best next) and report the error after each.

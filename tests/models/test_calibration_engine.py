@@ -205,3 +205,18 @@ def test_csv_import(tmp_path):
     (tmp_path / "bad.csv").write_text("marker,current_a,x_ref_mm,y_ref_mm,x_mm\nL1,0.2,1,2,3\n")
     with pytest.raises(MeasurementError, match="y_mm"):
         from_csv(tmp_path / "bad.csv", "upper", [5] * 8)
+
+
+def test_an_effect_the_model_cannot_evaluate_is_ranked_last_and_never_claimed():
+    class Broken(Toy):
+        def predict(self, v):
+            if v.get("tip.f", 0.0):
+                raise RuntimeError("no solution")
+            return super().predict(v)
+
+    data = toy_data({"soft.k": 0.1})
+    diag = Calibration(Broken(data.observations.values)).diagnose()
+    assert diag["verdict"] == "soft"
+    assert "tip.f" in diag["failed"]
+    assert diag["ranking"][-1]["effect"] == "tip" or diag["ranking"][-1]["error_after_mm"] >= \
+        diag["ranking"][0]["error_after_mm"]
