@@ -16,14 +16,17 @@ Format `puzzlebot-measurement`, version 1 (JSON object; lengths in mm, currents 
         {"id": "L1",
          "reference": [x, y],                     # at rest, in the tab frame, mm
          "measured": [[x, y], [x, y]],            # one position per current level, mm
-         "sigma_mm": 0.02}                        # optional: this marker's uncertainty, mm
+         "sigma_mm": 0.028}                       # optional: this marker's uncertainty, mm (below)
       ],
       "notes": "free text"                        # optional
     }
 
 The tab frame is `models.mechanism`'s: origin at the middle of the neck line,
 x along the edge, y toward the free end. Every marker needs an uncertainty,
-either its own `sigma_mm` or the file's `noise_mm`; nothing is guessed.
+either its own `sigma_mm` or the file's `noise_mm`; nothing is guessed. It is
+the one-sigma uncertainty of each coordinate of the marker's *displacement*
+(measured minus reference), i.e. of both readings combined: sqrt(2) times the
+reading noise when the two images are equally sharp.
 A malformed file raises `MeasurementError` naming the field.
 
 CSV import (`from_csv`): one row per marker and level, with the header
@@ -69,7 +72,7 @@ class Measurement:
     measured: np.ndarray
     """(levels, markers, 2) positions at each level, mm."""
     sigma: np.ndarray
-    """(markers,) one-sigma uncertainty of each coordinate of a marker, mm."""
+    """(markers,) one-sigma uncertainty of each coordinate of a marker's displacement, mm."""
     nominal: dict = field(default_factory=dict)
     notes: str = ""
 
