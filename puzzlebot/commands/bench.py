@@ -18,6 +18,7 @@ BENCHES = {
     "topology": "puzzlebot.benchmarks.topology",
     "fem": "puzzlebot.benchmarks.fem",
     "optimizer": "puzzlebot.benchmarks.optimizer",
+    "calibration": "puzzlebot.benchmarks.calibration",
 }
 
 
