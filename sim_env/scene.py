@@ -7,11 +7,14 @@ dim = 2 the radius inflates every triangle in the plane, TECH_NOTES), resampled
 finely on the docked edge (the jigsaw tabs and slots are the real geometry)
 and coarsely elsewhere, and triangulated with `triangle`.
 
-Why dim = 2 (measured on this machine, see `puzzlebot bench gait` and the
-issue-7 report): two modules of about 300 vertices each step at a few hundred
-steps per second with flex-flex contact; a 3D flex of one layer of tetrahedra
-doubles the vertices and was 4-7x slower per step (TECH_NOTES: 53-91 steps/s
-for 900 vertices), which puts 120 gait cycles far beyond the 5-minute budget.
+Why dim = 2 and this resolution (measured on this machine): in MuJoCo 4.0.1 a
+2D flex has no elasticity unless `elastic2d` is set, and with it the
+elasticity needs integrator="discrete". Two modules of 400 vertices each
+(5 mm on the docked edge, 14 mm elsewhere) ran 45-50 steps/s at any timestep
+from 4 to 20 ms; 230 vertices each (5 mm / 25 mm, interior triangles up to
+800 mm^2) ran 95 steps/s at 20 ms, real-time factor 1.9, which puts 120
+cycles of a 4 s gait near 4 minutes. A 3D flex of one layer of tetrahedra
+doubles the vertices and TECH_NOTES measured it 4-7x slower per step.
 The interlock is planar (the tab leaves its slot in the module plane), which a
 2D flex represents; the price is that the out-of-plane thickness is only the
 flex's contact radius, so a tab can also leave its slot by riding up over it.
@@ -55,11 +58,11 @@ class SceneParams:
     """Geometry resolution, material and contact of the scene. Lengths in mm unless stated."""
 
     topology: TopologyParams = field(default_factory=TopologyParams)
-    dock_spacing: float = 4.0
+    dock_spacing: float = 5.0
     """Boundary vertex spacing along the docked edge (tabs and slots), mm."""
-    free_spacing: float = 14.0
+    free_spacing: float = 25.0
     """Boundary vertex spacing elsewhere, mm."""
-    max_area: float = 250.0
+    max_area: float = 800.0
     """Largest interior triangle, mm^2."""
     radius: float = 0.8
     """Flex contact radius, mm: half the contact thickness, and it inflates triangles in the plane."""
@@ -79,13 +82,13 @@ class SceneParams:
     """Flex elasticity damping, s (Rayleigh-like stiffness-proportional)."""
     mass_scale: float = 30.0
     """Vertex masses x this, gravity / this (quasi-static gait; see the module docstring)."""
-    timestep: float = 0.004
+    timestep: float = 0.02
     """s."""
     ground_friction: float = 0.8
     """Silicone on the test surface (sliding)."""
     flex_friction: float = 1.0
     """Silicone on silicone, between modules (the paper's Abaqus model used 1.0)."""
-    solref_timeconst: float = 0.008
+    solref_timeconst: float = 0.04
     """Contact time constant, s (>= 2 timesteps)."""
     solref_dampratio: float = 1.0
 
@@ -155,6 +158,8 @@ class Scene:
     """Per module: (V, 3) dof addresses."""
     z0: float
     """Rest height of the sheet above the ground, m."""
+    vertex_mass: tuple[np.ndarray, ...]
+    """Per module: (V,) physical vertex masses, kg (before mass scaling)."""
 
     def vertices(self, data: mujoco.MjData, module: int) -> np.ndarray:
         """(V, 3) world positions of a module's vertices."""
@@ -279,18 +284,20 @@ def _flex_xml(name: str, bodies: list[str], tris: np.ndarray, young: float, p: S
             f'<contact contype="{group}" conaffinity="{other}" condim="3" friction="{p.flex_friction:g}" '
             f'solref="{p.solref_timeconst:g} {p.solref_dampratio:g}" selfcollide="none"/>'
             f'<elasticity young="{young:g}" poisson="{p.poisson:g}" thickness="{p.thickness * MM:g}" '
-            f'damping="{p.damping:g}"/></flex>')
+            f'damping="{p.damping:g}" elastic2d="both"/></flex>')
 
 
 def compile_scene(modules: tuple[ModuleMesh, ...], positions: tuple[DockPosition, ...], p: SceneParams) -> Scene:
     """MJCF of the modules (one flex each, plus one per module for its male tabs) and the ground; compiled."""
     z0 = p.radius * MM
-    bodies, flexes = [], []
+    bodies, flexes, masses = [], [], []
     for i, m in enumerate(modules):
         area = _areas(m.points, m.triangles)
         vmass = np.zeros(len(m.points))
         np.add.at(vmass, m.triangles.ravel(), np.repeat(area / 3, 3))
-        vmass *= p.density * p.thickness * MM * p.mass_scale
+        vmass *= p.density * p.thickness * MM
+        masses.append(vmass.copy())
+        vmass *= p.mass_scale
         names = []
         for v, (x, y) in enumerate(m.points):
             n = f"m{i}v{v}"
@@ -311,7 +318,7 @@ def compile_scene(modules: tuple[ModuleMesh, ...], positions: tuple[DockPosition
     g = 9.81 / p.mass_scale
     xml = f"""<mujoco model="puzzlebot-pair">
 <compiler autolimits="true"/>
-<option timestep="{p.timestep:g}" gravity="0 0 {-g:g}" integrator="implicitfast" cone="pyramidal"/>
+<option timestep="{p.timestep:g}" gravity="0 0 {-g:g}" integrator="discrete" cone="pyramidal"/>
 <size memory="200M"/>
 <worldbody>
 <geom name="ground" type="plane" size="2 2 0.1" contype="3" conaffinity="3" condim="3"
@@ -330,7 +337,7 @@ def compile_scene(modules: tuple[ModuleMesh, ...], positions: tuple[DockPosition
         qadr.append(model.jnt_qposadr[j][:, None] + np.arange(3))
         dofadr.append(model.jnt_dofadr[j][:, None] + np.arange(3))
     return Scene(params=p, model=model, modules=modules, positions=positions, qadr=tuple(qadr),
-                 dofadr=tuple(dofadr), z0=z0)
+                 dofadr=tuple(dofadr), z0=z0, vertex_mass=tuple(masses))
 
 
 def _reindex(tris: np.ndarray, names: list[str]) -> tuple[list[str], np.ndarray]:

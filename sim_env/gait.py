@@ -1,0 +1,218 @@
+"""Gaits of docked modules: limb on/off states cycled with a period; runs, slip series, scenarios.
+
+A state is a bitmask over a module's limbs (bit k: the wire of limb slot k
+is heated); the 4-limb module has 16 states and a gait is a cycle of them,
+each held for period / len(gait). The rotation gait heats one limb after the
+other around the module. Docked limbs stay idle whatever the state says.
+Scenarios: 'collective' (both modules run the gait, in phase) and 'single'
+(module 0 runs it, module 1 is passive).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+from functools import lru_cache
+
+import mujoco
+import numpy as np
+
+from models.errors import ParameterError, check_range
+from sim_env.actuation import Actuator, WireParams
+from sim_env.metrics import disconnected, poses, slip
+from sim_env.scene import Scene, SceneParams, build_pair
+
+ROTATION = (0b0001, 0b0010, 0b0100, 0b1000)
+"""The rotation gait of a 4-limb module: each limb in turn, around the module."""
+SCENARIOS = ("collective", "single")
+
+
+@dataclass(frozen=True)
+class GaitParams:
+    """One gait experiment: the scene, the wires, the gait and its timing."""
+
+    scene: SceneParams = field(default_factory=SceneParams)
+    wires: WireParams = field(default_factory=WireParams)
+    gait: tuple[int, ...] = ROTATION
+    """States of the cycle, bitmasks over limb slots."""
+    period: float = 4.0
+    """Seconds per gait cycle (the paper gives none; SMA cooling, tau_cool = 2.5 s, limits it)."""
+    scenario: str = "collective"
+    cycles: int = 120
+    settle: float = 0.5
+    """Seconds at rest under gravity before the first cycle."""
+    gain_spread: float = 0.05
+    """Relative spread (standard deviation) of the wires' force gains, drawn from the seed:
+    the paper's inconsistent wire lengths."""
+    seed: int = 0
+    force_every: int = 2
+    """Update the wire forces (their direction and the thermal lag) every this many steps."""
+
+    def __post_init__(self):
+        if self.scenario not in SCENARIOS:
+            raise ParameterError("scenario", self.scenario, " or ".join(SCENARIOS))
+        if not self.gait or any(not 0 <= s < 16 for s in self.gait):
+            raise ParameterError("gait", self.gait, "a non-empty sequence of states in [0, 16)")
+        check_range("period", self.period, 0.0, np.inf, lo_open=True, hi_open=True)
+        check_range("settle", self.settle, 0.0, np.inf, hi_open=True)
+        check_range("gain_spread", self.gain_spread, 0.0, 0.5)
+        if self.cycles < 0:
+            raise ParameterError("cycles", self.cycles, "[0, inf)")
+        if self.force_every < 1:
+            raise ParameterError("force_every", self.force_every, "[1, inf)")
+
+
+@dataclass(frozen=True)
+class GaitResult:
+    """Per-cycle series of a run (row 0 is the state after settling, row c after cycle c)."""
+
+    names: tuple[str, ...]
+    rows: tuple[str, ...]
+    lock_height: np.ndarray
+    """(positions,) m."""
+    slip: np.ndarray
+    """(cycles + 1, positions) m."""
+    lift: np.ndarray
+    """(cycles + 1, positions) height of each tab above its slot, m."""
+    poses: np.ndarray
+    """(cycles + 1, modules, 3): x, y (m) and heading (rad) relative to rest."""
+    disconnected_at: tuple[int | None, ...]
+    """First cycle after which each position counted as disconnected, or None."""
+    sim_seconds: float
+    wall_seconds: float
+
+    @property
+    def slip_fraction(self) -> np.ndarray:
+        return self.slip / self.lock_height
+
+    @property
+    def engagement(self) -> np.ndarray:
+        return np.clip(1.0 - self.slip_fraction, 0.0, 1.0)
+
+    def summary(self) -> dict:
+        """JSON-ready numbers at the last cycle."""
+        return {
+            "cycles": len(self.slip) - 1,
+            "positions": [
+                {"name": n, "row": r, "slip_mm": float(self.slip[-1, j] * 1e3),
+                 "slip_fraction": float(self.slip_fraction[-1, j]),
+                 "max_slip_mm": float(self.slip[:, j].max() * 1e3),
+                 "engagement": float(self.engagement[-1, j]),
+                 "lift_mm": float(self.lift[-1, j] * 1e3),
+                 "lock_height_mm": float(self.lock_height[j] * 1e3),
+                 "disconnected_at_cycle": self.disconnected_at[j]}
+                for j, (n, r) in enumerate(zip(self.names, self.rows))],
+            "module_poses": [{"x_mm": float(p[0] * 1e3), "y_mm": float(p[1] * 1e3),
+                              "heading_deg": float(np.degrees(p[2]))} for p in self.poses[-1]],
+            "sim_seconds": self.sim_seconds,
+            "wall_seconds": self.wall_seconds,
+            "realtime_factor": self.sim_seconds / self.wall_seconds if self.wall_seconds > 0 else None,
+        }
+
+
+def limb_mask(scene: Scene, params: GaitParams, module: int, state: int) -> np.ndarray:
+    """Which limbs of `module` are heated in `state`: docked limbs idle, the passive module all off."""
+    n = len(scene.modules[module].corners)
+    on = np.array([(state >> k) & 1 for k in range(n)], bool)
+    if scene.modules[module].docked_slot is not None:
+        on[scene.modules[module].docked_slot] = False
+    if params.scenario == "single" and module == 1:
+        on[:] = False
+    return on
+
+
+class Runner:
+    """A scene, its wires and data, advanced state by state; `run` wraps it."""
+
+    def __init__(self, params: GaitParams, scene: Scene | None = None):
+        self.params = params
+        self.scene = scene or build_pair(params.scene)
+        rng = np.random.default_rng(params.seed)
+        self.actuator = Actuator(self.scene, params.wires)
+        self.actuator.gains = 1.0 + params.gain_spread * rng.standard_normal(len(self.actuator.wires))
+        self.data = mujoco.MjData(self.scene.model)
+        self.time = 0.0
+
+    def mask(self, state: int) -> np.ndarray:
+        return np.concatenate([limb_mask(self.scene, self.params, i, state) for i in range(len(self.scene.modules))])
+
+    def advance(self, seconds: float, state: int) -> None:
+        """Hold `state` (the same state for every actuated module) for `seconds`."""
+        m, d, dt = self.scene.model, self.data, self.scene.model.opt.timestep
+        on = self.mask(state)
+        every = self.params.force_every
+        for i in range(int(round(seconds / dt))):
+            if i % every == 0:
+                self.actuator.step(d, on, every * dt)
+            mujoco.mj_step(m, d)
+        self.time += int(round(seconds / dt)) * dt
+
+    def measure(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        s = np.array([slip(self.scene, self.data, p) for p in self.scene.positions])
+        return s[:, 0], s[:, 1], poses(self.scene, self.data)
+
+
+def run(params: GaitParams, scene: Scene | None = None, progress: bool = False) -> GaitResult:
+    """Settle, then run `params.cycles` gait cycles; measure after settling and after every cycle."""
+    t0 = time.perf_counter()
+    r = Runner(params, scene)
+    sc = r.scene
+    r.advance(params.settle, 0)
+    series = [r.measure()]
+    hold = params.period / len(params.gait)
+    cycles = range(params.cycles)
+    if progress:
+        from tqdm import tqdm
+
+        cycles = tqdm(cycles, desc=f"gait {params.scenario}", unit="cycle", file=sys.stderr)
+    for _ in cycles:
+        for state in params.gait:
+            r.advance(hold, state)
+        series.append(r.measure())
+    slips = np.array([s[0] for s in series])
+    lifts = np.array([s[1] for s in series])
+    radius = sc.params.radius * 1e-3
+    at = []
+    for j, pos in enumerate(sc.positions):
+        hit = [c for c in range(len(slips)) if disconnected(slips[c, j], lifts[c, j], pos, radius)]
+        at.append(hit[0] if hit else None)
+    return GaitResult(names=tuple(p.name for p in sc.positions), rows=tuple(p.row for p in sc.positions),
+                      lock_height=np.array([p.lock_height for p in sc.positions]), slip=slips, lift=lifts,
+                      poses=np.array([s[2] for s in series]), disconnected_at=tuple(at),
+                      sim_seconds=r.time, wall_seconds=time.perf_counter() - t0)
+
+
+def params_from(effects: Mapping) -> GaitParams:
+    """GaitParams from gait-level effects: ground_friction, interlock_stiffness_scale, period,
+    current, cycles, scenario, seed (any subset; the rest default)."""
+    known = {"ground_friction", "interlock_stiffness_scale", "period", "current", "cycles", "scenario", "seed"}
+    unknown = set(effects) - known
+    if unknown:
+        raise ParameterError("effects", sorted(unknown), ", ".join(sorted(known)))
+    p = GaitParams()
+    scene = p.scene
+    if "ground_friction" in effects:
+        scene = replace(scene, ground_friction=float(effects["ground_friction"]))
+    if "interlock_stiffness_scale" in effects:
+        scene = replace(scene, tab_young_scale=scene.tab_young_scale * float(effects["interlock_stiffness_scale"]))
+    wires = replace(p.wires, current=float(effects["current"])) if "current" in effects else p.wires
+    extra = {k: effects[k] for k in ("period", "cycles", "scenario", "seed") if k in effects}
+    return replace(p, scene=scene, wires=wires, **extra)
+
+
+def slip_series(effects: Mapping) -> np.ndarray:
+    """The model for calibration: gait-level effects -> slip (cycles, positions) in mm.
+
+    Pure: the same effects give the same array (MuJoCo is deterministic on one
+    machine; the wire gains come from the seed). Row c is the slip after cycle c + 1.
+    """
+    key = tuple(sorted((k, v) for k, v in dict(effects).items()))
+    return _slip_series(key).copy()
+
+
+@lru_cache(maxsize=16)
+def _slip_series(key: tuple) -> np.ndarray:
+    res = run(params_from(dict(key)))
+    return res.slip[1:] * 1e3

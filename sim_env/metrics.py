@@ -1,0 +1,58 @@
+"""Docking metrics: slip of each male tab out of its slot, engagement, disconnection, module poses.
+
+Slip is measured in the female module's local frame around the slot (a 2D
+rigid fit of the slot's surrounding vertices from rest to now), so rigid
+motion of the pair, and of the pair's members together, is not slip: the
+male tab's centroid, mapped back into that frame, moves along the pull-out
+direction (from the tab's free end toward its neck) by the slip. The lock
+height is the tab's depth from its neck line to its free end; engagement is
+1 - slip / lock height, clipped to [0, 1].
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from sim_env.scene import DockPosition, Scene
+
+DISCONNECT_FRACTION = 0.9
+"""A position counts as disconnected once its slip exceeds this fraction of the lock height
+(the tab's widest part has then left the slot's neck), or its tab has ridden over the slot."""
+
+
+def rigid_fit(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """2D rotation R and translation t minimising |src R^T + t - dst|."""
+    cs, cd = src.mean(axis=0), dst.mean(axis=0)
+    u, _, vt = np.linalg.svd((src - cs).T @ (dst - cd))
+    d = np.sign(np.linalg.det(vt.T @ u.T))
+    r = vt.T @ np.diag([1.0, d]) @ u.T
+    return r, cd - cs @ r.T
+
+
+def slip(scene: Scene, data: mujoco.MjData, pos: DockPosition) -> tuple[float, float]:
+    """(slip along the pull-out direction, m; height of the tab above the slot, m) at one position."""
+    female = 1 - pos.male
+    f_ref = scene.modules[female].points[pos.slot]
+    f_now = scene.vertices(data, female)[pos.slot]
+    r, t = rigid_fit(f_ref, f_now[:, :2])
+    tab_now = scene.vertices(data, pos.male)[pos.tab]
+    tab_in_ref = (tab_now[:, :2].mean(axis=0) - t) @ r
+    rest = scene.modules[pos.male].points[pos.tab].mean(axis=0)
+    lift = tab_now[:, 2].mean() - f_now[:, 2].mean()
+    return float((tab_in_ref - rest) @ pos.axis), float(lift)
+
+
+def poses(scene: Scene, data: mujoco.MjData) -> np.ndarray:
+    """(modules, 3): x, y (m) and heading (rad) of each module relative to its rest pose."""
+    out = []
+    for i, m in enumerate(scene.modules):
+        r, t = rigid_fit(m.points, scene.vertices(data, i)[:, :2])
+        c = m.points.mean(axis=0)
+        out.append([*(c @ r.T + t - c), np.arctan2(r[1, 0], r[0, 0])])
+    return np.asarray(out)
+
+
+def disconnected(slip_m: float, lift_m: float, pos: DockPosition, radius_m: float) -> bool:
+    """Out of the slot along the pull-out direction, or lifted over it by more than the contact thickness."""
+    return slip_m > DISCONNECT_FRACTION * pos.lock_height or lift_m > 2 * radius_m
