@@ -24,6 +24,7 @@ log = logging.getLogger("puzzlebot")
 COMMANDS = {
     "topology": "puzzlebot.commands.topology",
     "simulate": "puzzlebot.commands.simulate",
+    "gait": "puzzlebot.commands.gait",
     "bench": "puzzlebot.commands.bench",
     "demo": "puzzlebot.commands.demo",
 }

@@ -1,0 +1,173 @@
+"""`puzzlebot gait`: two docked soft modules in MuJoCo run a gait; slip and disconnection per docking position."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import shutil
+import subprocess
+from dataclasses import replace
+from pathlib import Path
+
+HELP = "two docked modules in MuJoCo, N rotation-gait cycles: slip, disconnection, poses (CSV, JSON, PNG)"
+
+PAPER = {
+    "collective": "outer positions slipped about halfway; inner positions held (120 cycles)",
+    "single": "one outer position broke after 32 cycles on average (3 trials); the other three held",
+}
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    from puzzlebot.cli import add_output_arguments
+
+    p.add_argument("--scenario", choices=("collective", "single"), default="collective",
+                   help="both modules run the gait, or module 0 only (default collective)")
+    p.add_argument("--cycles", type=int, default=120, help="gait cycles (default 120)")
+    p.add_argument("--period", type=float, default=None, help="seconds per gait cycle (default: the model's)")
+    p.add_argument("--current", type=float, default=None, help="limb SMA current, A (default: the model's)")
+    p.add_argument("--ground-friction", type=float, default=None, help="ground friction coefficient")
+    p.add_argument("--tab-stiffness", type=float, default=None,
+                   help="Young's modulus of the male tabs relative to the module's")
+    p.add_argument("--design", type=Path, default=None,
+                   help="file with a lattice design 'h1,h2,h3:w1,...,w5' (or JSON with a 'design' key); "
+                        "recorded with the run")
+    p.add_argument("--seed", type=int, default=0, help="seed of the wires' force gains (default 0)")
+    p.add_argument("--video", type=Path, default=None, help="render an MP4 offscreen (needs OpenGL and ffmpeg)")
+    add_output_arguments(p, default_out="runs/gait")
+
+
+def _design(path: Path | None) -> str | None:
+    if path is None:
+        return None
+    import json
+
+    from models.lattice import Design
+
+    text = path.read_text().strip()
+    if text.startswith("{"):
+        text = json.loads(text)["design"]
+    return str(Design.parse(text))
+
+
+def video_support() -> str | None:
+    """None when an MP4 can be rendered here, else the reason it cannot."""
+    if shutil.which("ffmpeg") is None:
+        return "no ffmpeg on PATH to encode the MP4"
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    try:
+        import mujoco
+
+        r = mujoco.Renderer(mujoco.MjModel.from_xml_string("<mujoco/>"), 64, 64)
+        r.close()
+    except Exception as exc:  # the GL backends raise several types
+        return f"offscreen OpenGL ({os.environ['MUJOCO_GL']}) is not available: {exc}"
+    return None
+
+
+def run(args: argparse.Namespace) -> dict:
+    from puzzlebot.cli import UsageError
+
+    if args.video is not None:
+        reason = video_support()
+        if reason:
+            raise UsageError(f"--video {args.video}: cannot render: {reason}")
+    if args.cycles < 0:
+        raise UsageError(f"--cycles = {args.cycles} is invalid; valid range: [0, inf)")
+    from sim_env.gait import GaitParams
+    from sim_env.gait import run as run_gait
+    from sim_env.scene import build_pair
+
+    p = GaitParams(scenario=args.scenario, cycles=args.cycles, seed=args.seed)
+    if args.period is not None:
+        p = replace(p, period=args.period)
+    if args.current is not None:
+        p = replace(p, wires=replace(p.wires, current=args.current))
+    if args.ground_friction is not None:
+        p = replace(p, scene=replace(p.scene, ground_friction=args.ground_friction))
+    if args.tab_stiffness is not None:
+        p = replace(p, scene=replace(p.scene, tab_young_scale=args.tab_stiffness))
+    scene = build_pair(p.scene)
+    res = run_gait(p, scene, progress=True)
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    result = res.summary()
+    result.update(scenario=args.scenario, paper=PAPER[args.scenario], design=_design(args.design),
+                  seed=args.seed, period_s=p.period, timestep_s=p.scene.timestep, mass_scale=p.scene.mass_scale,
+                  vertices=[len(m.points) for m in scene.modules])
+    files = [_write_csv(res, out / f"gait_{args.scenario}.csv"), _plot(res, out / f"gait_{args.scenario}.png")]
+    if args.video is not None:
+        files.append(render_video(p, args.video))
+    from puzzlebot.io import write_json_atomic
+
+    files.append(out / f"gait_{args.scenario}.json")
+    result["files"] = [str(f) for f in files]
+    write_json_atomic(files[-1], result)
+    return result
+
+
+def _write_csv(res, path: Path) -> Path:
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        head = ["cycle"]
+        for n in res.names:
+            head += [f"{n}_slip_mm", f"{n}_slip_fraction", f"{n}_engagement"]
+        for i in range(res.poses.shape[1]):
+            head += [f"module{i}_x_mm", f"module{i}_y_mm", f"module{i}_heading_deg"]
+        w.writerow(head)
+        for c in range(len(res.slip)):
+            row = [c]
+            for j in range(len(res.names)):
+                row += [f"{res.slip[c, j] * 1e3:.6g}", f"{res.slip_fraction[c, j]:.6g}", f"{res.engagement[c, j]:.6g}"]
+            for pose in res.poses[c]:
+                row += [f"{pose[0] * 1e3:.6g}", f"{pose[1] * 1e3:.6g}", f"{pose[2] * 57.29577951308232:.6g}"]
+            w.writerow(row)
+    return path
+
+
+def _plot(res, path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for j, n in enumerate(res.names):
+        ax.plot(res.slip_fraction[:, j], "-" if n.startswith("outer") else "--", label=n)
+    ax.axhline(0.5, color="0.6", lw=0.8, ls=":")
+    ax.set_xlabel("gait cycle")
+    ax.set_ylabel("slip / lock height")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def render_video(params, path: Path, fps: int = 10) -> Path:
+    """Re-run the gait and encode one frame per 1 / fps simulated seconds into an MP4 through ffmpeg."""
+    import mujoco
+
+    from sim_env.gait import Runner
+
+    r = Runner(params)
+    renderer = mujoco.Renderer(r.scene.model, 240, 320)
+    cam = mujoco.MjvCamera()
+    cam.lookat[:] = (0, 0, 0)
+    cam.distance, cam.elevation, cam.azimuth = 0.9, -60, 90
+    proc = subprocess.Popen(["ffmpeg", "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24",
+                             "-s", "320x240", "-r", str(fps), "-i", "-", "-pix_fmt", "yuv420p", str(path)],
+                            stdin=subprocess.PIPE)
+    try:
+        hold = params.period / len(params.gait)
+        for _ in range(params.cycles):
+            for state in params.gait:
+                for _ in range(max(1, int(round(hold * fps)))):
+                    r.advance(1.0 / fps, state)
+                    renderer.update_scene(r.data, cam)
+                    proc.stdin.write(renderer.render().tobytes())
+    finally:
+        renderer.close()
+        proc.stdin.close()
+        proc.wait()
+    return path
