@@ -56,3 +56,18 @@ def poses(scene: Scene, data: mujoco.MjData) -> np.ndarray:
 def disconnected(slip_m: float, lift_m: float, pos: DockPosition, radius_m: float) -> bool:
     """Out of the slot along the pull-out direction, or lifted over it by more than the contact thickness."""
     return slip_m > DISCONNECT_FRACTION * pos.lock_height or lift_m > 2 * radius_m
+
+
+def penetrations(scene: Scene, data: mujoco.MjData) -> int:
+    """Vertices of any module lying inside another module's deformed triangles, or below the ground."""
+    from matplotlib.tri import Triangulation
+
+    count = 0
+    verts = [scene.vertices(data, i) for i in range(len(scene.modules))]
+    for i, vi in enumerate(verts):
+        count += int(np.sum(vi[:, 2] < -scene.z0))
+        for j, vj in enumerate(verts):
+            if i != j:
+                tri = Triangulation(vj[:, 0], vj[:, 1], scene.modules[j].triangles)
+                count += int(np.sum(tri.get_trifinder()(vi[:, 0], vi[:, 1]) >= 0))
+    return count

@@ -1,0 +1,83 @@
+"""Docked modules in MuJoCo: rest, a gait cycle, idle modules, determinism (short runs)."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from sim_env.gait import GaitParams, Runner, run, slip_series
+from sim_env.metrics import penetrations
+from sim_env.scene import build_pair
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return build_pair(GaitParams().scene)
+
+
+def test_docked_pair_rests_docked_without_interpenetration(scene):
+    r = Runner(GaitParams(), scene)
+    assert penetrations(scene, r.data) == 0
+    r.advance(4.0, 0)
+    s, lift, _ = r.measure()
+    heights = np.array([p.lock_height for p in scene.positions])
+    assert np.all(np.abs(s) < 0.01 * heights)
+    assert np.all(np.abs(lift) < 2 * scene.z0)
+    assert penetrations(scene, r.data) == 0
+
+
+def _contraction(r):
+    out = []
+    for w in r.actuator.wires:
+        v = r.scene.vertices(r.data, w.module)[:, :2]
+        a, b = v[w.ends[0]].T @ w.weights[0], v[w.ends[1]].T @ w.weights[1]
+        out.append(np.linalg.norm(b - a))
+    return np.array(out)
+
+
+def test_gait_state_bends_the_commanded_limb_and_it_returns(scene):
+    p = GaitParams(scenario="single")
+    r = Runner(p, scene)
+    r.advance(0.2, 0)
+    rest = _contraction(r)
+    limb = 2  # a free limb of module 0 (its docked limb is slot 0)
+    k = r.actuator.index(0, limb)
+    r.advance(2.0, 1 << limb)
+    shortened = rest - _contraction(r)
+    assert shortened[k] > 1e-3  # more than 1 mm
+    others = np.delete(shortened, k)
+    assert np.all(np.abs(others) < 0.3 * shortened[k])
+    r.advance(6 * p.wires.sma.tau_cool, 0)
+    assert abs(rest[k] - _contraction(r)[k]) < 0.1 * shortened[k]
+
+
+def test_docked_limb_and_passive_module_stay_idle(scene):
+    r = Runner(GaitParams(scenario="single"), scene)
+    docked = r.actuator.index(0, scene.modules[0].docked_slot)
+    passive = [i for i, w in enumerate(r.actuator.wires) if w.module == 1]
+    assert not r.mask(0b1111)[docked] and not r.mask(0b1111)[passive].any()
+
+
+def test_idle_module_does_not_drift(scene):
+    r = Runner(GaitParams(), scene)
+    r.advance(0.2, 0)
+    before = [scene.vertices(r.data, i).copy() for i in range(2)]
+    r.advance(4.0, 0)
+    for i in range(2):
+        assert np.abs(scene.vertices(r.data, i) - before[i]).max() < 5e-5  # 0.05 mm
+
+
+def test_same_seed_same_slip_series_other_seed_differs(scene):
+    p = GaitParams(cycles=1, settle=0.1, period=2.0, scenario="single")
+    a, b = run(p, scene), run(p, scene)
+    c = run(replace(p, seed=1), scene)
+    np.testing.assert_array_equal(a.slip, b.slip)
+    assert not np.array_equal(a.slip, c.slip)
+
+
+def test_slip_series_is_cycles_by_positions():
+    s = slip_series({"cycles": 1, "period": 1.0, "scenario": "single"})
+    assert s.shape == (1, 4)
+    np.testing.assert_array_equal(s, slip_series({"period": 1.0, "scenario": "single", "cycles": 1}))
+    with pytest.raises(ValueError, match="effects"):
+        slip_series({"wind": 3})
