@@ -49,6 +49,7 @@ from models.topology import Topology, build_topology, point_polyline_distance
 
 MM = 1e-3  # m per mm
 DRAGON_SKIN_MU = 2 * 0.0778e6  # Pa, mu = 2 C10 (NOTES.md 3)
+ANCHOR_MASS = 1e6  # mass factor of anchored vertices (test fixtures)
 _DOCK_ZONE = 30.0  # mm: boundary this close to the shared edge gets the docked edge's spacing
 _SLOT_FRAME_RADIUS = 45.0  # mm: the female module's vertices this close to a slot define its local frame
 
@@ -287,8 +288,13 @@ def _flex_xml(name: str, bodies: list[str], tris: np.ndarray, young: float, p: S
             f'damping="{p.damping:g}" elastic2d="both"/></flex>')
 
 
-def compile_scene(modules: tuple[ModuleMesh, ...], positions: tuple[DockPosition, ...], p: SceneParams) -> Scene:
-    """MJCF of the modules (one flex each, plus one per module for its male tabs) and the ground; compiled."""
+def compile_scene(modules: tuple[ModuleMesh, ...], positions: tuple[DockPosition, ...], p: SceneParams,
+                  anchored: tuple[np.ndarray, ...] | None = None) -> Scene:
+    """MJCF of the modules (one flex each, plus one per module for its male tabs) and the ground; compiled.
+
+    anchored: per module, vertex ids whose mass is multiplied by `ANCHOR_MASS` (a test fixture that
+    holds them in place through inertia).
+    """
     z0 = p.radius * MM
     bodies, flexes, masses = [], [], []
     for i, m in enumerate(modules):
@@ -298,6 +304,8 @@ def compile_scene(modules: tuple[ModuleMesh, ...], positions: tuple[DockPosition
         vmass *= p.density * p.thickness * MM
         masses.append(vmass.copy())
         vmass *= p.mass_scale
+        if anchored is not None:
+            vmass[anchored[i]] *= ANCHOR_MASS
         names = []
         for v, (x, y) in enumerate(m.points):
             n = f"m{i}v{v}"

@@ -17,6 +17,7 @@ HELP = "run a benchmark (speed, accuracy against references and peers)"
 BENCHES = {
     "topology": "puzzlebot.benchmarks.topology",
     "fem": "puzzlebot.benchmarks.fem",
+    "gait": "puzzlebot.benchmarks.gait",
 }
 
 
