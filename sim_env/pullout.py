@@ -7,8 +7,18 @@ along the pull-out direction, spread over the male's far edge, ramps up
 slowly (quasi-static); the pull-out force is the applied force when the
 tab's slip passes `metrics.DISCONNECT_FRACTION` of the lock height. The
 ground is frictionless here so that only the interlock holds, as in the
-2D FEM. `calibrate` picks the contact time constant whose pull-out force
-matches the FEM's.
+2D FEM. The comparison with the FEM is a test
+(tests/sim_env/test_pullout.py).
+
+Measured (default scene, FEM 0.195 N at mesh 1.6 mm, friction 1.0): the
+MuJoCo pull-out force depends on the ramp time, because the soft contacts
+let a loaded tab creep out of its slot: ramps of 8, 16, 32, 64, 128, 256 and
+512 s gave 0.455, 0.39, 0.28, 0.23, 0.19, 0.16 and 0.12 N. Mass scale moves
+it little (x5: 0.31 N, x30: 0.455 N, x300: 0.955 N at 8 s). `PULL_RAMP`
+(128 s, a load rate of 0.0078 N/s) is where it matches the FEM; a gait
+cycle loads the interlock for seconds, far faster, so in the gait the
+interlock is stronger than this rate-matched value, and sustained loads
+creep it out.
 """
 
 from __future__ import annotations
@@ -23,6 +33,10 @@ from sim_env.metrics import DISCONNECT_FRACTION, slip
 from shapely.geometry import LineString
 
 from sim_env.scene import MM, DockPosition, ModuleMesh, SceneParams, _mesh, compile_scene
+
+
+PULL_RAMP = 128.0
+"""Seconds of the force ramp from 0 to 1 N at which MuJoCo's pull-out force matches the FEM's (see above)."""
 
 
 @dataclass(frozen=True)
@@ -58,8 +72,8 @@ def pull_scene(scene: SceneParams, test: PulloutParams = PulloutParams()):
     return sc, clamps[0], pos
 
 
-def pull(scene: SceneParams = SceneParams(), test: PulloutParams = PulloutParams(), max_force: float = 2.0,
-         ramp_seconds: float = 8.0) -> PullResult:
+def pull(scene: SceneParams = SceneParams(), test: PulloutParams = PulloutParams(), max_force: float = 1.0,
+         ramp_seconds: float = PULL_RAMP) -> PullResult:
     """Ramp the pull from 0 to `max_force` (N) over `ramp_seconds` and find where the tab lets go."""
     sc, clamp, pos = pull_scene(scene, test)
     m, d = sc.model, mujoco.MjData(sc.model)
