@@ -184,14 +184,35 @@ def run(params: GaitParams, scene: Scene | None = None, progress: bool = False) 
                       sim_seconds=r.time, wall_seconds=time.perf_counter() - t0)
 
 
+def design_params(design=None, params: GaitParams = GaitParams()) -> tuple[GaitParams, dict]:
+    """`params` with the male tabs' Young's modulus scaled by the lattice FEM (`models.interlock`).
+
+    design: a `models.lattice.Design`, default the uniform one (the paper's initial X0 = A^+ b).
+    One factor for all tabs: the mean of the upper and lower positions' (they differ by about 5%).
+    """
+    from models.interlock import tab_stiffness_scale
+    from models.lattice import Design
+
+    design = design or Design.uniform()
+    per = {side: tab_stiffness_scale(design, side)["scale"] for side in ("upper", "lower")}
+    scale = float(np.mean(list(per.values())))
+    return replace(params, scene=replace(params.scene, tab_young_scale=scale)), {"design": str(design), **per,
+                                                                                  "used": scale}
+
+
+@lru_cache(maxsize=1)
+def _default_params() -> GaitParams:
+    return design_params()[0]
+
+
 def params_from(effects: Mapping) -> GaitParams:
-    """GaitParams from gait-level effects: ground_friction, interlock_stiffness_scale, period,
-    current, cycles, scenario, seed (any subset; the rest default)."""
+    """GaitParams from gait-level effects: ground_friction, interlock_stiffness_scale (on top of the
+    lattice FEM's tab stiffness), period, current, cycles, scenario, seed (any subset; the rest default)."""
     known = {"ground_friction", "interlock_stiffness_scale", "period", "current", "cycles", "scenario", "seed"}
     unknown = set(effects) - known
     if unknown:
         raise ParameterError("effects", sorted(unknown), ", ".join(sorted(known)))
-    p = GaitParams()
+    p = _default_params()
     scene = p.scene
     if "ground_friction" in effects:
         scene = replace(scene, ground_friction=float(effects["ground_friction"]))

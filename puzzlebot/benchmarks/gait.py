@@ -20,11 +20,11 @@ def run(args: argparse.Namespace) -> dict:
     import mujoco
 
     from puzzlebot.io import write_json_atomic
-    from sim_env.gait import GaitParams
+    from sim_env.gait import GaitParams, design_params
     from sim_env.gait import run as run_gait
     from sim_env.scene import build_pair
 
-    p = GaitParams(scenario=args.scenario, cycles=args.cycles)
+    p, _ = design_params(None, GaitParams(scenario=args.scenario, cycles=args.cycles))
     scene = build_pair(p.scene)
     res = run_gait(p, scene, progress=True)
     summary = res.summary()

@@ -28,26 +28,28 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--current", type=float, default=None, help="limb SMA current, A (default: the model's)")
     p.add_argument("--ground-friction", type=float, default=None, help="ground friction coefficient")
     p.add_argument("--tab-stiffness", type=float, default=None,
-                   help="Young's modulus of the male tabs relative to the module's")
+                   help="Young's modulus of the male tabs relative to the module's (default: from the lattice FEM)")
     p.add_argument("--design", type=Path, default=None,
-                   help="file with a lattice design 'h1,h2,h3:w1,...,w5' (or JSON with a 'design' key); "
-                        "recorded with the run")
+                   help="file with a lattice design 'h1,h2,h3:w1,...,w5' (or JSON with a 'design' key) whose FEM "
+                        "gives the tabs' stiffness (default: the uniform design)")
     p.add_argument("--seed", type=int, default=0, help="seed of the wires' force gains (default 0)")
     p.add_argument("--video", type=Path, default=None, help="render an MP4 offscreen (needs OpenGL and ffmpeg)")
     add_output_arguments(p, default_out="runs/gait")
 
 
-def _design(path: Path | None) -> str | None:
+def _design(path: Path | None):
     if path is None:
         return None
     import json
 
-    from models.lattice import Design
+    from models.lattice import Design, check_design
 
     text = path.read_text().strip()
     if text.startswith("{"):
         text = json.loads(text)["design"]
-    return str(Design.parse(text))
+    design = Design.parse(text)
+    check_design(design)
+    return design
 
 
 def video_support() -> str | None:
@@ -74,11 +76,14 @@ def run(args: argparse.Namespace) -> dict:
             raise UsageError(f"--video {args.video}: cannot render: {reason}")
     if args.cycles < 0:
         raise UsageError(f"--cycles = {args.cycles} is invalid; valid range: [0, inf)")
-    from sim_env.gait import GaitParams
+    from sim_env.gait import GaitParams, design_params
     from sim_env.gait import run as run_gait
     from sim_env.scene import build_pair
 
     p = GaitParams(scenario=args.scenario, cycles=args.cycles, seed=args.seed)
+    interlock = {"used": args.tab_stiffness}
+    if args.tab_stiffness is None:
+        p, interlock = design_params(_design(args.design), p)
     if args.period is not None:
         p = replace(p, period=args.period)
     if args.current is not None:
@@ -92,7 +97,7 @@ def run(args: argparse.Namespace) -> dict:
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     result = res.summary()
-    result.update(scenario=args.scenario, paper=PAPER[args.scenario], design=_design(args.design),
+    result.update(scenario=args.scenario, paper=PAPER[args.scenario], tab_stiffness_scale=interlock,
                   seed=args.seed, period_s=p.period, timestep_s=p.scene.timestep, mass_scale=p.scene.mass_scale,
                   vertices=[len(m.points) for m in scene.modules])
     files = [_write_csv(res, out / f"gait_{args.scenario}.csv"), _plot(res, out / f"gait_{args.scenario}.png")]

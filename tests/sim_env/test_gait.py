@@ -81,3 +81,17 @@ def test_slip_series_is_cycles_by_positions():
     np.testing.assert_array_equal(s, slip_series({"period": 1.0, "scenario": "single", "cycles": 1}))
     with pytest.raises(ValueError, match="effects"):
         slip_series({"wind": 3})
+
+
+def test_softer_tabs_are_their_own_flex_and_rest_docked():
+    from sim_env.gait import design_params
+
+    p, info = design_params()
+    assert 0 < info["used"] < 1
+    sc = build_pair(p.scene)
+    assert sc.model.nflex == 4  # two modules, each with its tabs apart
+    r = Runner(p, sc)
+    r.advance(3.0, 0)
+    s, _, _ = r.measure()
+    assert all(abs(x) < 0.01 * q.lock_height for x, q in zip(s, sc.positions))
+    assert penetrations(sc, r.data) == 0
