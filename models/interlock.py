@@ -40,7 +40,8 @@ def _squeeze(mech, params: InterlockParams) -> float:
     loads = [fem.Fixed(mesh.nodes("neck"))]
     for side, sign in (("left", 1.0), ("right", -1.0)):
         length = shapely.LineString(mech.tab.side(side)).length
-        loads.append(fem.EdgeTraction(mesh.nodes(f"side_{side}"), (sign * params.load / (length * params.thickness), 0.0)))
+        traction = sign * params.load / (length * params.thickness)
+        loads.append(fem.EdgeTraction(mesh.nodes(f"side_{side}"), (traction, 0.0)))
     res = fem.solve(fem.ElasticModel(mesh, params.material, thickness=params.thickness), loads, (),
                     fem.SolverOptions(steps=2))
     if not res.converged:

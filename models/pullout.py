@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import shapely
 import shapely.validation
-from shapely.geometry import LineString, Polygon, box
+from shapely.geometry import Polygon, box
 
 import fem
 from fem.contact import BarrierContact, barrier_stiffness
@@ -29,8 +29,7 @@ from models.mechanism import TopologyParams
 from models.solids import make_solid
 from models.topology import build_topology
 
-_NODE_TOL = 1e-6  # mm: a node this close to a line lies on it
-
+_NODE_TOL = 1e-3  # mm: a node this close to a line lies on it
 
 @dataclass(frozen=True)
 class PulloutParams:
@@ -133,9 +132,9 @@ def pullout(params: PulloutParams = PulloutParams()) -> Pullout:
     mesh = fem.mesh_polygon(shapely.MultiPolygon([g["male"], g["female"]]), params.mesh_size)
     pts = mesh.points
     bnd = mesh.nodes("boundary")
-    in_male = shapely.contains_xy(g["male"].buffer(1e-3), pts[:, 0], pts[:, 1])
-    clamp = bnd[(np.abs(pts[bnd, 1] - g["male_far_y"]) < 1e-3) & in_male[bnd]]
-    fixed = bnd[(np.abs(pts[bnd, 1] - g["female_far_y"]) < 1e-3) & ~in_male[bnd]]
+    in_male = shapely.contains_xy(g["male"].buffer(_NODE_TOL), pts[:, 0], pts[:, 1])
+    clamp = bnd[(np.abs(pts[bnd, 1] - g["male_far_y"]) < _NODE_TOL) & in_male[bnd]]
+    fixed = bnd[(np.abs(pts[bnd, 1] - g["female_far_y"]) < _NODE_TOL) & ~in_male[bnd]]
     if len(clamp) < 2 or len(fixed) < 2:
         raise ParameterError("mesh_size", params.mesh_size, "a size that puts nodes on both clamped edges")
     model = fem.ElasticModel(mesh, params.material, thickness=params.thickness)
@@ -145,9 +144,8 @@ def pullout(params: PulloutParams = PulloutParams()) -> Pullout:
     total = params.pull * g["lock_height"] * g["axis"]
     loads = [fem.Fixed(fixed), fem.Displacement(clamp, (float(total[0]), float(total[1])))]
     res = fem.solve(model, loads, [contact], fem.SolverOptions(steps=params.steps))
-    force = -(res.reactions[:, clamp, :].sum(axis=1) @ g["axis"])
-    # The reaction is what the clamp feels; the tab resists the pull: report it as a positive holding force.
-    force = np.abs(force) if force[-1] < 0 else force
+    # The clamp's reaction on the male side, along the pull: what holds the tab back.
+    force = res.reactions[:, clamp, :].sum(axis=1) @ g["axis"]
     return Pullout(params=params, pull=res.times * params.pull * g["lock_height"], force=force,
                    lock_height=g["lock_height"], axis=g["axis"], converged=res.converged, reason=res.reason,
                    mesh=mesh)

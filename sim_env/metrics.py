@@ -14,20 +14,11 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from sim_env.scene import DockPosition, Scene
+from sim_env.scene import DockPosition, Scene, rigid_fit
 
 DISCONNECT_FRACTION = 0.9
 """A position counts as disconnected once its slip exceeds this fraction of the lock height
 (the tab's widest part has then left the slot's neck), or its tab has ridden over the slot."""
-
-
-def rigid_fit(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """2D rotation R and translation t minimising |src R^T + t - dst|."""
-    cs, cd = src.mean(axis=0), dst.mean(axis=0)
-    u, _, vt = np.linalg.svd((src - cs).T @ (dst - cd))
-    d = np.sign(np.linalg.det(vt.T @ u.T))
-    r = vt.T @ np.diag([1.0, d]) @ u.T
-    return r, cd - cs @ r.T
 
 
 def slip(scene: Scene, data: mujoco.MjData, pos: DockPosition) -> tuple[float, float]:

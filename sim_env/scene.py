@@ -45,7 +45,7 @@ from models.curves import JigsawCurve
 from models.errors import ParameterError, check_range
 from models.mechanism import TopologyParams
 from models.solids import make_solid
-from models.topology import Topology, build_topology, point_polyline_distance
+from models.topology import Topology, build_topology
 
 MM = 1e-3  # m per mm
 DRAGON_SKIN_MU = 2 * 0.0778e6  # Pa, mu = 2 C10 (NOTES.md 3)
@@ -103,7 +103,8 @@ class SceneParams:
             raise ParameterError("gap", self.gap, f"(2 radius = {2 * self.radius:g}, inf) mm",
                                  why="the flex radius inflates the triangles in the plane")
         if self.solref_timeconst < 2 * self.timestep:
-            raise ParameterError("solref_timeconst", self.solref_timeconst, f"[2 timestep = {2 * self.timestep:g}, inf) s")
+            raise ParameterError("solref_timeconst", self.solref_timeconst,
+                                 f"[2 timestep = {2 * self.timestep:g}, inf) s")
 
 
 @dataclass(frozen=True)
@@ -175,14 +176,12 @@ def topology(params: TopologyParams = TopologyParams()) -> Topology:
     return build_topology(make_solid(t.solid, t.edge), JigsawCurve(t.edge, A=t.A, C=t.C, theta=t.theta, n=t.n))
 
 
-def _rigid_fit(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """2D rotation R and translation t minimising |R src + t - dst|."""
+def rigid_fit(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """2D rotation R and translation t minimising |src R^T + t - dst| (Kabsch)."""
     cs, cd = src.mean(axis=0), dst.mean(axis=0)
     u, _, vt = np.linalg.svd((src - cs).T @ (dst - cd))
-    r = (u @ vt).T
-    if np.linalg.det(r) < 0:
-        vt[-1] *= -1
-        r = (u @ vt).T
+    d = np.sign(np.linalg.det(vt.T @ u.T))
+    r = vt.T @ np.diag([1.0, d]) @ u.T
     return r, cd - cs @ r.T
 
 
@@ -219,7 +218,7 @@ def build_pair(params: SceneParams = SceneParams(), module: int = 0, slot: int =
     edge_a = a.edge_points(slot, "planar")
     # The neighbour traverses the shared edge the other way: map its chord onto ours, reversed.
     edge_b = b.edge_points(nb_slot, "planar")
-    rb, tb = _rigid_fit(edge_b[[-1, 0]], edge_a[[0, -1]])
+    rb, tb = rigid_fit(edge_b[[-1, 0]], edge_a[[0, -1]])
     # Frame: the chord along +x, the midpoint at the origin, module a below.
     p0, p1 = edge_a[0], edge_a[-1]
     ex = (p1 - p0) / np.linalg.norm(p1 - p0)
@@ -311,10 +310,11 @@ def compile_scene(modules: tuple[ModuleMesh, ...], positions: tuple[DockPosition
             n = f"m{i}v{v}"
             names.append(n)
             inertia = 1e-9 * p.mass_scale
+            slides = "".join(f'<joint type="slide" axis="{a}"/>' for a in ("1 0 0", "0 1 0", "0 0 1"))
             bodies.append(
-                f'<body name="{n}" pos="{x:.7g} {y:.7g} {z0:.7g}">'
-                f'<joint type="slide" axis="1 0 0"/><joint type="slide" axis="0 1 0"/><joint type="slide" axis="0 0 1"/>'
-                f'<inertial pos="0 0 0" mass="{vmass[v]:.7g}" diaginertia="{inertia:g} {inertia:g} {inertia:g}"/></body>')
+                f'<body name="{n}" pos="{x:.7g} {y:.7g} {z0:.7g}">{slides}'
+                f'<inertial pos="0 0 0" mass="{vmass[v]:.7g}" diaginertia="{inertia:g} {inertia:g} {inertia:g}"/>'
+                '</body>')
         group = i % 2 + 1
         split = m.tab_mask.any() and p.tab_young_scale != 1.0
         parts = [(f"module{i}", m.triangles[~m.tab_mask] if split else m.triangles, p.young)]
