@@ -23,12 +23,20 @@ Units inside `sim_env` are SI (m, kg, N, s); the topology is in mm.
 
 The milligram-vertex trap (TECH_NOTES: interlocks pull apart at tiny forces
 because MuJoCo's contact softness acts on accelerations, i.e. force over
-mass): the gait is quasi-static, so every vertex mass is multiplied by
-`mass_scale` and gravity divided by it. Weight, and with it ground friction,
-is unchanged; inertia grows, which makes contacts stiffer in force terms and
-lets the explicit flex elasticity run stably at a larger timestep. Contact
-softness is set by `solref` (time constant, damping ratio) tied to the
-timestep (time constant >= 2 timesteps, MuJoCo's stability rule).
+mass). The modules here weigh about 0.5 kg over 230 vertices (2 g each, not
+milligrams), and the gait is quasi-static, so every vertex mass is
+multiplied by `mass_scale` and gravity divided by it: weight, and with it
+ground friction, is unchanged; inertia grows, contacts get stiffer in force
+terms, and the flex runs stably at a 20 ms timestep. Contact softness is set
+by `solref` (time constant >= 2 timesteps, MuJoCo's rule; damping ratio 1).
+Measured on the pull-out test (`sim_env.pullout`, 8 s ramp): mass x5, x30
+and x300 held 0.31, 0.455 and 0.955 N; the contact time constant (40 ms vs
+100-200 ms) moved it by under 20%. What dominates is the load rate: a
+loaded tab creeps out of its slot through the soft contacts, so the
+holding force falls with the ramp time (0.455 N at 8 s, 0.19 N at 128 s,
+0.12 N at 512 s). The 2D FEM's 0.195 N is matched at the 128 s ramp
+(tests/sim_env/test_mujoco_pullout.py); x30 is the value the scene was
+built and tested with, and it leaves the 8 s holding force 2.3x the FEM's.
 """
 
 from __future__ import annotations
