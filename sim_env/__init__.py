@@ -1,1 +1,7 @@
 """MuJoCo scenes, gaits, metrics, the Gymnasium environment and the hardware bridge."""
+
+from sim_env.gait import GaitParams, GaitResult, design_params, run, slip_series
+from sim_env.pullout import pull
+from sim_env.scene import SceneParams, build_pair
+
+__all__ = ["GaitParams", "GaitResult", "SceneParams", "build_pair", "design_params", "pull", "run", "slip_series"]
