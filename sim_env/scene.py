@@ -94,7 +94,8 @@ class SceneParams:
     timestep: float = 0.02
     """s."""
     ground_friction: float = 0.8
-    """Silicone on the test surface (sliding)."""
+    """Silicone on the test surface (sliding). The ground has contact priority, so this, not the
+    larger of it and `flex_friction` (MuJoCo's default mixing), is the ground contacts' friction."""
     flex_friction: float = 1.0
     """Silicone on silicone, between modules (the paper's Abaqus model used 1.0)."""
     solref_timeconst: float = 0.04
@@ -337,7 +338,7 @@ def compile_scene(modules: tuple[ModuleMesh, ...], positions: tuple[DockPosition
 <option timestep="{p.timestep:g}" gravity="0 0 {-g:g}" integrator="discrete" cone="pyramidal"/>
 <size memory="200M"/>
 <worldbody>
-<geom name="ground" type="plane" size="2 2 0.1" contype="3" conaffinity="3" condim="3"
+<geom name="ground" type="plane" size="2 2 0.1" contype="3" conaffinity="3" condim="3" priority="1"
  friction="{p.ground_friction:g}" solref="{p.solref_timeconst:g} {p.solref_dampratio:g}"/>
 {chr(10).join(bodies)}
 </worldbody>
