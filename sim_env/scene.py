@@ -288,7 +288,8 @@ def build_pair(params: SceneParams = SceneParams(), module: int = 0, slot: int =
 
 def _flex_xml(name: str, bodies: list[str], tris: np.ndarray, young: float, p: SceneParams, group: int) -> str:
     other = 3 - group
-    return (f'<flex name="{name}" dim="2" radius="{p.radius * MM:g}" body="{" ".join(bodies)}" '
+    rgba = ("0.9 0.55 0.2 1", "0.25 0.5 0.9 1")[group - 1]
+    return (f'<flex name="{name}" dim="2" radius="{p.radius * MM:g}" rgba="{rgba}" body="{" ".join(bodies)}" '
             f'element="{" ".join(map(str, tris.ravel()))}">'
             f'<contact contype="{group}" conaffinity="{other}" condim="3" friction="{p.flex_friction:g}" '
             f'solref="{p.solref_timeconst:g} {p.solref_dampratio:g}" selfcollide="none"/>'
@@ -338,7 +339,7 @@ def compile_scene(modules: tuple[ModuleMesh, ...], positions: tuple[DockPosition
 <option timestep="{p.timestep:g}" gravity="0 0 {-g:g}" integrator="discrete" cone="pyramidal"/>
 <size memory="200M"/>
 <worldbody>
-<geom name="ground" type="plane" size="2 2 0.1" contype="3" conaffinity="3" condim="3" priority="1"
+<geom name="ground" type="plane" size="2 2 0.1" rgba="0.85 0.85 0.8 1" contype="3" conaffinity="3" condim="3" priority="1"
  friction="{p.ground_friction:g}" solref="{p.solref_timeconst:g} {p.solref_dampratio:g}"/>
 {chr(10).join(bodies)}
 </worldbody>

@@ -52,10 +52,23 @@ def _design(path: Path | None):
     return design
 
 
+def _ffmpeg() -> str | None:
+    """An ffmpeg executable: on PATH, or the one the optional `imageio-ffmpeg` wheel bundles."""
+    exe = shutil.which("ffmpeg")
+    if exe is None:
+        try:
+            import imageio_ffmpeg
+
+            exe = imageio_ffmpeg.get_ffmpeg_exe()
+        except (ImportError, RuntimeError):
+            return None
+    return exe
+
+
 def video_support() -> str | None:
     """None when an MP4 can be rendered here, else the reason it cannot."""
-    if shutil.which("ffmpeg") is None:
-        return "no ffmpeg on PATH to encode the MP4"
+    if _ffmpeg() is None:
+        return "no ffmpeg to encode the MP4 (install ffmpeg, or `pip install imageio-ffmpeg`)"
     os.environ.setdefault("MUJOCO_GL", "egl")
     try:
         import mujoco
@@ -159,8 +172,8 @@ def render_video(params, path: Path, fps: int = 10) -> Path:
     renderer = mujoco.Renderer(r.scene.model, 240, 320)
     cam = mujoco.MjvCamera()
     cam.lookat[:] = (0, 0, 0)
-    cam.distance, cam.elevation, cam.azimuth = 0.9, -60, 90
-    proc = subprocess.Popen(["ffmpeg", "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24",
+    cam.distance, cam.elevation, cam.azimuth = 0.7, -60, 90
+    proc = subprocess.Popen([_ffmpeg(), "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24",
                              "-s", "320x240", "-r", str(fps), "-i", "-", "-pix_fmt", "yuv420p", str(path)],
                             stdin=subprocess.PIPE)
     try:
