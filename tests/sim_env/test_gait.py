@@ -35,20 +35,28 @@ def _contraction(r):
     return np.array(out)
 
 
-def test_gait_state_bends_the_commanded_limb_and_it_returns(scene):
+def test_rotation_cycle_bends_each_commanded_limb_and_they_return(scene):
     p = GaitParams(scenario="single")
     r = Runner(p, scene)
     r.advance(0.2, 0)
     rest = _contraction(r)
-    limb = 2  # a free limb of module 0 (its docked limb is slot 0)
-    k = r.actuator.index(0, limb)
-    r.advance(2.0, 1 << limb)
-    shortened = rest - _contraction(r)
-    assert shortened[k] > 1e-3  # more than 1 mm
-    others = np.delete(shortened, k)
-    assert np.all(np.abs(others) < 0.3 * shortened[k])
+    free = [k for k in range(4) if k != scene.modules[0].docked_slot]
+    ids = [r.actuator.index(0, k) for k in free]
+    hold = p.period / len(p.gait)
+    for state in p.gait:
+        before = _contraction(r)
+        r.advance(hold, state)
+        shortening = before - _contraction(r)
+        limb = state.bit_length() - 1
+        if limb in free:
+            # The limb heated now shortens the most of the module's free limbs (the others cool), by > 0.5 mm.
+            assert ids[int(np.argmax(shortening[ids]))] == r.actuator.index(0, limb)
+            assert shortening[r.actuator.index(0, limb)] > 5e-4
+        else:
+            # The docked limb's state: nothing heats, so nothing is newly shortened.
+            assert r.actuator.activation[r.actuator.index(0, limb)] == 0.0
     r.advance(6 * p.wires.sma.tau_cool, 0)
-    assert abs(rest[k] - _contraction(r)[k]) < 0.1 * shortened[k]
+    assert np.abs(rest - _contraction(r)).max() < 2e-4  # back within 0.2 mm
 
 
 def test_docked_limb_and_passive_module_stay_idle(scene):
