@@ -10,15 +10,17 @@ ground is frictionless here so that only the interlock holds, as in the
 2D FEM. The comparison with the FEM is a test
 (tests/sim_env/test_pullout.py).
 
-Measured (default scene, FEM 0.195 N at mesh 1.6 mm, friction 1.0): the
-MuJoCo pull-out force depends on the ramp time, because the soft contacts
-let a loaded tab creep out of its slot: ramps of 8, 16, 32, 64, 128, 256 and
-512 s gave 0.455, 0.39, 0.28, 0.23, 0.19, 0.16 and 0.12 N. Mass scale moves
-it little (x5: 0.31 N, x30: 0.455 N, x300: 0.955 N at 8 s). `PULL_RAMP`
-(128 s, a load rate of 0.0078 N/s) is where it matches the FEM; a gait
-cycle loads the interlock for seconds, far faster, so in the gait the
-interlock is stronger than this rate-matched value, and sustained loads
-creep it out.
+Measured (default scene, frictionless ground; FEM 0.195 N at mesh 1.6 mm,
+friction 1.0): the MuJoCo pull-out force depends on the load rate, because
+the soft contacts let a loaded tab creep out of its slot. Ramps to 1 N over
+8, 16, 32, 64, 96, 128 and 256 s gave 0.49, 0.36, 0.27, 0.18, 0.16, 0.14
+and 0.10 N. The mass scale moves it most (the milligram-vertex trap): x5,
+x30, x300 held 0.18, 0.49 and > 2 N on the 8 s ramp to 2 N, and 0.064, 0.18
+and 0.73 N on the 64 s ramp; a contact time constant of 0.2 s instead of
+0.04 s gave 0.31 and 0.077 N. `PULL_RAMP` (64 s, 0.016 N/s) is where the
+default scene (x30, 0.04 s) matches the FEM (0.18 N, -8%). A gait cycle
+loads the interlock for about a second at a time, faster than that, so
+in the gait the interlock holds more per cycle and creeps under sustained load.
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ from shapely.geometry import LineString
 from sim_env.scene import MM, DockPosition, ModuleMesh, SceneParams, _mesh, compile_scene
 
 
-PULL_RAMP = 128.0
+PULL_RAMP = 64.0
 """Seconds of the force ramp from 0 to 1 N at which MuJoCo's pull-out force matches the FEM's (see above)."""
 
 

@@ -29,14 +29,13 @@ multiplied by `mass_scale` and gravity divided by it: weight, and with it
 ground friction, is unchanged; inertia grows, contacts get stiffer in force
 terms, and the flex runs stably at a 20 ms timestep. Contact softness is set
 by `solref` (time constant >= 2 timesteps, MuJoCo's rule; damping ratio 1).
-Measured on the pull-out test (`sim_env.pullout`, 8 s ramp): mass x5, x30
-and x300 held 0.31, 0.455 and 0.955 N; the contact time constant (40 ms vs
-100-200 ms) moved it by under 20%. What dominates is the load rate: a
-loaded tab creeps out of its slot through the soft contacts, so the
-holding force falls with the ramp time (0.455 N at 8 s, 0.19 N at 128 s,
-0.12 N at 512 s). The 2D FEM's 0.195 N is matched at the 128 s ramp
-(tests/sim_env/test_mujoco_pullout.py); x30 is the value the scene was
-built and tested with, and it leaves the 8 s holding force 2.3x the FEM's.
+Measured on the pull-out test (`sim_env.pullout`, frictionless ground):
+mass x5, x30 and x300 held 0.18, 0.49 and > 2 N on an 8 s ramp, and 0.064,
+0.18 and 0.73 N on a 64 s ramp; a contact time constant of 0.2 s instead of
+0.04 s lowered them to 0.31 and 0.077 N. The load rate matters as much: a
+loaded tab creeps out of its slot through the soft contacts (0.49 N at 8 s,
+0.18 N at 64 s, 0.10 N at 256 s). The default (x30, 0.04 s) matches the 2D
+FEM's 0.195 N at the 64 s ramp (tests/sim_env/test_mujoco_pullout.py).
 """
 
 from __future__ import annotations
