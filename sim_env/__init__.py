@@ -1,5 +1,10 @@
 """MuJoCo scenes, gaits, metrics, the Gymnasium environment and the hardware bridge."""
 
+import os
+
+# MuJoCo picks its OpenGL backend when it is imported: offscreen EGL unless the user chose one.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
 from sim_env.gait import GaitParams, GaitResult, design_params, run, slip_series
 from sim_env.pullout import pull
 from sim_env.scene import SceneParams, build_pair

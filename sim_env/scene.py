@@ -178,6 +178,10 @@ class Scene:
         return np.column_stack([m.points, np.full(len(m.points), self.z0)]) + q
 
 
+def mujoco_version() -> str:
+    return mujoco.__version__
+
+
 def topology(params: TopologyParams = TopologyParams()) -> Topology:
     """The project's topology for `params` (the docking model's default module)."""
     t = params

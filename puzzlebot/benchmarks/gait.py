@@ -17,12 +17,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> dict:
-    import mujoco
-
     from puzzlebot.io import write_json_atomic
     from sim_env.gait import GaitParams, design_params
     from sim_env.gait import run as run_gait
-    from sim_env.scene import build_pair
+    from sim_env.scene import build_pair, mujoco_version
 
     p, _ = design_params(None, GaitParams(scenario=args.scenario, cycles=args.cycles))
     scene = build_pair(p.scene)
@@ -33,7 +31,7 @@ def run(args: argparse.Namespace) -> dict:
         "scenario": args.scenario, "cycles": args.cycles, "sim_seconds": res.sim_seconds,
         "wall_seconds": res.wall_seconds, "realtime_factor": summary["realtime_factor"],
         "steps_per_second": steps / res.wall_seconds, "timestep_s": p.scene.timestep,
-        "vertices": [len(m.points) for m in scene.modules], "mujoco": mujoco.__version__,
+        "vertices": [len(m.points) for m in scene.modules], "mujoco": mujoco_version(),
         "target_wall_seconds": 300.0, "within_target": res.wall_seconds < 300.0 if args.cycles == 120 else None,
         "positions": summary["positions"],
     }

@@ -4,9 +4,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import os
-import shutil
-import subprocess
 from dataclasses import replace
 from pathlib import Path
 
@@ -52,38 +49,12 @@ def _design(path: Path | None):
     return design
 
 
-def _ffmpeg() -> str | None:
-    """An ffmpeg executable: on PATH, or the one the optional `imageio-ffmpeg` wheel bundles."""
-    exe = shutil.which("ffmpeg")
-    if exe is None:
-        try:
-            import imageio_ffmpeg
-
-            exe = imageio_ffmpeg.get_ffmpeg_exe()
-        except (ImportError, RuntimeError):
-            return None
-    return exe
-
-
-def video_support() -> str | None:
-    """None when an MP4 can be rendered here, else the reason it cannot."""
-    if _ffmpeg() is None:
-        return "no ffmpeg to encode the MP4 (install ffmpeg, or `pip install imageio-ffmpeg`)"
-    os.environ.setdefault("MUJOCO_GL", "egl")
-    try:
-        import mujoco
-
-        r = mujoco.Renderer(mujoco.MjModel.from_xml_string("<mujoco/>"), 64, 64)
-        r.close()
-    except Exception as exc:  # the GL backends raise several types
-        return f"offscreen OpenGL ({os.environ['MUJOCO_GL']}) is not available: {exc}"
-    return None
-
-
 def run(args: argparse.Namespace) -> dict:
     from puzzlebot.cli import UsageError
 
     if args.video is not None:
+        from sim_env.video import video_support
+
         reason = video_support()
         if reason:
             raise UsageError(f"--video {args.video}: cannot render: {reason}")
@@ -115,6 +86,8 @@ def run(args: argparse.Namespace) -> dict:
                   vertices=[len(m.points) for m in scene.modules])
     files = [_write_csv(res, out / f"gait_{args.scenario}.csv"), _plot(res, out / f"gait_{args.scenario}.png")]
     if args.video is not None:
+        from sim_env.video import render_video
+
         files.append(render_video(p, args.video))
     from puzzlebot.io import write_json_atomic
 
@@ -159,33 +132,4 @@ def _plot(res, path: Path) -> Path:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
-    return path
-
-
-def render_video(params, path: Path, fps: int = 10) -> Path:
-    """Re-run the gait and encode one frame per 1 / fps simulated seconds into an MP4 through ffmpeg."""
-    import mujoco
-
-    from sim_env.gait import Runner
-
-    r = Runner(params)
-    renderer = mujoco.Renderer(r.scene.model, 240, 320)
-    cam = mujoco.MjvCamera()
-    cam.lookat[:] = (0, 0, 0)
-    cam.distance, cam.elevation, cam.azimuth = 0.7, -60, 90
-    proc = subprocess.Popen([_ffmpeg(), "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24",
-                             "-s", "320x240", "-r", str(fps), "-i", "-", "-pix_fmt", "yuv420p", str(path)],
-                            stdin=subprocess.PIPE)
-    try:
-        hold = params.period / len(params.gait)
-        for _ in range(params.cycles):
-            for state in params.gait:
-                for _ in range(max(1, int(round(hold * fps)))):
-                    r.advance(1.0 / fps, state)
-                    renderer.update_scene(r.data, cam)
-                    proc.stdin.write(renderer.render().tobytes())
-    finally:
-        renderer.close()
-        proc.stdin.close()
-        proc.wait()
     return path

@@ -5,7 +5,7 @@ import json
 import pytest
 
 from puzzlebot.cli import main
-from puzzlebot.commands.gait import video_support
+from sim_env.video import video_support
 
 
 def test_gait_json_contract(tmp_path, capsys):

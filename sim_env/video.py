@@ -1,0 +1,64 @@
+"""Offscreen MP4 of a gait run: MuJoCo's renderer (EGL by default, or MUJOCO_GL) piped into ffmpeg."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+
+def _ffmpeg() -> str | None:
+    """An ffmpeg executable: on PATH, or the one the optional `imageio-ffmpeg` wheel bundles."""
+    exe = shutil.which("ffmpeg")
+    if exe is None:
+        try:
+            import imageio_ffmpeg
+
+            exe = imageio_ffmpeg.get_ffmpeg_exe()
+        except (ImportError, RuntimeError):
+            return None
+    return exe
+
+
+def video_support() -> str | None:
+    """None when an MP4 can be rendered here, else the reason it cannot."""
+    if _ffmpeg() is None:
+        return "no ffmpeg to encode the MP4 (install ffmpeg, or `pip install imageio-ffmpeg`)"
+    try:
+        import mujoco
+
+        r = mujoco.Renderer(mujoco.MjModel.from_xml_string("<mujoco/>"), 64, 64)
+        r.close()
+    except Exception as exc:  # the GL backends raise several types
+        return f"offscreen OpenGL (MUJOCO_GL={os.environ.get('MUJOCO_GL')}) is not available: {exc}"
+    return None
+
+
+def render_video(params, path: Path, fps: int = 10) -> Path:
+    """Re-run the gait and encode one frame per 1 / fps simulated seconds into an MP4 through ffmpeg."""
+    import mujoco
+
+    from sim_env.gait import Runner
+
+    r = Runner(params)
+    renderer = mujoco.Renderer(r.scene.model, 240, 320)
+    cam = mujoco.MjvCamera()
+    cam.lookat[:] = (0, 0, 0)
+    cam.distance, cam.elevation, cam.azimuth = 0.7, -60, 90
+    proc = subprocess.Popen([_ffmpeg(), "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24",
+                             "-s", "320x240", "-r", str(fps), "-i", "-", "-pix_fmt", "yuv420p", str(path)],
+                            stdin=subprocess.PIPE)
+    try:
+        hold = params.period / len(params.gait)
+        for _ in range(params.cycles):
+            for state in params.gait:
+                for _ in range(max(1, int(round(hold * fps)))):
+                    r.advance(1.0 / fps, state)
+                    renderer.update_scene(r.data, cam)
+                    proc.stdin.write(renderer.render().tobytes())
+    finally:
+        renderer.close()
+        proc.stdin.close()
+        proc.wait()
+    return path
