@@ -25,6 +25,7 @@ COMMANDS = {
     "topology": "puzzlebot.commands.topology",
     "simulate": "puzzlebot.commands.simulate",
     "calibrate": "puzzlebot.commands.calibrate",
+    "gait": "puzzlebot.commands.gait",
     "bench": "puzzlebot.commands.bench",
     "demo": "puzzlebot.commands.demo",
     "optimize": "puzzlebot.commands.optimize",

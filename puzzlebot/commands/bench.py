@@ -19,6 +19,7 @@ BENCHES = {
     "fem": "puzzlebot.benchmarks.fem",
     "optimizer": "puzzlebot.benchmarks.optimizer",
     "calibration": "puzzlebot.benchmarks.calibration",
+    "gait": "puzzlebot.benchmarks.gait",
 }
 
 
