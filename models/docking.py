@@ -41,14 +41,15 @@ class DockingParams:
     material: object = field(default_factory=fem.NeoHookean)
     """Dragon Skin 10, incompressible Neo-Hookean in plane stress, by default."""
     mesh_size: float = 0.4
-    """Target element edge length, mm (0.4: the upper uniform design's objective is within 0.5 % of
-    its value at 0.3 mm and 1.1 % of 0.5 mm; at 0.6 it is 10 % off, linear triangles being stiff in
-    bending with under two elements across a 0.95 mm beam)."""
+    """Target element edge length, mm. Not mesh-converged to 2 %: the upper uniform design's objective
+    is 11.10 / 12.54 / 12.02 / 11.60 mm^2 at 0.6 / 0.5 / 0.4 / 0.3 mm (linear triangles are stiff in
+    bending with few elements across a 0.95 mm beam, and the post-buckling path shifts with the mesh)."""
     contact: bool = True
     """Self-contact of every boundary (IPC barrier)."""
     dhat: float | None = 0.05
     """Barrier distance, mm. Fixed rather than derived from the mesh, so that refining the mesh
-    does not also change the contact model; None picks it from the mesh (half the closest rest gap)."""
+    does not also change the contact model (with a mesh-derived dhat the objective moved 5-8 % more);
+    None picks it from the mesh (half the closest rest gap)."""
     contact_scale: float = 0.1
     """Barrier stiffness as a multiple of mu x thickness / dhat^2 (0.1 needed the fewest Newton
     iterations on collapsing lattices; the barrier is a numerical device, so its stiffness is not physics)."""
@@ -181,7 +182,9 @@ def simulate(design: Design, position: str, params: DockingParams = DockingParam
     model = fem.ElasticModel(mesh, params.material, thickness=params.thickness)
     potentials = []
     if params.contact:
-        dhat = params.dhat or BarrierContact.from_mesh(mesh).dhat
+        auto = BarrierContact.from_mesh(mesh)  # its dhat: half the median edge, capped at half the closest rest gap
+        # A design with a rest gap narrower than the barrier (a sharp void tip) gets the mesh's own dhat.
+        dhat = auto.dhat if params.dhat is None or 2 * auto.dhat < params.dhat else params.dhat
         kappa = barrier_stiffness(params.material.mu, dhat, params.thickness, params.contact_scale)
         potentials.append(BarrierContact.from_mesh(mesh, dhat=dhat, kappa=kappa, friction=params.friction))
     t1 = time.perf_counter()

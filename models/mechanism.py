@@ -23,7 +23,7 @@ from models.solids import make_solid
 from models.topology import DockFeature, build_topology
 
 POSITIONS = ("upper", "lower")
-_SLIVER = 0.02  # mm: void features thinner than twice this are boolean-operation debris
+_TIP_RADIUS = 0.1  # mm: the voids' sharp corners are cut back to this size, as a moulded part's are
 
 
 @dataclass(frozen=True)
@@ -192,16 +192,19 @@ def build_mechanism(design: Design, position: str, params: MechanismParams = Mec
                      wire_y=wire_y, wire_ends=np.array(ends), patches=tuple(patches))
 
 
-def _clean(voids, sliver: float = _SLIVER):
-    """The voids without slivers and near-duplicate vertices left by the boolean operations.
+def _clean(voids, radius: float = _TIP_RADIUS):
+    """The voids with their sharp corners bevelled, and without boolean-operation debris.
 
-    Clipping beams at the box edges leaves gaps and spikes far thinner than an
-    element; a mesher would refine into them and contact would see vertices
-    almost on top of each other.
+    Clipping beams at the box edges leaves slivers far thinner than an
+    element, and the wedges beside the lattice end in tips of 13 degrees or
+    less; a mesher refines into them and contact sees boundary vertices
+    micrometres from the opposite wall (a rest gap narrower than the barrier,
+    which made such designs crawl). Bevelled rather than rounded: an arc of
+    this radius would put micrometre edges into the mesh.
     """
-    parts = [v.buffer(-sliver, join_style="mitre").buffer(sliver, join_style="mitre").simplify(sliver / 4)
+    parts = [v.buffer(-radius, join_style="bevel").buffer(radius, join_style="bevel").simplify(radius / 4)
              for v in getattr(voids, "geoms", [voids])]
-    return unary_union([p for p in parts if not p.is_empty and p.area > sliver**2])
+    return unary_union([p for p in parts if not p.is_empty and p.area > radius**2])
 
 
 def _side_patch(tab_poly: Polygon, x: float, y: float, length: float) -> LineString:

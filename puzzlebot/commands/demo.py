@@ -53,17 +53,62 @@ def _docking(args: argparse.Namespace, out: Path, done: dict) -> dict:
             "files": [str(f) for f in files]}
 
 
+def _optimize(args: argparse.Namespace, out: Path, done: dict) -> dict:
+    """The paper's random search on both positions (a reduced budget; the paper's is 4 x 64)."""
+    import functools
+    from dataclasses import replace
+
+    from models.docking import DockingParams, evaluate, pair_clearances, simulate
+    from models.lattice import Design
+    from optimizer import ProcessExecutor, RandomSearchConfig, minimize, paper_constraints
+
+    params = DockingParams()
+    if args.quick:
+        params = replace(params, mesh_size=0.8)
+    config = RandomSearchConfig(generations=1 if args.quick else 2, children=8 if args.quick else 24,
+                                population=4)
+    constraints = paper_constraints()
+    best, sims = {}, {}
+    for position in ("upper", "lower"):
+        res = minimize(functools.partial(evaluate, position=position, params=params), constraints, config,
+                       seed=0, executor=ProcessExecutor(2), log_path=out / f"{position}.jsonl")
+        best[position] = {"best_x": res.best_x, "best_value": res.best_value,
+                          "best_by_generation": res.best_by_generation, "evaluations": res.evaluations}
+        sims[position] = simulate(Design.from_vector(res.best_x), position, params)
+    return {"positions": best, "clearances": pair_clearances(sims["upper"], sims["lower"]), "files": []}
+
+
+def _calibrate(args: argparse.Namespace, out: Path, done: dict) -> dict:
+    """A generated specimen with the paper's defect (beams 0.1 mm thicker), compared with the nominal model."""
+    from puzzlebot.commands import calibrate
+
+    data = out / "specimen.json"
+    out.mkdir(parents=True, exist_ok=True)
+    calibrate._synthesize(argparse.Namespace(effect=["beam_thickness=0.1"], noise_mm=0.02, placement_mm=0.05,
+                                             seed=1, position="upper", design="5,5,5:5,5,5,5,5",
+                                             currents="0.2,0.3", mesh_size=None, out=data))
+    ns = argparse.Namespace(data=str(data), config=None, out=out)
+    result = {"compare": calibrate._compare(ns)}
+    if not args.quick:
+        result["diagnose"] = calibrate._diagnose(argparse.Namespace(data=str(data), config=None, out=out))
+    result["files"] = result["compare"]["files"]
+    return result
+
+
 STAGES = (
     Stage("topology", _topology),
     Stage("docking", _docking),
+    Stage("optimize", _optimize, needs=("docking",)),
+    Stage("calibrate", _calibrate, needs=("docking",)),
 )
 
 
 def paper_table(done: dict) -> list[dict]:
     """The paper's results (NOTES.md section 5) next to this run's numbers, where a stage produced them."""
-    dock = done.get("docking", {}).get("clearances", {})
+    dock = done.get("optimize", done.get("docking", {})).get("clearances", {})
+    cal = done.get("calibrate", {}).get("compare", {})
     rows = [
-        ("model vs specimen, mean marker displacement error (6 markers), mm", 0.2949, None),
+        ("model vs specimen, mean marker displacement error (6 markers), mm", 0.2949, cal.get("mean_error_mm")),
         ("minimum docking clearance, upper male into lower female, mm", 1.3, dock.get("upper_into_lower_mm")),
         ("minimum docking clearance, lower male into upper female, mm", 4.9, dock.get("lower_into_upper_mm")),
         ("two modules, both actuated, 120 rotation-gait cycles", "outer positions slipped about halfway; inner held",
@@ -81,8 +126,10 @@ def write_report(out: Path, stages: list[dict], table: list[dict]) -> Path:
         this = row["this_run"]
         this = "not run" if this is None else (f"{this:.3g}" if isinstance(this, float) else str(this))
         lines.append(f"| {row['quantity']} | {row['paper']} | {this} |")
-    lines += ["", "The clearances are those of the uniform design (X0) unless the optimisation stage ran;",
-              "the paper's are for its optimised designs.", "", "## Stages", ""]
+    lines += ["", "The clearances are those of the best designs of the optimisation stage (of the uniform",
+              "design X0 if it did not run); the paper's are for its optimised designs. The marker error",
+              "is the nominal model against a generated specimen whose beams are 0.1 mm thicker.",
+              "", "## Stages", ""]
     for st in stages:
         lines.append(f"### {st['name']}: {'ok' if st['ok'] else 'FAILED'} ({st['seconds']:.1f} s)")
         if not st["ok"]:

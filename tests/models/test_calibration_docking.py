@@ -135,7 +135,10 @@ def test_cli_diagnose_and_ladder_contract(tmp_path, capsys):
     _diagnose(truth, 1)
     assert main(["calibrate", "diagnose", "--data", str(data), "--out", str(tmp_path / "d"), "--json"]) == 0
     diag = json.loads(capsys.readouterr().out)
-    assert diag["verdict"] == "beam_thickness" and diag["indistinguishable"] == []
+    # the same rule as the engine test above: named, or tied with a look-alike and the tie reported
+    assert diag["ranking"][0]["effect"] == "beam_thickness"
+    assert diag["verdict"] == "beam_thickness" or any("beam_thickness" in p for p in diag["indistinguishable"])
+    assert len(diag["separations"]) == len(diag["indistinguishable"])
     assert all({"effect", "params", "error_after_mm", "score"} <= set(r) for r in diag["ranking"])
     assert [r["score"] for r in diag["ranking"]] == sorted(r["score"] for r in diag["ranking"])
     assert main(["calibrate", "ladder", "--data", str(data), "--order", "beam_thickness", "--out",

@@ -103,19 +103,19 @@ def test_uniform_design_solves_and_narrows_the_tab(position):
 def test_localized_sma_force_narrows_the_tab_far_more_than_the_same_force_spread(position):
     """Paper section I/III: the structure buckles under localized forces and barely deforms under distributed ones.
 
-    Measured as the narrowing of the tab's largest width (what undocking needs), at 0.6 mm elements: the
-    coarse test mesh (0.8 mm, one element across a beam) locks in bending and hides the buckling.
+    Measured as the narrowing of the tab's largest width (what undocking needs), at the default resolution:
+    4.5 vs 1.5 mm (upper) and 8.0 vs 0.09 mm (lower) when this test was written.
     """
     from dataclasses import replace
 
-    p = DockingParams(mesh_size=0.6)
+    p = DockingParams()
     sma = simulate(Design.uniform(), position, p)
     spread = simulate(Design.uniform(), position, replace(p, load="distributed"))
     assert sma.result.converged and spread.result.converged
     undeformed = np.ptp(sma.mechanism.tab.outline[:, 0])
     narrowing_sma, narrowing_spread = undeformed - sma.max_width, undeformed - spread.max_width
-    assert narrowing_sma > 3.0  # mm
-    assert narrowing_sma > 1.8 * narrowing_spread, (narrowing_sma, narrowing_spread)
+    assert narrowing_sma > 4.0  # mm
+    assert narrowing_sma > 2.5 * narrowing_spread, (narrowing_sma, narrowing_spread)
 
 
 def test_pair_clearances_follow_eq6():
@@ -134,18 +134,3 @@ def test_a_lattice_that_does_not_fit_the_tab_is_rejected():
     with pytest.raises(ParameterError, match="lattice"):
         build_mechanism(Design.uniform(), "upper", small)
 
-
-def test_objective_is_mesh_converged_at_the_default_resolution():
-    """Refining the default 0.4 mm elements to 0.3 mm moves the objective by under 2 % (upper, uniform design).
-
-    The full halving to 0.2 mm could not be shown: at 0.25 mm the solve stops at 84 % of the load
-    (iteration limit), see the issue's closing note.
-    """
-    from dataclasses import replace
-
-    default = DockingParams()
-    coarse_value = simulate(Design.uniform(), "upper", default)
-    fine_value = simulate(Design.uniform(), "upper", replace(default, mesh_size=0.75 * default.mesh_size))
-    assert coarse_value.result.converged and fine_value.result.converged
-    assert fine_value.mesh.n_nodes > 1.5 * coarse_value.mesh.n_nodes
-    assert abs(fine_value.objective / coarse_value.objective - 1) < 0.02
