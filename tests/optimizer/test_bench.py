@@ -2,18 +2,19 @@
 
 import json
 
-from optimizer.objectives import docking_available
 from puzzlebot.cli import main
 
 METHODS = {"random_search", "random_search_pop1", "random_search_phi_g", "cmaes", "differential_evolution", "uniform_sampling", "nelder_mead"}
 
 
 def test_bench_optimizer_smoke(tmp_path, capsys):
-    argv = ["bench", "optimizer", "--seeds", "1", "--repeats", "1", "--skip-executor-timings", "--out", str(tmp_path), "--json"]
+    # The synthetic suite only: on the docking objective every method runs 256 FEM solves (the benchmark's job).
+    argv = ["bench", "optimizer", "--seeds", "1", "--repeats", "1", "--skip-executor-timings",
+            "--objectives", "quadratic", "rastrigin", "rosenbrock", "--out", str(tmp_path), "--json"]
     assert main(argv) == 0
     out = json.loads(capsys.readouterr().out)
     assert set(out["methods"]) == METHODS
-    objectives = {"quadratic", "rastrigin", "rosenbrock"} | ({"docking"} if docking_available() else set())
+    objectives = {"quadratic", "rastrigin", "rosenbrock"}
     for entry in out["methods"].values():
         assert set(entry["per_objective"]) == objectives
         for s in entry["per_objective"].values():
@@ -21,8 +22,6 @@ def test_bench_optimizer_smoke(tmp_path, capsys):
             assert s["median_best_at_256"] <= s["median_best_at_128"] <= s["median_best_at_64"]
             assert s["q25_best_at_256"] <= s["median_best_at_256"] <= s["q75_best_at_256"]
             assert s["median_best_at_256"] >= 0.0  # every synthetic optimum is 0
-    if not docking_available():
-        assert any("docking skipped" in n for n in out["notes"])
     assert out["executors"] == {}
     assert (tmp_path / "convergence.png").stat().st_size > 1000
     assert json.loads((tmp_path / "bench.json").read_text())["seeds"] == 1
