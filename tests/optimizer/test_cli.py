@@ -112,8 +112,9 @@ def test_bad_input_is_one_clear_error_line(tmp_path, capsys, args, words):
         assert word in err
 
 
-def test_docking_without_the_model_says_so(tmp_path, capsys):
-    if docking_available():
-        pytest.skip("models.docking exists")
+def test_docking_without_the_model_says_so(tmp_path, capsys, monkeypatch):
+    # A None entry in sys.modules makes the import fail, as on an install without the docking model.
+    monkeypatch.setitem(sys.modules, "models.docking", None)
+    assert not docking_available()
     assert main(["optimize", "--objective", "docking", "--position", "upper", "--out", str(tmp_path)]) == 2
     assert "the docking objective needs models.docking, which is not available yet" in capsys.readouterr().err
