@@ -232,8 +232,8 @@ def result_from_record(rec: dict) -> EvalResult:
     return EvalResult(math.inf, rec["status"], rec.get("reason", ""), rec.get("seconds", 0.0))
 
 
-# The package does not import `puzzlebot` (which sits on top of it), hence
-# these two small twins of `puzzlebot.io.append_jsonl` / `read_jsonl`.
+# The run log's writer and reader: every record flushed to disk before the
+# next evaluation is consumed; a line torn by a kill is dropped on reading.
 def _append_jsonl(path: Path, record: dict) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "a") as fh:

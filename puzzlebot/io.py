@@ -1,4 +1,4 @@
-"""Files written by the commands: atomic JSON, appended JSON lines, stderr logs."""
+"""Files written by the commands: atomic JSON and stderr logs."""
 
 from __future__ import annotations
 
@@ -69,27 +69,3 @@ def write_json_atomic(path: str | os.PathLike, obj: Any) -> Path:
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
-
-
-def append_jsonl(path: str | os.PathLike, record: Any) -> None:
-    """Append one JSON record as a line and flush it to disk before returning."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "a") as fh:
-        fh.write(dumps(record) + "\n")
-        fh.flush()
-        os.fsync(fh.fileno())
-
-
-def read_jsonl(path: str | os.PathLike) -> list[dict]:
-    """Read the complete records of a JSON-lines file; a torn last line is dropped."""
-    path = Path(path)
-    if not path.exists():
-        return []
-    records = []
-    with open(path) as fh:
-        for line in fh:
-            if not line.endswith("\n"):
-                break  # the writer was killed mid-line
-            records.append(json.loads(line))
-    return records
