@@ -95,9 +95,9 @@ class Actuator:
     def index(self, module: int, slot: int) -> int:
         return next(i for i, w in enumerate(self.wires) if w.module == module and w.slot == slot)
 
-    def step(self, data: mujoco.MjData, on: np.ndarray, dt: float) -> None:
-        """Advance the thermal lag by dt with limbs `on` (bool per wire) and write the wire forces."""
-        command = np.where(on, self.params.current / self.params.sma.max_current, 0.0)
+    def step(self, data: mujoco.MjData, currents: np.ndarray, dt: float) -> None:
+        """Advance the thermal lag by dt under `currents` (A per wire) and write the wire forces."""
+        command = currents / self.params.sma.max_current
         self.activation = thermal_step(self.activation, command, dt, self.params.sma)
         self.apply(data)
 

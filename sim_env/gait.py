@@ -123,6 +123,12 @@ def limb_mask(scene: Scene, params: GaitParams, module: int, state: int) -> np.n
     return on
 
 
+def state_currents(scene: Scene, params: GaitParams, states) -> np.ndarray:
+    """Current of every wire, A, with module i in `states[i]`: the on-current on the limbs `limb_mask` heats."""
+    on = np.concatenate([limb_mask(scene, params, i, s) for i, s in enumerate(states)])
+    return np.where(on, params.wires.current, 0.0)
+
+
 class Runner:
     """A scene, its wires and data, advanced state by state; `run` wraps it."""
 
@@ -135,17 +141,29 @@ class Runner:
         self.data = mujoco.MjData(self.scene.model)
         self.time = 0.0
 
+    def reset(self) -> None:
+        """Back to rest: MuJoCo's initial state, cold wires, time 0 (the wire gains stay)."""
+        mujoco.mj_resetData(self.scene.model, self.data)
+        self.actuator.activation = np.zeros(len(self.actuator.wires))
+        self.time = 0.0
+
     def mask(self, state: int) -> np.ndarray:
         return np.concatenate([limb_mask(self.scene, self.params, i, state) for i in range(len(self.scene.modules))])
 
     def advance(self, seconds: float, state: int) -> None:
         """Hold `state` (the same state for every actuated module) for `seconds`."""
+        self.drive(seconds, state_currents(self.scene, self.params, [state] * len(self.scene.modules)))
+
+    def drive(self, seconds: float, currents: np.ndarray) -> None:
+        """Hold the wire `currents` (A per wire, in actuator order, within [0, sma.max_current]) for `seconds`.
+
+        The wire forces and the thermal lag are updated every `force_every` steps, counted from this call.
+        """
         m, d, dt = self.scene.model, self.data, self.scene.model.opt.timestep
-        on = self.mask(state)
         every = self.params.force_every
         for i in range(int(round(seconds / dt))):
             if i % every == 0:
-                self.actuator.step(d, on, every * dt)
+                self.actuator.step(d, currents, every * dt)
             mujoco.mj_step(m, d)
         self.time += int(round(seconds / dt)) * dt
 
