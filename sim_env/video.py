@@ -1,10 +1,12 @@
-"""Offscreen MP4 of a gait run: MuJoCo's renderer (EGL by default, or MUJOCO_GL) piped into ffmpeg."""
+"""Offscreen MP4 of a gait run (MuJoCo's renderer, EGL by default or MUJOCO_GL, piped into ffmpeg); what can render here."""
 
 from __future__ import annotations
 
 import os
 import shutil
 import subprocess
+import sys
+import warnings
 from pathlib import Path
 
 
@@ -21,10 +23,8 @@ def _ffmpeg() -> str | None:
     return exe
 
 
-def video_support() -> str | None:
-    """None when an MP4 can be rendered here, else the reason it cannot."""
-    if _ffmpeg() is None:
-        return "no ffmpeg to encode the MP4 (install ffmpeg, or `pip install imageio-ffmpeg`)"
+def gl_support() -> str | None:
+    """None when MuJoCo can render offscreen here, else the reason it cannot."""
     try:
         import mujoco
 
@@ -35,6 +35,41 @@ def video_support() -> str | None:
     return None
 
 
+def viewer_support() -> str | None:
+    """None when the interactive MuJoCo viewer can open a window here, else the reason it cannot."""
+    if sys.platform == "darwin":
+        return None  # mujoco.viewer itself explains that macOS needs `mjpython`
+    try:
+        import glfw
+    except ImportError as exc:
+        return f"the MuJoCo viewer needs GLFW: {exc}"
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        ok = glfw.init()
+    if not ok:
+        why = "; ".join(str(w.message) for w in caught) or "glfw.init() failed"
+        return f"no display for the MuJoCo viewer (GLFW: {why})"
+    glfw.terminate()
+    return None
+
+
+def video_support() -> str | None:
+    """None when an MP4 can be rendered here, else the reason it cannot."""
+    if _ffmpeg() is None:
+        return "no ffmpeg to encode the MP4 (install ffmpeg, or `pip install imageio-ffmpeg`)"
+    return gl_support()
+
+
+def camera(lookat=(0.0, 0.0, 0.0)):
+    """The view of the docked pair used by the videos and the env: from above, 0.7 m away."""
+    import mujoco
+
+    cam = mujoco.MjvCamera()
+    cam.lookat[:] = lookat
+    cam.distance, cam.elevation, cam.azimuth = 0.7, -60, 90
+    return cam
+
+
 def render_video(params, path: Path, fps: int = 10) -> Path:
     """Re-run the gait and encode one frame per 1 / fps simulated seconds into an MP4 through ffmpeg."""
     import mujoco
@@ -43,9 +78,7 @@ def render_video(params, path: Path, fps: int = 10) -> Path:
 
     r = Runner(params)
     renderer = mujoco.Renderer(r.scene.model, 240, 320)
-    cam = mujoco.MjvCamera()
-    cam.lookat[:] = (0, 0, 0)
-    cam.distance, cam.elevation, cam.azimuth = 0.7, -60, 90
+    cam = camera()
     proc = subprocess.Popen([_ffmpeg(), "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24",
                              "-s", "320x240", "-r", str(fps), "-i", "-", "-pix_fmt", "yuv420p", str(path)],
                             stdin=subprocess.PIPE)
