@@ -1,4 +1,4 @@
-"""Docking metrics: slip of each male tab out of its slot, engagement, disconnection, module poses.
+"""Docking metrics: slip of each male tab out of its slot, engagement, disconnection, module poses and velocities.
 
 Slip is measured in the female module's local frame around the slot (a 2D
 rigid fit of the slot's surrounding vertices from rest to now), so rigid
@@ -34,13 +34,34 @@ def slip(scene: Scene, data: mujoco.MjData, pos: DockPosition) -> tuple[float, f
     return float((tab_in_ref - rest) @ pos.axis), float(lift)
 
 
+def _pose(rest: np.ndarray, now: np.ndarray) -> list[float]:
+    r, t = rigid_fit(rest, now)
+    c = rest.mean(axis=0)
+    return [*(c @ r.T + t - c), np.arctan2(r[1, 0], r[0, 0])]
+
+
 def poses(scene: Scene, data: mujoco.MjData) -> np.ndarray:
     """(modules, 3): x, y (m) and heading (rad) of each module relative to its rest pose."""
+    return np.asarray([_pose(m.points, scene.vertices(data, i)[:, :2]) for i, m in enumerate(scene.modules)])
+
+
+def assembly_pose(scene: Scene, data: mujoco.MjData) -> np.ndarray:
+    """(3,): x, y (m) and heading (rad) of all modules together relative to rest (one fit of every vertex)."""
+    rest = np.vstack([m.points for m in scene.modules])
+    now = np.vstack([scene.vertices(data, i)[:, :2] for i in range(len(scene.modules))])
+    return np.asarray(_pose(rest, now))
+
+
+def velocities(scene: Scene, data: mujoco.MjData) -> np.ndarray:
+    """(modules, 3): vx, vy (m/s) and angular rate (rad/s) of each module: the mass-weighted rigid fit
+    of its vertices' velocities (linear momentum over mass, angular momentum over the polar moment)."""
     out = []
-    for i, m in enumerate(scene.modules):
-        r, t = rigid_fit(m.points, scene.vertices(data, i)[:, :2])
-        c = m.points.mean(axis=0)
-        out.append([*(c @ r.T + t - c), np.arctan2(r[1, 0], r[0, 0])])
+    for i, mass in enumerate(scene.vertex_mass):
+        w = mass / mass.sum()
+        x, v = scene.vertices(data, i)[:, :2], data.qvel[scene.dofadr[i][:, :2]]
+        r, dv = x - w @ x, v - w @ v
+        omega = w @ (r[:, 0] * dv[:, 1] - r[:, 1] * dv[:, 0]) / (w @ (r * r).sum(axis=1))
+        out.append([*(w @ v), omega])
     return np.asarray(out)
 
 
