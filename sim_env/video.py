@@ -1,4 +1,4 @@
-"""Offscreen MP4 of a gait run (MuJoCo's renderer, EGL by default or MUJOCO_GL, piped into ffmpeg); what can render here."""
+"""Offscreen MP4 of a gait run (MuJoCo's renderer, EGL or MUJOCO_GL, piped into ffmpeg); what can render here."""
 
 from __future__ import annotations
 
@@ -31,7 +31,9 @@ def gl_support() -> str | None:
         r = mujoco.Renderer(mujoco.MjModel.from_xml_string("<mujoco/>"), 64, 64)
         r.close()
     except Exception as exc:  # the GL backends raise several types
-        return f"offscreen OpenGL (MUJOCO_GL={os.environ.get('MUJOCO_GL')}) is not available: {exc}"
+        backend = getattr(getattr(mujoco, "GLContext", None), "__module__", "none")
+        return (f"offscreen OpenGL is not available (MuJoCo's backend {backend}, chosen from MUJOCO_GL when mujoco "
+                f"was first imported; MUJOCO_GL={os.environ.get('MUJOCO_GL')} now): {exc}")
     return None
 
 

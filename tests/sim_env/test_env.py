@@ -1,0 +1,219 @@
+"""The docked-module Gymnasium env: the API contract, determinism, rewards, the gait through it, actions, rendering."""
+
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from gymnasium.utils.passive_env_checker import env_render_passive_checker
+
+import sim_env
+from models.errors import ParameterError
+from sim_env.env import PuzzleDockEnv
+from sim_env.gait import GaitParams, run
+from sim_env.wrappers import LimbStates
+
+IDS = sim_env.register_envs()
+CHEAP = {"params": GaitParams(settle=0.0), "control_period": 0.04}
+"""No settling and two physics steps per env step: the contract checks, not the physics."""
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_check_env_passes_on_every_registered_id(env_id):
+    env = gym.make(env_id, **CHEAP)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        # Render modes are checked below: 'human' needs a display, which this machine lacks.
+        check_env(env.unwrapped, skip_render_check=True)
+    env.close()
+    # The checker's only remarks: poses, velocities and tips are unbounded, as they physically are.
+    assert {str(w.message) for w in caught if "infinity" not in str(w.message)} == set()
+
+
+def test_ids_are_registered_with_a_time_limit_that_truncates():
+    assert IDS == ("PuzzleDock-v0", "PuzzleDockRotate-v0", "PuzzleDockHold-v0")
+    assert gym.spec("PuzzleDockHold-v0").max_episode_steps == 200
+    env = gym.make("PuzzleDock-v0", max_episode_steps=2, **CHEAP)
+    env.reset(seed=0)
+    zero = np.zeros(env.action_space.shape, np.float32)
+    assert env.step(zero)[3] is False
+    assert env.step(zero)[3] is True
+    assert env.unwrapped.task == "move" and gym.make("PuzzleDockRotate-v0", **CHEAP).unwrapped.task == "rotate"
+
+
+def _rollout(env, seed, actions):
+    obs, _ = env.reset(seed=seed)
+    out, rewards = [obs], []
+    for a in actions:
+        obs, reward, *_ = env.step(a)
+        out.append(obs)
+        rewards.append(reward)
+    return out, rewards
+
+
+def test_same_seed_same_actions_same_trajectory_other_seed_differs():
+    env = PuzzleDockEnv(task="hold", **CHEAP)  # hold: random pushes every step, besides the initial pose
+    actions = np.random.default_rng(0).uniform(0, 1, (3, 8))
+    a, ra = _rollout(env, 7, actions)
+    b, rb = _rollout(env, 7, actions)
+    c, rc = _rollout(env, 8, actions)
+    for x, y in zip(a, b):
+        for k in x:
+            np.testing.assert_array_equal(x[k], y[k])
+    assert ra == rb
+    assert not np.array_equal(a[0]["pose"], c[0]["pose"]) and ra != rc
+
+
+@pytest.mark.parametrize("task", ["move", "rotate", "hold"])
+def test_reward_is_the_sum_of_its_terms_and_energy_is_i2_r_t(task):
+    env = PuzzleDockEnv(task=task, **CHEAP)
+    env.reset(seed=0)
+    for a in np.random.default_rng(1).uniform(0, 1, (2, 8)):
+        _, reward, _, _, info = env.step(a)
+        assert reward == info["reward_task"] + info["reward_slip"] + info["reward_energy"]
+        assert info["reward_slip"] <= 0 and info["reward_energy"] < 0
+    one = np.zeros(8)
+    one[2] = 0.5
+    _, _, _, _, info = env.step(one)
+    sma, wire = env.params.wires.sma, env.runner.actuator.wires[2]
+    joules = 0.5 ** 2 * sma.resistance_per_length * wire.length_mm * 0.04
+    assert info["energy"] == pytest.approx(joules, rel=1e-12)
+    assert info["reward_energy"] == pytest.approx(-0.01 * joules, rel=1e-12)
+
+
+def _displace(env, shift=(0.0, 0.0), degrees=0.0):
+    """Move the whole assembly rigidly: a translation and a rotation about its rest centroid."""
+    sc, d = env.scene, env.runner.data
+    c = np.vstack([m.points for m in sc.modules]).mean(axis=0)
+    t = np.radians(degrees)
+    rot = np.array([[np.cos(t), -np.sin(t)], [np.sin(t), np.cos(t)]])
+    for i, m in enumerate(sc.modules):
+        d.qpos[sc.qadr[i][:, :2]] = (m.points - c) @ rot.T + c + shift - m.points
+
+
+@pytest.mark.parametrize("task, kwargs, shift, degrees, expected", [
+    ("move", {"direction": np.pi / 2}, (0.0, 1e-3), 0.0, 1.0),
+    ("move", {"direction": 0.0}, (0.0, 1e-3), 0.0, 0.0),
+    ("move", {"direction": -np.pi / 2}, (0.0, 1e-3), 0.0, -1.0),
+    ("rotate", {"spin": 1}, (0.0, 0.0), 1.0, 1.0),
+    ("rotate", {"spin": -1}, (0.0, 0.0), 1.0, -1.0),
+    ("hold", {"disturbance": 0.0}, (1e-3, 0.0), 0.0, -1.0),
+    ("hold", {"disturbance": 0.0}, (0.0, 0.0), 2.0, -2.0),
+])
+def test_task_term_measures_the_assembly_motion_in_mm_and_degrees(task, kwargs, shift, degrees, expected):
+    env = PuzzleDockEnv(task=task, pose_noise=0.0, heading_noise=0.0, slip_weight=0.0, **kwargs, **CHEAP)
+    env.reset(seed=0)
+    _displace(env, shift, degrees)  # rigid: no elastic force, friction holds it during the step
+    _, reward, _, _, info = env.step(np.zeros(8))
+    assert info["reward_task"] == pytest.approx(expected, abs=0.01)
+    assert reward == pytest.approx(info["reward_task"])  # no current, no slip weight
+
+
+@pytest.mark.parametrize("scenario", ["collective", "single"])
+def test_open_loop_rotation_gait_through_the_env_gives_the_gait_slip_series(scenario):
+    p = GaitParams(scenario=scenario, cycles=2, period=1.6, settle=0.1)
+    ref = run(p)
+    env = LimbStates(PuzzleDockEnv(params=p, control_period=0.2, pose_noise=0.0, heading_noise=0.0))
+    _, info = env.reset(seed=0)
+    slips = [info["slip"]]
+    steps_per_state = round(p.period / len(p.gait) / 0.2)
+    assert steps_per_state == 2  # each gait state spans several env steps: the hold is split
+    for _ in range(p.cycles):
+        for state in p.gait:
+            for _ in range(steps_per_state):
+                obs, _, terminated, _, info = env.step([state, state])
+        slips.append(info["slip"])
+    assert not terminated
+    np.testing.assert_array_equal(np.array(slips), ref.slip)  # bit-identical: the same calls in the same order
+    np.testing.assert_allclose(obs["pose"], ref.poses[-1], rtol=1e-6, atol=1e-9)  # float32 observation
+    assert np.abs(ref.slip[-1]).max() > 1e-4  # the gait did load the interlocks: the comparison means something
+
+
+def test_actions_outside_the_box_are_clipped_before_the_physics_nan_is_rejected():
+    env = PuzzleDockEnv(**CHEAP)
+    wild = np.array([-1.0, 2.0, 0.5, 0, 0, 0, 0, 3.0])
+    inside = np.clip(wild, 0, env.params.wires.sma.max_current)
+    a, _ = _rollout(env, 0, [wild, wild])
+    _, _, _, _, wild_info = env.step(wild)
+    assert wild_info["action_clipped"] and np.array_equal(wild_info["current"], inside)
+    b, _ = _rollout(env, 0, [inside, inside])
+    _, _, _, _, info = env.step(inside)
+    assert not info["action_clipped"] and wild_info["energy"] == info["energy"]
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x["activation"], y["activation"])
+        np.testing.assert_array_equal(x["tips"], y["tips"])
+    with pytest.raises(ParameterError, match=r"action = \[nan.*\[0, 1\] A"):
+        env.step(np.full(8, np.nan))
+    with pytest.raises(ParameterError, match=r"action shape = \(3,\)"):
+        env.step(np.zeros(3))
+
+
+def test_bad_arguments_name_the_valid_values():
+    with pytest.raises(ParameterError, match=r"n_modules = 3 .*valid range: 2"):
+        PuzzleDockEnv(n_modules=3, **CHEAP)
+    with pytest.raises(ParameterError, match=r"control_period = 0.05 .*multiple of .* 0.04 s"):
+        PuzzleDockEnv(params=CHEAP["params"], control_period=0.05)
+    with pytest.raises(ParameterError, match="task"):
+        PuzzleDockEnv(task="fly", **CHEAP)
+    with pytest.raises(ParameterError, match="options"):
+        PuzzleDockEnv(**CHEAP).reset(seed=0, options={"pose": 1})
+
+
+def test_limb_states_heat_the_gait_limbs_at_the_on_current():
+    env = LimbStates(PuzzleDockEnv(**CHEAP))
+    assert env.action_space == gym.spaces.MultiDiscrete([16, 16])
+    env.reset(seed=0)
+    _, _, _, _, info = env.step([0b1111, 0b0001])
+    docked = [m.docked_slot for m in env.unwrapped.scene.modules]
+    on = env.unwrapped.params.wires.current
+    # Module 0: every limb but the docked one; module 1: limb 0 unless it is the docked one.
+    expected = np.array([on * (k != docked[0]) for k in range(4)] + [on * (k == 0 != docked[1]) for k in range(4)])
+    assert expected.sum() > 3 * on
+    np.testing.assert_array_equal(info["current"], expected)
+    with pytest.raises(ParameterError, match="action"):
+        env.step([16, 0])
+
+
+@pytest.mark.parametrize("terminate", [True, False])
+def test_pulling_the_modules_apart_disconnects_and_terminates_if_configured(terminate):
+    env = PuzzleDockEnv(terminate_on_disconnect=terminate, pose_noise=0.0, heading_noise=0.0, **CHEAP)
+    _, info = env.reset(seed=0)
+    assert not info["disconnected"].any()
+    sc, d = env.scene, env.runner.data
+    d.qpos[sc.qadr[1][:, 1]] += 0.025  # module 1 moved 25 mm off the shared edge: every tab out of its slot
+    obs, _, terminated, _, info = env.step(np.zeros(8))
+    assert info["disconnected"].all() and np.all(obs["engagement"] == 0)
+    assert terminated is terminate
+
+
+def test_rgb_array_frames_do_not_change_the_trajectory():
+    env = PuzzleDockEnv(render_mode="rgb_array", width=64, height=48, **CHEAP)
+    plain = PuzzleDockEnv(**CHEAP)
+    env.reset(seed=0)
+    plain.reset(seed=0)
+    frame = env_render_passive_checker(env)  # Gymnasium's own render check
+    assert frame.shape == (48, 64, 3) and frame.dtype == np.uint8 and frame.std() > 0
+    for a in np.random.default_rng(2).uniform(0, 1, (2, 8)):
+        obs = env.step(a)[0]
+        env.render()
+        np.testing.assert_array_equal(obs["tips"], plain.step(a)[0]["tips"])
+    assert env.metadata["render_fps"] == pytest.approx(25.0)
+    env.close()
+    env.close()  # closing twice is allowed
+
+
+def test_render_modes_say_why_they_cannot_run(monkeypatch):
+    def no_gl(*args, **kwargs):
+        raise RuntimeError("no EGL device")
+
+    with monkeypatch.context() as m:
+        m.setattr("mujoco.Renderer", no_gl)
+        with pytest.raises(RuntimeError, match=r"render_mode='rgb_array' cannot run here: offscreen OpenGL.*no EGL"):
+            PuzzleDockEnv(render_mode="rgb_array", **CHEAP)
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    with pytest.raises(RuntimeError, match=r"render_mode='human' cannot run here: no display"):
+        PuzzleDockEnv(render_mode="human", **CHEAP)
+    with pytest.raises(ParameterError, match="render_mode"):
+        PuzzleDockEnv(render_mode="ascii", **CHEAP)

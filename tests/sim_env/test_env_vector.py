@@ -1,0 +1,45 @@
+"""Gymnasium's Sync and Async vector envs step the docked-module env exactly as single envs do."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import sim_env
+from sim_env.env import PuzzleDockEnv
+from sim_env.gait import GaitParams
+
+sim_env.register_envs()
+CHEAP = {"params": GaitParams(settle=0.0), "control_period": 0.04}
+
+
+@pytest.mark.parametrize("mode, cls", [("sync", gym.vector.SyncVectorEnv), ("async", gym.vector.AsyncVectorEnv)])
+def test_vector_env_matches_single_envs_for_the_same_seeds(mode, cls):
+    seeds = [3, 4]
+    actions = np.random.default_rng(0).uniform(0, 1, (2, 2, 8)).astype(np.float32)
+    vec = gym.make_vec("PuzzleDockHold-v0", num_envs=2, vectorization_mode=mode, **CHEAP)
+    assert isinstance(vec, cls)
+    try:
+        obs, _ = vec.reset(seed=seeds)
+        got = [obs]
+        rewards = []
+        for a in actions:
+            obs, reward, terminated, truncated, _ = vec.step(a)
+            got.append(obs)
+            rewards.append(reward)
+            assert not terminated.any() and not truncated.any()
+    finally:
+        vec.close()
+    for i, seed in enumerate(seeds):
+        env = PuzzleDockEnv(task="hold", **CHEAP)
+        ref = [env.reset(seed=seed)[0]]
+        ref_rewards = []
+        for a in actions[:, i]:
+            obs, reward, *_ = env.step(a)
+            ref.append(obs)
+            ref_rewards.append(reward)
+        for step, (v, r) in enumerate(zip(got, ref)):
+            for key in r:
+                np.testing.assert_array_equal(v[key][i], r[key], err_msg=f"{key} at step {step}")
+        np.testing.assert_array_equal(np.array(rewards)[:, i], ref_rewards)
+    # The two envs (two seeds) are not copies of one another.
+    assert not np.array_equal(got[0]["pose"][0], got[0]["pose"][1])
