@@ -217,3 +217,18 @@ def test_render_modes_say_why_they_cannot_run(monkeypatch):
         PuzzleDockEnv(render_mode="human", **CHEAP)
     with pytest.raises(ParameterError, match="render_mode"):
         PuzzleDockEnv(render_mode="ascii", **CHEAP)
+
+
+def test_module_velocity_is_recovered_from_a_rigid_velocity_field():
+    from sim_env.metrics import velocities
+
+    env = PuzzleDockEnv(**CHEAP)
+    env.reset(seed=0)
+    sc, d = env.scene, env.runner.data
+    truth = np.array([[0.01, -0.02, 0.3], [-0.005, 0.0, -0.1]])
+    for i, (vx, vy, w) in enumerate(truth):
+        x = sc.vertices(d, i)[:, :2]
+        r = x - sc.vertex_mass[i] @ x / sc.vertex_mass[i].sum()
+        d.qvel[sc.dofadr[i][:, 0]] = vx - w * r[:, 1]
+        d.qvel[sc.dofadr[i][:, 1]] = vy + w * r[:, 0]
+    np.testing.assert_allclose(velocities(sc, d), truth, rtol=1e-10, atol=1e-12)
