@@ -20,6 +20,7 @@ BENCHES = {
     "optimizer": "puzzlebot.benchmarks.optimizer",
     "calibration": "puzzlebot.benchmarks.calibration",
     "gait": "puzzlebot.benchmarks.gait",
+    "env": "puzzlebot.benchmarks.env",
 }
 
 

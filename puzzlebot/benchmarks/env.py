@@ -1,0 +1,90 @@
+"""Gymnasium env benchmark: env steps per second, single and vectorised, against the bare gait Runner.
+
+Each repeat takes `--steps` steps of random currents (seeded) after one reset
+per case (resets, with their settling, are not timed); the median repeat is reported. The peer, measured in the same run, is the gait
+Runner holding the same currents for the same control period (`Runner.drive`,
+the env's own stepping): `env_overhead` is how much slower the env layer
+(validation, measurements, observation) makes a step. The vector env runs
+`--envs` copies in Gymnasium's AsyncVectorEnv (one process each) and
+SyncVectorEnv; its rate counts the steps of all copies.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+HELP = "the docked-pair Gymnasium env: steps per second, single and vector (sync, async), against the bare Runner"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--steps", type=int, default=20, help="env steps per repeat (default 20)")
+    p.add_argument("--envs", type=int, default=2, help="copies in the vector envs (default 2, one per core)")
+    p.add_argument("--control-period", type=float, default=0.2, help="seconds per env step (default 0.2)")
+
+
+def run(args: argparse.Namespace) -> dict:
+    import gymnasium as gym
+    import numpy as np
+
+    import sim_env
+    from puzzlebot.cli import UsageError
+    from puzzlebot.io import write_json_atomic
+    from puzzlebot.timing import median_seconds
+    from sim_env.scene import mujoco_version
+
+    if args.steps < 1 or args.envs < 1:
+        raise UsageError(f"--steps = {args.steps}, --envs = {args.envs}: both must be in [1, inf)")
+    sim_env.register_envs()
+    kwargs = {"control_period": args.control_period}
+    env = gym.make("PuzzleDock-v0", **kwargs).unwrapped
+    actions = np.random.default_rng(0).uniform(0.0, 1.0, (args.steps, args.envs, *env.action_space.shape))
+
+    # Steps only: every case is reset once, then its repeats continue the episode.
+    def single():
+        for a in actions[:, 0]:
+            env.step(a)
+
+    def bare():
+        for a in actions[:, 0]:
+            env.runner.drive(env.control_period, a)
+
+    def vector(v):
+        def go():
+            for a in actions:
+                v.step(a.astype(np.float32))
+        return go
+
+    env.reset(seed=0)
+    t_env, _, _ = median_seconds(single, args.repeats)
+    env.reset(seed=0)
+    t_bare, _, _ = median_seconds(bare, args.repeats)
+    def make():  # no TimeLimit: the repeats continue one episode, never autoreset (an untimed settle)
+        return gym.make("PuzzleDock-v0", max_episode_steps=-1, **kwargs)
+
+    rates = {}
+    for mode, cls in (("async", gym.vector.AsyncVectorEnv), ("sync", gym.vector.SyncVectorEnv)):
+        v = cls([make] * args.envs)
+        try:
+            v.reset(seed=list(range(args.envs)))
+            t_vec, _, _ = median_seconds(vector(v), args.repeats)
+        finally:
+            v.close()
+        rates[mode] = args.envs * args.steps / t_vec
+    steps_per_second = args.steps / t_env
+    result = {
+        "steps_per_second": steps_per_second,
+        "vector_steps_per_second": rates["async"],
+        "sync_vector_steps_per_second": rates["sync"],
+        "vectorization": "async", "num_envs": args.envs,
+        "vector_speedup": rates["async"] / steps_per_second,
+        "runner_steps_per_second": args.steps / t_bare,
+        "env_overhead": t_env / t_bare,
+        "physics_steps_per_second": steps_per_second * env.substeps,
+        "control_period_s": env.control_period, "substeps": env.substeps, "timestep_s": env.params.scene.timestep,
+        "force_every": env.params.force_every, "steps_per_repeat": args.steps, "repeats": args.repeats,
+        "vertices": [len(m.points) for m in env.scene.modules], "mujoco": mujoco_version(),
+        "gymnasium": gym.__version__,
+    }
+    env.close()
+    write_json_atomic(args.out / "bench_env.json", result)
+    return result
