@@ -1,12 +1,13 @@
 """Gymnasium env benchmark: env steps per second, single and vectorised, against the bare gait Runner.
 
-Each repeat takes `--steps` steps of random currents (seeded) after one reset
-per case (resets, with their settling, are not timed); the median repeat is reported. The peer, measured in the same run, is the gait
-Runner holding the same currents for the same control period (`Runner.drive`,
-the env's own stepping): `env_overhead` is how much slower the env layer
-(validation, measurements, observation) makes a step. The vector env runs
-`--envs` copies in Gymnasium's AsyncVectorEnv (one process each) and
-SyncVectorEnv; its rate counts the steps of all copies.
+Each case is reset once (resets, with their settling, are not timed); each
+repeat then takes `--steps` steps of random currents (seeded), the cases
+taking turns within the repeat; medians are reported. The peer, measured in
+the same run, is the gait Runner holding the same currents for the same
+control period (`Runner.drive`, the env's own stepping): `env_overhead` is
+how much slower the env layer (validation, measurements, observation) makes a
+step. The vector envs run `--envs` copies in Gymnasium's AsyncVectorEnv (one
+process each) and SyncVectorEnv; their rates count the steps of all copies.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ def run(args: argparse.Namespace) -> dict:
     import sim_env
     from puzzlebot.cli import UsageError
     from puzzlebot.io import write_json_atomic
-    from puzzlebot.timing import median_seconds
+    from puzzlebot.timing import interleaved_medians
     from sim_env.scene import mujoco_version
 
     if args.steps < 1 or args.envs < 1:
@@ -39,7 +40,12 @@ def run(args: argparse.Namespace) -> dict:
     env = gym.make("PuzzleDock-v0", **kwargs).unwrapped
     actions = np.random.default_rng(0).uniform(0.0, 1.0, (args.steps, args.envs, *env.action_space.shape))
 
-    # Steps only: every case is reset once, then its repeats continue the episode.
+    def make():  # no TimeLimit: the repeats continue one episode, never autoreset (an untimed settle)
+        return gym.make("PuzzleDock-v0", max_episode_steps=-1, **kwargs)
+
+    vecs = {"async": gym.vector.AsyncVectorEnv([make] * args.envs),
+            "sync": gym.vector.SyncVectorEnv([make] * args.envs)}
+
     def single():
         for a in actions[:, 0]:
             env.step(a)
@@ -54,22 +60,19 @@ def run(args: argparse.Namespace) -> dict:
                 v.step(a.astype(np.float32))
         return go
 
+    # Steps only: every case is reset once, then its repeats continue the episode. The cases take turns
+    # within each repeat, so that the load of this shared machine falls on all of them alike.
     env.reset(seed=0)
-    t_env, _, _ = median_seconds(single, args.repeats)
-    env.reset(seed=0)
-    t_bare, _, _ = median_seconds(bare, args.repeats)
-    def make():  # no TimeLimit: the repeats continue one episode, never autoreset (an untimed settle)
-        return gym.make("PuzzleDock-v0", max_episode_steps=-1, **kwargs)
-
-    rates = {}
-    for mode, cls in (("async", gym.vector.AsyncVectorEnv), ("sync", gym.vector.SyncVectorEnv)):
-        v = cls([make] * args.envs)
-        try:
-            v.reset(seed=list(range(args.envs)))
-            t_vec, _, _ = median_seconds(vector(v), args.repeats)
-        finally:
+    for v in vecs.values():
+        v.reset(seed=list(range(args.envs)))
+    cases = {"single": single, "runner": bare, **{k: vector(v) for k, v in vecs.items()}}
+    try:
+        times = interleaved_medians(cases, args.repeats)
+    finally:
+        for v in vecs.values():
             v.close()
-        rates[mode] = args.envs * args.steps / t_vec
+    t_env, t_bare = times["single"], times["runner"]
+    rates = {k: args.envs * args.steps / times[k] for k in vecs}
     steps_per_second = args.steps / t_env
     result = {
         "steps_per_second": steps_per_second,
