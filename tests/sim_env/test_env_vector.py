@@ -43,3 +43,18 @@ def test_vector_env_matches_single_envs_for_the_same_seeds(mode, cls):
         np.testing.assert_array_equal(np.array(rewards)[:, i], ref_rewards)
     # The two envs (two seeds) are not copies of one another.
     assert not np.array_equal(got[0]["pose"][0], got[0]["pose"][1])
+
+
+def test_bench_env_reports_the_rates_and_the_stepping_it_used(tmp_path, capsys):
+    import json
+
+    from puzzlebot.cli import main
+
+    argv = ["bench", "env", "--steps", "1", "--repeats", "1", "--control-period", "0.04", "--out", str(tmp_path),
+            "--json"]
+    assert main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["steps_per_second"] > 0 and out["vector_steps_per_second"] > 0
+    assert out["physics_steps_per_second"] == pytest.approx(out["steps_per_second"] * 2)
+    assert (out["control_period_s"], out["substeps"], out["timestep_s"], out["num_envs"]) == (0.04, 2, 0.02, 2)
+    assert json.loads((tmp_path / "bench_env.json").read_text())["substeps"] == 2
