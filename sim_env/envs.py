@@ -17,3 +17,9 @@ for _id, _task in IDS.items():
     if _id not in gym.registry:
         gym.register(id=_id, entry_point="sim_env.env:PuzzleDockEnv", max_episode_steps=MAX_EPISODE_STEPS,
                      kwargs={"task": _task})
+
+
+def make_vector(env_id: str, num_envs: int, mode: str = "async", **kwargs):
+    """`num_envs` copies of a registered id in Gymnasium's AsyncVectorEnv ('async': a process each) or
+    SyncVectorEnv ('sync'); kwargs go to `gymnasium.make` (the env's arguments, max_episode_steps)."""
+    return gym.make_vec(env_id, num_envs=num_envs, vectorization_mode=mode, **kwargs)

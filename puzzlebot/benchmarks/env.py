@@ -24,27 +24,26 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> dict:
-    import gymnasium as gym
+    from importlib.metadata import version
+
     import numpy as np
 
-    import sim_env
     from puzzlebot.cli import UsageError
     from puzzlebot.io import write_json_atomic
     from puzzlebot.timing import interleaved_medians
+    from sim_env.env import PuzzleDockEnv
+    from sim_env.envs import make_vector
     from sim_env.scene import mujoco_version
 
     if args.steps < 1 or args.envs < 1:
         raise UsageError(f"--steps = {args.steps}, --envs = {args.envs}: both must be in [1, inf)")
-    sim_env.register_envs()
     kwargs = {"control_period": args.control_period}
-    env = gym.make("PuzzleDock-v0", **kwargs).unwrapped
+    env = PuzzleDockEnv(**kwargs)
     actions = np.random.default_rng(0).uniform(0.0, 1.0, (args.steps, args.envs, *env.action_space.shape))
 
-    def make():  # no TimeLimit: the repeats continue one episode, never autoreset (an untimed settle)
-        return gym.make("PuzzleDock-v0", max_episode_steps=-1, **kwargs)
-
-    vecs = {"async": gym.vector.AsyncVectorEnv([make] * args.envs),
-            "sync": gym.vector.SyncVectorEnv([make] * args.envs)}
+    # No TimeLimit: the repeats continue one episode and never autoreset (an untimed settle).
+    vecs = {mode: make_vector("PuzzleDock-v0", args.envs, mode, max_episode_steps=-1, **kwargs)
+            for mode in ("async", "sync")}
 
     def single():
         for a in actions[:, 0]:
@@ -86,7 +85,7 @@ def run(args: argparse.Namespace) -> dict:
         "control_period_s": env.control_period, "substeps": env.substeps, "timestep_s": env.params.scene.timestep,
         "force_every": env.params.force_every, "steps_per_repeat": args.steps, "repeats": args.repeats,
         "vertices": [len(m.points) for m in env.scene.modules], "mujoco": mujoco_version(),
-        "gymnasium": gym.__version__,
+        "gymnasium": version("gymnasium"),
     }
     env.close()
     write_json_atomic(args.out / "bench_env.json", result)

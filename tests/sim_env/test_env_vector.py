@@ -4,11 +4,10 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import sim_env
 from sim_env.env import PuzzleDockEnv
+from sim_env.envs import make_vector
 from sim_env.gait import GaitParams
 
-sim_env.register_envs()
 CHEAP = {"params": GaitParams(settle=0.0), "control_period": 0.04}
 
 
@@ -16,7 +15,7 @@ CHEAP = {"params": GaitParams(settle=0.0), "control_period": 0.04}
 def test_vector_env_matches_single_envs_for_the_same_seeds(mode, cls):
     seeds = [3, 4]
     actions = np.random.default_rng(0).uniform(0, 1, (2, 2, 8)).astype(np.float32)
-    vec = gym.make_vec("PuzzleDockHold-v0", num_envs=2, vectorization_mode=mode, **CHEAP)
+    vec = make_vector("PuzzleDockHold-v0", 2, mode, **CHEAP)
     assert isinstance(vec, cls)
     try:
         obs, _ = vec.reset(seed=seeds)
