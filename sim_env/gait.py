@@ -112,12 +112,18 @@ class GaitResult:
         }
 
 
+def state_limbs(state: int, limbs: int, docked_slot: int | None = None) -> np.ndarray:
+    """Which of a module's `limbs` are heated in `state` (bit k: limb slot k); the docked limb idles."""
+    on = np.array([(state >> k) & 1 for k in range(limbs)], bool)
+    if docked_slot is not None:
+        on[docked_slot] = False
+    return on
+
+
 def limb_mask(scene: Scene, params: GaitParams, module: int, state: int) -> np.ndarray:
     """Which limbs of `module` are heated in `state`: docked limbs idle, the passive module all off."""
-    n = len(scene.modules[module].corners)
-    on = np.array([(state >> k) & 1 for k in range(n)], bool)
-    if scene.modules[module].docked_slot is not None:
-        on[scene.modules[module].docked_slot] = False
+    m = scene.modules[module]
+    on = state_limbs(state, len(m.corners), m.docked_slot)
     if params.scenario == "single" and module == 1:
         on[:] = False
     return on
