@@ -26,6 +26,7 @@ COMMANDS = {
     "simulate": "puzzlebot.commands.simulate",
     "calibrate": "puzzlebot.commands.calibrate",
     "gait": "puzzlebot.commands.gait",
+    "hardware": "puzzlebot.commands.hardware",
     "bench": "puzzlebot.commands.bench",
     "demo": "puzzlebot.commands.demo",
     "optimize": "puzzlebot.commands.optimize",
