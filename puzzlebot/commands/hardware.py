@@ -110,30 +110,33 @@ def _play(args: argparse.Namespace) -> dict:
     log_path = args.log or args.out / "hardware.jsonl"
     # SIGTERM (a kill, a CI timeout) takes the same way out as Ctrl-C: stop-all, then exit.
     previous = signal.signal(signal.SIGTERM, signal.default_int_handler)
-    bridge = None
+    bridge, failure, code = None, None, 1
     try:
         bridge = Bridge.open(port, log_path, clock=clock_for(scale), channel_map=cmap, limits=limits, baud=args.baud)
         with bridge:
             bridge.play(GAITS[args.gait], period=period, cycles=args.cycles, current=current)
-    except PortError as exc:
-        raise UsageError(str(exc)) from None
     except HardwareError as exc:
-        logging.getLogger("puzzlebot.hardware").error("%s (stop-all sent; log: %s)", exc, log_path)
-        if bridge is None:  # failed while connecting: Bridge.open closed its own session
-            return {"port": port, "ok": False, "error": f"{type(exc).__name__}: {exc}", "log": str(log_path),
-                    "_exit_code": 1}
+        if bridge is None and isinstance(exc, PortError):  # the port given cannot be opened: bad input
+            raise UsageError(str(exc)) from None
+        failure = f"{type(exc).__name__}: {exc}"
+    except KeyboardInterrupt:
+        failure, code = "interrupted (Ctrl-C or SIGTERM)", 130
     finally:
         signal.signal(signal.SIGTERM, previous)
+    if failure:
+        logging.getLogger("puzzlebot.hardware").error("%s; stop-all sent; log: %s", failure, log_path)
+    if bridge is None:  # failed while connecting: Bridge.open closed its own session
+        return {"port": port, "ok": False, "error": failure, "log": str(log_path), "_exit_code": code}
     result = {**bridge.summary(), "gait": args.gait, "cycles": args.cycles, "period_s": period,
-              "current_a": current,
-              "virtual_time": math.isinf(scale), "time_scale": None if math.isinf(scale) else scale, "board": bridge.info, "log": str(log_path),
+              "current_a": current, "virtual_time": math.isinf(scale),
+              "time_scale": None if math.isinf(scale) else scale, "board": bridge.info, "log": str(log_path),
               "ok": bridge.error is None and bool(bridge.final_all_off)}
     if args.dry_run:
         result["sequence"] = _sequence(log_path, cmap.board_channels, len(GAITS[args.gait]))
         if not args.json:
             for step in result["sequence"]:
                 print(f"t={step['t']:.3f} s  " + "  ".join(f"ch{c}={a:.3f} A" for c, a in step["on"].items()))
-    result["_exit_code"] = 0 if result["ok"] else 1
+    result["_exit_code"] = 0 if result["ok"] else code
     return result
 
 

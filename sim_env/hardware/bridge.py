@@ -258,20 +258,20 @@ class Bridge:
     env-style actions (a current per limb, A) from a controller.
     """
 
-    def __init__(self, port, log_: SessionLog, clock, channel_map: ChannelMap = ChannelMap(),
+    def __init__(self, port, log_: SessionLog, clock, channel_map: ChannelMap | None = None,
                  limits: Limits = Limits(), retries: int = 2, heartbeat: float | None = None):
         self.port, self.log, self.clock = port, log_, clock
-        self.map, self.limits, self.retries = channel_map, limits, retries
+        self.map, self.limits, self.retries = channel_map or ChannelMap(), limits, retries
         self.name = getattr(port, "port", None) or "dry-run"
         self._heartbeat = heartbeat
         self.heartbeat_interval = math.inf
         self.info: dict = {}
-        self.guard = Guard(limits, channel_map.board_channels)
+        self.guard = Guard(limits, self.map.board_channels)
         self.counts = {"frames_sent": 0, "replies": 0, "retries": 0, "clamped": 0, "refused": 0, "forced_off": 0}
         self.final_all_off: bool | None = None
         self.error: str | None = None
         self._seq, self._last_tx, self._t0 = 0, clock.now(), clock.now()
-        self._ma = np.zeros(channel_map.board_channels, int)
+        self._ma = np.zeros(self.map.board_channels, int)
         self._stopped, self._closed = False, False
         self._warned: set[tuple[str, str]] = set()
 
@@ -280,7 +280,7 @@ class Bridge:
         return self.port is None
 
     @classmethod
-    def open(cls, url: str | None, log_path: str | Path, *, clock=None, channel_map: ChannelMap = ChannelMap(),
+    def open(cls, url: str | None, log_path: str | Path, *, clock=None, channel_map: ChannelMap | None = None,
              limits: Limits = Limits(), retries: int = 2, timeout: float = 0.1, baud: int = 115200,
              heartbeat: float | None = None, board: SimulatedBoard | None = None) -> Bridge:
         """Open `url` (None: a dry run, no port), say HELLO and check the board; the log is opened first.
@@ -480,12 +480,9 @@ class Bridge:
             self._last_tx = self.clock.now()
             if self.dry_run:
                 return None
-            self.port.write(raw)
             what = f"{type_.name} seq {seq}"
             try:
-                reply = self._read(what)
-                if reply.type == p.Type.NAK and reply.payload[:1] == bytes([p.Error.BAD_CRC]):
-                    raise p.FrameError(f"board on {self.name!r} received {what} corrupted (NAK BAD_CRC)")
+                reply = self._exchange(raw, what)
             except (p.NoReply, p.FrameError) as exc:
                 if attempt == self.retries:
                     raise
@@ -503,10 +500,24 @@ class Bridge:
             return f
         raise AssertionError("unreachable: the last attempt returns or raises")
 
-    def _read(self, what: str) -> p.Frame:
+    def _exchange(self, raw: bytes, what: str) -> p.Frame:
+        """Write one frame and read its reply: NoReply, FrameError (retryable), PortError (the device is gone)."""
+        try:
+            self.port.write(raw)
+            reply = self._read(what)
+        except OSError as exc:  # pyserial's SerialException too: unplugged, reset
+            raise p.PortError(f"port {self.name!r} failed during {what}: {exc}") from None
+        if reply is None:
+            raise p.NoReply(f"no reply from {self.name!r} to {what} within {self.port.timeout} s")
+        if reply.type == p.Type.NAK and reply.payload[:1] == bytes([p.Error.BAD_CRC]):
+            raise p.FrameError(f"board on {self.name!r} received {what} corrupted (NAK BAD_CRC)")
+        return reply
+
+    def _read(self, what: str) -> p.Frame | None:
+        """The reply frame (None when nothing came), logged; FrameError when it is not a frame."""
         head = self.port.read(p.HEADER)
         if not head:
-            raise p.NoReply(f"no reply from {self.name!r} to {what} within {self.port.timeout} s")
+            return None
         raw = head + (self.port.read(head[4] + 2) if len(head) == p.HEADER and head[:2] == p.SOF else b"")
         self.counts["replies"] += 1
         try:
@@ -530,5 +541,5 @@ class Bridge:
 
     def _record(self, exc: BaseException) -> None:
         if self.error is None:
-            self.error = f"{type(exc).__name__}: {exc}"
+            self.error = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
             self.log.event("error", error=type(exc).__name__, message=str(exc))

@@ -205,6 +205,24 @@ def test_link_failures_are_clear_errors_with_the_outputs_off(tmp_path, fault, co
     assert len(retries) == {"silent": 4, "corrupt": 2, "unexpected": 0}[fault]
 
 
+def test_a_port_that_fails_mid_session_is_a_port_error_and_the_watchdog_switches_off(tmp_path):
+    log, board = tmp_path / "s.jsonl", _board(watchdog=0.5)
+
+    def unplugged(data):
+        raise OSError(5, "Input/output error")
+
+    with pytest.raises(PortError, match=r"port 'sim' failed during SET seq \d+: \[Errno 5\] Input/output error"):
+        with Bridge.open("sim", log, board=board) as bridge:
+            bridge.apply([0, 0.5, 0, 0, 0, 0, 0, 0])
+            bridge.port.write = unplugged
+            bridge.apply([0, 0, 0.5, 0, 0, 0, 0, 0])
+    stop = _events(log, "stop_all")[-1]
+    assert not stop["confirmed"] and "failed during STOP_ALL" in stop["error"]
+    assert board.current_ma[1] == ON, "nothing reaches the board any more"
+    board.update(bridge.clock.now() + 1.0)
+    assert board.all_off and board.history[-1][1] == "watchdog", "its watchdog switches it off"
+
+
 def test_one_lost_reply_is_retried_and_the_session_goes_on(tmp_path):
     log, board = tmp_path / "s.jsonl", _board()
     with Bridge.open("sim", log, board=board) as bridge:

@@ -73,6 +73,33 @@ def test_a_board_failure_is_exit_1_with_the_summary(tmp_path, capsys, monkeypatc
     assert code == 1 and not out["ok"] and out["error"].startswith("NoReply: no reply from 'sim'")
 
 
+def test_sigterm_during_play_sends_stop_all_and_exits_130(tmp_path, capsys, monkeypatch):
+    import os
+    import signal
+
+    from sim_env.hardware import VirtualClock, clock
+
+    class Killed(VirtualClock):
+        """A SIGTERM to this process 2.5 s into the session."""
+
+        def sleep(self, seconds):
+            super().sleep(seconds)
+            if self.t >= 2.5 and not getattr(self, "sent", False):
+                self.sent = True
+                os.kill(os.getpid(), signal.SIGTERM)
+
+    monkeypatch.setattr(clock, "clock_for", lambda scale: Killed())
+    before = signal.getsignal(signal.SIGTERM)
+    log = tmp_path / "s.jsonl"
+    code = main(["hardware", "play", "--port", "sim", "--cycles", "5", "--log", str(log), "--out", str(tmp_path),
+                 "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert code == 130 and out["error"] == "KeyboardInterrupt" and out["sim_seconds"] < 3
+    stop = [e for e in read_log(log) if e.get("event") == "stop_all"][-1]
+    assert stop["confirmed"] and stop["reason"] == "end of play"
+    assert signal.getsignal(signal.SIGTERM) is before, "the handler is put back"
+
+
 def test_replay_writes_the_series(tmp_path, capsys):
     log = tmp_path / "s.jsonl"
     main(["hardware", "play", "--port", "sim", "--cycles", "2", "--log", str(log), "--out", str(tmp_path), "--json"])
