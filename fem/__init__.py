@@ -11,9 +11,11 @@ Units throughout: mm, N, MPa, s, tonne. A solve in four calls:
     res.converged, res.reason, res.displacements[-1], res.reactions[-1]
 
 Extra energy terms (the contact barrier) go in `solve(..., potentials=[...])`.
+Quadratic (6-node) triangles: `mesh.quadratic()`; everything else is unchanged.
 """
 
 from fem.assembly import ElasticModel
+from fem.elements import interpolate
 from fem.io import plot_deformed, write_result, write_vtu
 from fem.loads import (BodyForce, Displacement, EdgeTraction, Fixed, Gravity, LoadError, NodalForce, RigidPatch,
                        SMAWire, smooth_step)
@@ -24,7 +26,7 @@ from fem.solver import Potential, SolverOptions, solve
 
 __all__ = [
     "BodyForce", "Displacement", "EdgeTraction", "ElasticModel", "Fixed", "Gravity", "LoadError", "MaterialError",
-    "Mesh", "MeshError", "MooneyRivlin", "NeoHookean", "NodalForce", "Potential", "REASONS", "Result", "RigidPatch",
+    "Mesh", "MeshError", "interpolate", "MooneyRivlin", "NeoHookean", "NodalForce", "Potential", "REASONS", "Result", "RigidPatch",
     "SMAWire", "SolverOptions", "Yeoh", "map_mesh", "mesh_polygon", "rectangle_mesh", "signed_areas", "smooth_step",
     "plot_deformed", "solve", "write_result", "write_vtu",
 ]

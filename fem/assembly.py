@@ -15,7 +15,7 @@ import numpy as np
 import scipy.sparse as sp
 import warp as wp
 
-from fem import kernels
+from fem import elements, kernels
 from fem.materials import Material, MaterialError
 from fem.mesh import Mesh, MeshError
 
@@ -23,15 +23,17 @@ _DEVICE = "cpu"
 
 
 def element_dofs(triangles: np.ndarray) -> np.ndarray:
-    """(m, 6) global DOF indices of each triangle in the local order (x0, y0, x1, y1, x2, y2)."""
-    return (2 * triangles[:, :, None] + np.arange(2)[None, None, :]).reshape(-1, 6)
+    """(m, 2k) global DOF indices of each k-node triangle in the local order (x0, y0, x1, y1, ...)."""
+    k = triangles.shape[1]
+    return (2 * triangles[:, :, None] + np.arange(2)[None, None, :]).reshape(-1, 2 * k)
 
 
 def sparsity(triangles: np.ndarray, n_nodes: int) -> tuple[sp.csr_matrix, np.ndarray]:
-    """The CSR pattern of the stiffness matrix (data zero) and, per element, the 36 slots of its entries."""
+    """The CSR pattern of the stiffness matrix (data zero) and, per element, the (2k)^2 slots of its entries."""
     dofs = element_dofs(triangles)
-    rows = np.repeat(dofs, 6, axis=1).ravel()
-    cols = np.tile(dofs, (1, 6)).ravel()
+    nd = dofs.shape[1]
+    rows = np.repeat(dofs, nd, axis=1).ravel()
+    cols = np.tile(dofs, (1, nd)).ravel()
     n = 2 * n_nodes
     key = rows.astype(np.int64) * n + cols
     uniq, inv = np.unique(key, return_inverse=True)
@@ -40,7 +42,7 @@ def sparsity(triangles: np.ndarray, n_nodes: int) -> tuple[sp.csr_matrix, np.nda
     np.add.at(indptr, r + 1, 1)
     indptr = np.cumsum(indptr)
     pattern = sp.csr_matrix((np.zeros(len(uniq)), c.astype(np.int32), indptr.astype(np.int32)), shape=(n, n))
-    return pattern, inv.reshape(-1, 36).astype(np.int32)
+    return pattern, inv.reshape(-1, nd * nd).astype(np.int32)
 
 
 class ElasticModel:
@@ -79,18 +81,15 @@ class ElasticModel:
             mu = max(mu, mat.mu)
         if (mode < 0).any():
             raise MeshError(f"{int((mode < 0).sum())} elements have no material; valid: every element in one set")
-        p = mesh.points
-        t = mesh.triangles
-        dm = np.stack([p[t[:, 1]] - p[t[:, 0]], p[t[:, 2]] - p[t[:, 0]]], axis=2)
-        self.area = 0.5 * np.linalg.det(dm)
+        grads, weights = elements.shape_gradients(mesh)
+        self.area = weights.sum(axis=1)
         self.shear_modulus = mu
-        self.pattern, slots = sparsity(t, mesh.n_nodes)
-        self.lumped_mass = np.zeros(mesh.n_nodes)
-        np.add.at(self.lumped_mass, t.ravel(), np.repeat(density * self.area * self.thickness / 3.0, 3))
+        self.pattern, slots = sparsity(mesh.triangles, mesh.n_nodes)
+        self.lumped_mass = mesh.lump(density * self.area * self.thickness)
         self._x = wp.zeros(mesh.n_nodes, dtype=wp.vec2d, device=_DEVICE)
-        self._tri = wp.array(t, dtype=wp.vec3i, device=_DEVICE)
-        self._dm_inv = wp.array(np.linalg.inv(dm), dtype=wp.mat22d, device=_DEVICE)
-        self._vol = wp.array(self.area * self.thickness, dtype=wp.float64, device=_DEVICE)
+        self._tri = wp.array(mesh.triangles, dtype=wp.int32, device=_DEVICE)
+        self._grads = wp.array(grads, dtype=wp.vec2d, device=_DEVICE)
+        self._weights = wp.array(weights * self.thickness, dtype=wp.float64, device=_DEVICE)
         self._mode = wp.array(mode, dtype=wp.int32, device=_DEVICE)
         self._prm = wp.array(prm, dtype=kernels.vec5d, device=_DEVICE)
         self._slots = wp.array(slots, dtype=wp.int32, device=_DEVICE)
@@ -107,7 +106,7 @@ class ElasticModel:
         """Strain energy, N mm, at node positions x (n, 2); inf if any element is inverted."""
         self._load(x)
         wp.launch(kernels._energy, dim=self.mesh.n_elements,
-                  inputs=[self._x, self._tri, self._dm_inv, self._vol, self._mode, self._prm],
+                  inputs=[self._x, self._tri, self._grads, self._weights, self._mode, self._prm],
                   outputs=[self._energy, self._inverted], device=_DEVICE)
         if self._inverted.numpy().any():
             return np.inf
@@ -129,7 +128,7 @@ class ElasticModel:
         self._grad.zero_()
         self._hess.zero_()
         wp.launch(kernels._assemble, dim=self.mesh.n_elements,
-                  inputs=[self._x, self._tri, self._dm_inv, self._vol, self._mode, self._prm,
+                  inputs=[self._x, self._tri, self._grads, self._weights, self._mode, self._prm,
                           self._slots, int(project)],
                   outputs=[self._energy, self._inverted, self._grad, self._hess], device=_DEVICE)
         e = np.inf if self._inverted.numpy().any() else float(self._energy.numpy().sum())

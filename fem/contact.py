@@ -132,10 +132,19 @@ class BarrierContact:
     def from_mesh(cls, mesh, dhat=None, kappa=None, friction=0.0, slip_eps=None, project=False, parts=None):
         """Contact on a :class:`fem.mesh.Mesh`'s boundary.
 
+        The boundary is the polygon of the element corners (`Mesh.boundary_sides`):
+        for quadratic elements the mid-side nodes take no part, so a side is
+        its chord (the curved side may cross it by its sagitta, h^2 / (8 R)
+        for a side of length h bent to radius R). With the mid nodes on the
+        contact polyline, the mid node of a short side at a sharp corner sits
+        closer to the next side than any real gap, which would force a tiny
+        ``dhat``, and excluding such pairs from the barrier but not from the
+        collision check stalls the solver.
+
         ``parts``: names in ``mesh.node_sets``; only boundary edges with both
         ends in their union take part (``None`` = the whole boundary).
         """
-        edges = np.asarray(mesh.boundary_edges)
+        edges = np.asarray(mesh.boundary_sides)
         if parts is not None:
             missing = [p for p in parts if p not in mesh.node_sets]
             if missing:

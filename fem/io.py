@@ -39,7 +39,8 @@ def write_vtu(path: str | Path, mesh: Mesh, displacement: np.ndarray | None = No
         cdata[f"set:{name}"] = [flag]
     for name, value in (cell_data or {}).items():
         cdata[name] = [np.asarray(value)]
-    meshio.Mesh(points, [("triangle", mesh.triangles)], point_data=pdata, cell_data=cdata).write(path)
+    cell_type = "triangle" if mesh.order == 1 else "triangle6"  # VTK's node order is the mesh's
+    meshio.Mesh(points, [(cell_type, mesh.triangles)], point_data=pdata, cell_data=cdata).write(path)
     return path
 
 
@@ -66,8 +67,8 @@ def plot_deformed(path: str | Path, mesh: Mesh, displacement: np.ndarray, title:
     path.parent.mkdir(parents=True, exist_ok=True)
     x = mesh.points + scale * np.asarray(displacement)
     fig, ax = plt.subplots(figsize=(6, 4.5), dpi=120)
-    ax.triplot(Triangulation(*mesh.points.T, mesh.triangles), color="0.75", lw=0.4)
-    ax.triplot(Triangulation(*x.T, mesh.triangles), color="tab:blue", lw=0.5)
+    ax.triplot(Triangulation(*mesh.points.T, mesh.linear_triangles), color="0.75", lw=0.4)
+    ax.triplot(Triangulation(*x.T, mesh.linear_triangles), color="tab:blue", lw=0.5)
     ax.set_aspect("equal")
     ax.set_xlabel("x (mm)")
     ax.set_ylabel("y (mm)")

@@ -1,11 +1,11 @@
-"""Warp CPU kernels of the linear triangle: strain energy, its gradient and its exact 6x6 Hessian.
+"""Warp CPU kernels of the triangle (3 or 6 nodes): strain energy, its gradient and its exact Hessian.
 
 This is the only module of `fem` with `@wp.kernel` / `@wp.func`. Everything is
 float64 on the "cpu" device. A material is reduced to the strain-energy
 density as a function of two 2D invariants, a = F:F and J = det F (F the 2x2
 deformation gradient); the through-thickness stretch s either follows from
-incompressibility (s = 1/J), is 1 (plane strain), or is solved per element so
-that dW/ds = 0 (plane stress), and its second derivatives then come from the
+incompressibility (s = 1/J), is 1 (plane strain), or is solved per quadrature
+point so that dW/ds = 0 (plane stress), and its second derivatives then come from the
 Schur complement (envelope theorem). The first Piola stress and its
 derivative follow from a and J by the chain rule:
 
@@ -13,6 +13,10 @@ derivative follow from a and J by the chain rule:
     dP/dF = W_aa A A' + W_aJ (A C' + C A') + W_JJ C C' + 2 W_a I + W_J d2J/dF2,
 
 with A = vec 2F and C = vec cof F in the order (F00, F01, F10, F11).
+
+One kernel serves both elements: it takes each element's shape-function
+gradients at its quadrature points and their weights (`fem.elements`), so a
+linear triangle is k = 3 nodes at q = 1 point and a quadratic one k = 6 at q = 3.
 """
 
 from __future__ import annotations
@@ -158,69 +162,24 @@ def _psd44(m: wp.mat44d) -> wp.mat44d:
 
 
 @wp.func
-def _deformation(x: wp.array(dtype=wp.vec2d), t: wp.vec3i, b: wp.mat22d) -> wp.mat22d:
-    e1 = x[t[1]] - x[t[0]]
-    e2 = x[t[2]] - x[t[0]]
-    return wp.mat22d(e1[0], e2[0], e1[1], e2[1]) * b
+def _deformation(x: wp.array(dtype=wp.vec2d), tri: wp.array2d(dtype=wp.int32),
+                 grad: wp.array3d(dtype=wp.vec2d), e: int, q: int) -> wp.mat22d:
+    # F = sum_a x_a (x) grad N_a at quadrature point q of element e, with the positions taken
+    # relative to the first node (the gradients sum to zero): absolute coordinates would put
+    # their round-off, |x| eps, into F and make the energy too noisy for the line search.
+    f = wp.mat22d()
+    x0 = x[tri[e, 0]]
+    for a in range(1, grad.shape[2]):
+        f = f + wp.outer(x[tri[e, a]] - x0, grad[e, q, a])
+    return f
 
 
-@wp.kernel
-def _energy(
-    # In:
-    x_in: wp.array(dtype=wp.vec2d),
-    tri_in: wp.array(dtype=wp.vec3i),
-    dm_inv_in: wp.array(dtype=wp.mat22d),
-    vol_in: wp.array(dtype=wp.float64),
-    mode_in: wp.array(dtype=wp.int32),
-    prm_in: wp.array(dtype=vec5d),
-    # Out:
-    energy_out: wp.array(dtype=wp.float64),
-    inverted_out: wp.array(dtype=wp.int32),
-):
-    e = wp.tid()
-    f = _deformation(x_in, tri_in[e], dm_inv_in[e])
+@wp.func
+def _stress(mode: int, c: vec5d, f: wp.mat22d, project: int):
+    # Energy density, first Piola stress P and dP/dF (4x4 in the order F00, F01, F10, F11).
     j = wp.determinant(f)
-    if j <= _ZERO:
-        energy_out[e] = _ZERO
-        inverted_out[e] = 1
-        return
     a = wp.ddot(f, f)
-    w, g, h = _density(mode_in[e], prm_in[e], a, j)
-    energy_out[e] = vol_in[e] * w
-    inverted_out[e] = 0
-
-
-@wp.kernel
-def _assemble(
-    # In:
-    x_in: wp.array(dtype=wp.vec2d),
-    tri_in: wp.array(dtype=wp.vec3i),
-    dm_inv_in: wp.array(dtype=wp.mat22d),
-    vol_in: wp.array(dtype=wp.float64),
-    mode_in: wp.array(dtype=wp.int32),
-    prm_in: wp.array(dtype=vec5d),
-    slot_in: wp.array2d(dtype=wp.int32),
-    project_in: wp.int32,
-    # Out:
-    energy_out: wp.array(dtype=wp.float64),
-    inverted_out: wp.array(dtype=wp.int32),
-    grad_out: wp.array(dtype=wp.vec2d),
-    hess_out: wp.array(dtype=wp.float64),
-):
-    e = wp.tid()
-    t = tri_in[e]
-    b = dm_inv_in[e]
-    f = _deformation(x_in, t, b)
-    j = wp.determinant(f)
-    if j <= _ZERO:
-        energy_out[e] = _ZERO
-        inverted_out[e] = 1
-        return
-    inverted_out[e] = 0
-    a = wp.ddot(f, f)
-    w, g, h = _density(mode_in[e], prm_in[e], a, j)
-    vol = vol_in[e]
-    energy_out[e] = vol * w
+    w, g, h = _density(mode, c, a, j)
     cof = wp.mat22d(f[1, 1], -f[1, 0], -f[0, 1], f[0, 0])
     p = _TWO * g[0] * f + g[1] * cof
     av = wp.vec4d(_TWO * f[0, 0], _TWO * f[0, 1], _TWO * f[1, 0], _TWO * f[1, 1])
@@ -231,21 +190,81 @@ def _assemble(
                                _ZERO, _ZERO, -_ONE, _ZERO,
                                _ZERO, -_ONE, _ZERO, _ZERO,
                                _ONE, _ZERO, _ZERO, _ZERO)
-    if project_in != 0:
+    if project != 0:
         dp = _psd44(dp)
-    # Shape-function gradients: F = sum_i x_i (x) g_i.
-    g1 = wp.vec2d(b[0, 0], b[0, 1])
-    g2 = wp.vec2d(b[1, 0], b[1, 1])
-    grads = wp.matrix(-g1[0] - g2[0], -g1[1] - g2[1], g1[0], g1[1], g2[0], g2[1], shape=(3, 2), dtype=wp.float64)
-    for i in range(3):
-        gi = wp.vec2d(grads[i, 0], grads[i, 1])
-        wp.atomic_add(grad_out, t[i], vol * (p * gi))
-    for i in range(3):
-        for l in range(3):
-            for jj in range(2):
-                for m in range(2):
-                    k = _ZERO
-                    for kk in range(2):
-                        for n in range(2):
-                            k = k + dp[2 * jj + kk, 2 * m + n] * grads[i, kk] * grads[l, n]
-                    wp.atomic_add(hess_out, slot_in[e, (2 * i + jj) * 6 + 2 * l + m], vol * k)
+    return w, p, dp
+
+
+@wp.kernel
+def _energy(
+    # In:
+    x_in: wp.array(dtype=wp.vec2d),
+    tri_in: wp.array2d(dtype=wp.int32),
+    grad_in: wp.array3d(dtype=wp.vec2d),
+    weight_in: wp.array2d(dtype=wp.float64),
+    mode_in: wp.array(dtype=wp.int32),
+    prm_in: wp.array(dtype=vec5d),
+    # Out:
+    energy_out: wp.array(dtype=wp.float64),
+    inverted_out: wp.array(dtype=wp.int32),
+):
+    e = wp.tid()
+    total = _ZERO
+    for q in range(grad_in.shape[1]):
+        f = _deformation(x_in, tri_in, grad_in, e, q)
+        j = wp.determinant(f)
+        if j <= _ZERO:
+            energy_out[e] = _ZERO
+            inverted_out[e] = 1
+            return
+        w, g, h = _density(mode_in[e], prm_in[e], wp.ddot(f, f), j)
+        total = total + weight_in[e, q] * w
+    energy_out[e] = total
+    inverted_out[e] = 0
+
+
+@wp.kernel
+def _assemble(
+    # In:
+    x_in: wp.array(dtype=wp.vec2d),
+    tri_in: wp.array2d(dtype=wp.int32),
+    grad_in: wp.array3d(dtype=wp.vec2d),
+    weight_in: wp.array2d(dtype=wp.float64),
+    mode_in: wp.array(dtype=wp.int32),
+    prm_in: wp.array(dtype=vec5d),
+    slot_in: wp.array2d(dtype=wp.int32),
+    project_in: wp.int32,
+    # Out:
+    energy_out: wp.array(dtype=wp.float64),
+    inverted_out: wp.array(dtype=wp.int32),
+    grad_out: wp.array(dtype=wp.vec2d),
+    hess_out: wp.array(dtype=wp.float64),
+):
+    # Element e with k nodes and q quadrature points: gradient sum_q w_q P G_a,
+    # Hessian block (a, b) sum_q w_q G_a . dP/dF . G_b, added into the CSR slots.
+    e = wp.tid()
+    nk = grad_in.shape[2]
+    total = _ZERO
+    inverted_out[e] = 0
+    for q in range(grad_in.shape[1]):
+        f = _deformation(x_in, tri_in, grad_in, e, q)
+        if wp.determinant(f) <= _ZERO:
+            energy_out[e] = _ZERO
+            inverted_out[e] = 1
+            return
+        w, p, dp = _stress(mode_in[e], prm_in[e], f, project_in)
+        vol = weight_in[e, q]
+        total = total + vol * w
+        for a in range(nk):
+            ga = grad_in[e, q, a]
+            wp.atomic_add(grad_out, tri_in[e, a], vol * (p * ga))
+            for b in range(nk):
+                gb = grad_in[e, q, b]
+                for jj in range(2):
+                    for m in range(2):
+                        k = _ZERO
+                        for kk in range(2):
+                            for n in range(2):
+                                k = k + dp[2 * jj + kk, 2 * m + n] * ga[kk] * gb[n]
+                        wp.atomic_add(hess_out, slot_in[e, (2 * a + jj) * 2 * nk + 2 * b + m], vol * k)
+    energy_out[e] = total

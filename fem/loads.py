@@ -333,8 +333,7 @@ def build_loads(mesh: Mesh, loads: Sequence[Load], thickness: float, nodal_mass:
                 w = nodal_mass
             else:
                 g = _vector(f"{name}.force", load.force)
-                w = np.zeros(n)
-                np.add.at(w, mesh.triangles.ravel(), np.repeat(element_volume / 3.0, 3))
+                w = mesh.lump(element_volume)
             f[0::2] += w * g[0]
             f[1::2] += w * g[1]
 

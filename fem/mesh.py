@@ -2,6 +2,9 @@
 
 Lengths are in mm. A `Mesh` is immutable and validated on construction: every
 triangle is counter-clockwise with a positive area, so a kernel can trust it.
+Elements are linear (3 nodes) or quadratic (6 nodes: the corners, then the
+mid-side nodes of edges 0-1, 1-2, 2-0; VTK's and Abaqus' CPS6 order), with
+straight sides. `Mesh.quadratic` turns a linear mesh into a quadratic one.
 """
 
 from __future__ import annotations
@@ -30,9 +33,13 @@ class Mesh:
     """A 2D triangle mesh with named node and element sets.
 
     points: (n, 2) float64 node coordinates, mm.
-    triangles: (m, 3) int32 node indices, counter-clockwise.
+    triangles: (m, 3) int32 node indices, counter-clockwise; or (m, 6) for
+        quadratic elements (corners counter-clockwise, then the mid-side nodes
+        of edges 0-1, 1-2, 2-0).
     boundary_edges: (k, 2) int32 node indices of the edges used by one
-        triangle only, oriented so that the body lies on the left.
+        triangle only, oriented so that the body lies on the left; for
+        quadratic elements each side is two segments through its mid node
+        (contact and edge loads see the boundary as a polyline through all nodes).
     node_sets: name -> sorted int32 node indices ("boundary" always present).
     element_sets: name -> sorted int32 triangle indices.
     """
@@ -50,8 +57,8 @@ class Mesh:
             raise MeshError(f"points has shape {pts.shape}; expected (n >= 3, 2)")
         if not np.all(np.isfinite(pts)):
             raise MeshError("points contains non-finite coordinates; all must be finite")
-        if tri.ndim != 2 or tri.shape[1] != 3 or len(tri) < 1:
-            raise MeshError(f"triangles has shape {tri.shape}; expected (m >= 1, 3)")
+        if tri.ndim != 2 or tri.shape[1] not in (3, 6) or len(tri) < 1:
+            raise MeshError(f"triangles has shape {tri.shape}; expected (m >= 1, 3) or (m >= 1, 6)")
         if not np.issubdtype(tri.dtype, np.integer):
             raise MeshError(f"triangles has dtype {tri.dtype}; expected integers")
         if tri.min() < 0 or tri.max() >= len(pts):
@@ -59,13 +66,21 @@ class Mesh:
                             f"valid node indices are [0, {len(pts) - 1}]")
         tri = np.ascontiguousarray(tri, dtype=np.int32)
         area = signed_areas(pts, tri)
-        e = pts[tri[:, [1, 2, 0]]] - pts[tri]
+        e = pts[tri[:, [1, 2, 0]]] - pts[tri[:, :3]]
         scale = np.mean(np.sum(e * e, axis=2), axis=1)
         bad = np.abs(area) <= _TOLERANCE * scale
         if bad.any():
             k = int(np.flatnonzero(bad)[0])
             raise MeshError(f"triangle {k} (nodes {tri[k].tolist()}) is degenerate: area {area[k]:.3g} mm^2; "
                             f"valid range is area > {_TOLERANCE * scale[k]:.3g} mm^2 (counter-clockwise)")
+        if tri.shape[1] == 6:
+            # Straight sides only: the kernels take the element's Jacobian as constant.
+            off = np.linalg.norm(pts[tri[:, 3:]] - 0.5 * (pts[tri[:, :3]] + pts[tri[:, [1, 2, 0]]]), axis=2)
+            bad = off > 1e-6 * np.sqrt(scale)[:, None]
+            if bad.any():
+                k = int(np.flatnonzero(bad.any(axis=1))[0])
+                raise MeshError(f"triangle {k} (nodes {tri[k].tolist()}) has a mid-side node {off[k].max():.3g} mm "
+                                f"off its side's midpoint; valid: straight sides (mid nodes at the midpoints)")
         if (area < 0).any():
             k = int(np.flatnonzero(area < 0)[0])
             raise MeshError(f"triangle {k} (nodes {tri[k].tolist()}) is inverted: signed area {area[k]:.3g} mm^2; "
@@ -100,6 +115,86 @@ class Mesh:
         """Number of triangles."""
         return len(self.triangles)
 
+    @property
+    def order(self) -> int:
+        """Polynomial order of the elements: 1 (3 nodes) or 2 (6 nodes)."""
+        return 1 if self.triangles.shape[1] == 3 else 2
+
+    @property
+    def corners(self) -> np.ndarray:
+        """(m, 3) corner nodes of every element."""
+        return self.triangles[:, :3]
+
+    @property
+    def boundary_sides(self) -> np.ndarray:
+        """(k, 2) corner nodes of the boundary sides, body on the left: `boundary_edges` for linear
+        elements; for quadratic ones each side's two segments joined into its chord."""
+        if self.order == 1:
+            return self.boundary_edges
+        e = self.boundary_edges.reshape(-1, 2, 2)
+        return np.ascontiguousarray(np.stack([e[:, 0, 0], e[:, 1, 1]], axis=1))
+
+    @property
+    def linear_triangles(self) -> np.ndarray:
+        """Linear triangles through every node, for plotting and point location.
+
+        The triangles themselves for a linear mesh; for a quadratic one each
+        element's four sub-triangles, element e giving rows 4e .. 4e + 3.
+        """
+        if self.order == 1:
+            return self.triangles
+        t = self.triangles
+        sub = np.stack([t[:, [0, 3, 5]], t[:, [3, 1, 4]], t[:, [5, 4, 2]], t[:, [3, 4, 5]]], axis=1)
+        return np.ascontiguousarray(sub.reshape(-1, 3))
+
+    def lump(self, element_values: np.ndarray) -> np.ndarray:
+        """Nodal shares (n,) of a quantity given per element (m,), e.g. volume or mass.
+
+        Linear elements give a third to each corner. Quadratic ones share
+        through their four sub-triangles: 1/12 to each corner and 1/4 to each
+        mid-side node, all positive (the consistent row sum would give the
+        corners nothing).
+        """
+        v = np.asarray(element_values, dtype=np.float64)
+        if v.shape != (self.n_elements,):
+            raise MeshError(f"element_values has shape {v.shape}; expected ({self.n_elements},)")
+        share = np.full(3, 1.0 / 3.0) if self.order == 1 else np.array([1, 1, 1, 3, 3, 3]) / 12.0
+        out = np.zeros(self.n_nodes)
+        np.add.at(out, self.triangles.ravel(), (v[:, None] * share[None, :]).ravel())
+        return out
+
+    def quadratic(self) -> "Mesh":
+        """The same mesh with quadratic elements: a node at the middle of every edge.
+
+        Element sets are kept. A node set takes the mid node of an edge whose
+        ends are both in it if that edge lies on the boundary or belongs to an
+        element whose three corners are in the set (so a line set does not
+        grow across an interior edge that joins two of its nodes).
+        """
+        if self.order == 2:
+            return self
+        t = self.triangles
+        e = np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]])
+        uniq, inv = np.unique(np.sort(e, axis=1), axis=0, return_inverse=True)
+        inv = inv.ravel()
+        mid = self.n_nodes + inv.reshape(3, -1).T  # (m, 3): mid node of edges 01, 12, 20
+        points = np.concatenate([self.points, 0.5 * (self.points[uniq[:, 0]] + self.points[uniq[:, 1]])])
+        counts = np.bincount(inv, minlength=len(uniq))
+        on_boundary = counts == 1
+        node_sets = {}
+        for name, idx in self.node_sets.items():
+            if name == "boundary":
+                continue
+            inside = np.zeros(self.n_nodes, bool)
+            inside[idx] = True
+            both = inside[uniq].all(axis=1)
+            full = inside[t].all(axis=1)
+            in_full = np.zeros(len(uniq), bool)
+            in_full[inv[np.tile(full, 3)]] = True
+            extra = self.n_nodes + np.flatnonzero(both & (on_boundary | in_full))
+            node_sets[name] = np.concatenate([idx, extra])
+        return Mesh(points, np.concatenate([t, mid], axis=1), None, node_sets, self.element_sets)
+
     def nodes(self, name: str) -> np.ndarray:
         """The node set `name`; the error lists the names that exist."""
         if name not in self.node_sets:
@@ -122,18 +217,25 @@ class Mesh:
 
 
 def signed_areas(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
-    """Signed area of each triangle, mm^2 (positive when counter-clockwise)."""
+    """Signed area of each triangle (of its corners, for quadratic ones), mm^2 (positive when counter-clockwise)."""
     a, b, c = (points[triangles[:, i]] for i in range(3))
     return 0.5 * ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
 
 
 def _boundary_edges(tri: np.ndarray) -> np.ndarray:
     # Edges of CCW triangles taken in their own order have the triangle on the
-    # left; an edge used by one triangle only is a boundary edge.
+    # left; an edge used by one triangle only is a boundary edge. A quadratic
+    # side becomes two segments through its mid node, in the same order.
     e = np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]])
     key = np.sort(e, axis=1)
     _, inv, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
-    return np.ascontiguousarray(e[counts[inv.ravel()] == 1], dtype=np.int32)
+    boundary = counts[inv.ravel()] == 1
+    if tri.shape[1] == 6:
+        mid = np.concatenate([tri[:, 3], tri[:, 4], tri[:, 5]])[boundary]
+        a, b = e[boundary].T
+        return np.ascontiguousarray(np.stack([np.stack([a, mid], 1), np.stack([mid, b], 1)], 1).reshape(-1, 2),
+                                    dtype=np.int32)
+    return np.ascontiguousarray(e[boundary], dtype=np.int32)
 
 
 def as_polygon(geometry, name: str = "geometry") -> Polygon | MultiPolygon:

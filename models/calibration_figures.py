@@ -20,9 +20,9 @@ def plot_compare(model, values: dict, path: Path, level: int = -1) -> Path:
     pred = model.fields(values)[level]
     meas = data.displacement[level]
     fig, ax = plt.subplots(figsize=(6.4, 5.2))
-    ax.triplot(mesh.points[:, 0], mesh.points[:, 1], mesh.triangles, color="0.85", lw=0.3)
+    ax.triplot(mesh.points[:, 0], mesh.points[:, 1], mesh.linear_triangles, color="0.85", lw=0.3)
     x = mesh.points + u
-    ax.triplot(x[:, 0], x[:, 1], mesh.triangles, color="tab:blue", lw=0.3, alpha=0.6)
+    ax.triplot(x[:, 0], x[:, 1], mesh.linear_triangles, color="tab:blue", lw=0.3, alpha=0.6)
     p, m = data.reference + pred, data.reference + meas
     ax.plot(*m.T, "o", color="tab:red", ms=5, label="measured")
     ax.plot(*p.T, "x", color="k", ms=6, label="predicted")

@@ -96,7 +96,8 @@ def plot_mechanism(sim, path: Path) -> Path:
     top = tab.tip[:, 1].max() + 1.0
     for ax, pts, title in ((axes[0], mesh.points, "undeformed"),
                            (axes[1], x, f"deformed, load fraction {sim.result.times[-1]:.2f}")):
-        ax.tripcolor(pts[:, 0], pts[:, 1], mesh.triangles, np.zeros(mesh.n_elements), cmap="Greys", vmin=-1, vmax=3,
+        tri = mesh.linear_triangles
+        ax.tripcolor(pts[:, 0], pts[:, 1], tri, np.zeros(len(tri)), cmap="Greys", vmin=-1, vmax=3,
                      edgecolors="0.55", linewidth=0.1)
         ax.set_aspect("equal")
         ax.set_title(title, fontsize=9)

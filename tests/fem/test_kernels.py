@@ -25,11 +25,13 @@ def _deformed(mesh, seed=0, scale=0.15):
     return mesh.points @ f.T + scale * rng.standard_normal(mesh.points.shape)
 
 
+@pytest.mark.parametrize("order", [1, 2])
 @pytest.mark.parametrize("name", list(MATERIALS))
-def test_gradient_and_hessian_match_finite_differences(name):
+def test_gradient_and_hessian_match_finite_differences(name, order):
     mesh = rectangle_mesh(2.0, 1.0, 2, 1)
+    mesh = mesh if order == 1 else mesh.quadratic()
     model = ElasticModel(mesh, MATERIALS[name], thickness=1.5)
-    x = _deformed(mesh)
+    x = _deformed(mesh, scale=0.15 if order == 1 else 0.05)
     assert len(model.inverted(x)) == 0
     e, g, h = model.assemble(x)
     assert e == pytest.approx(model.energy(x), rel=1e-14)

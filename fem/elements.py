@@ -1,0 +1,98 @@
+"""Shape functions of the linear (P1) and quadratic (P2) triangle, their quadrature, point interpolation.
+
+Both elements have straight sides, so the map from barycentric coordinates
+is affine and its gradients are constant per element. P1 is integrated with
+one point (exact: its strain is constant); P2 with the 3-point rule of degree
+2 (points at barycentric (2/3, 1/6, 1/6) and permutations), full integration
+for linear elasticity, as Abaqus' CPS6. In barycentric coordinates l_i the
+P2 functions are l_i (2 l_i - 1) at the corners and 4 l_i l_j at the mid
+node of side i-j.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fem.mesh import Mesh, MeshError
+
+# Barycentric quadrature points (q, 3) and weights (q,) summing to 1.
+_QUADRATURE = {
+    1: (np.array([[1.0, 1.0, 1.0]]) / 3.0, np.array([1.0])),
+    2: (np.array([[2 / 3, 1 / 6, 1 / 6], [1 / 6, 2 / 3, 1 / 6], [1 / 6, 1 / 6, 2 / 3]]), np.full(3, 1.0 / 3.0)),
+}
+_SIDES = ((0, 1), (1, 2), (2, 0))  # the mid nodes 3, 4, 5
+
+
+def quadrature(order: int) -> tuple[np.ndarray, np.ndarray]:
+    """Barycentric points (q, 3) and weights (q,) (fractions of the area) of the element of `order`."""
+    if order not in _QUADRATURE:
+        raise MeshError(f"element order {order}; valid: 1 or 2")
+    return _QUADRATURE[order]
+
+
+def values(order: int, lam: np.ndarray) -> np.ndarray:
+    """Shape function values (..., k) at barycentric coordinates lam (..., 3)."""
+    lam = np.asarray(lam, dtype=np.float64)
+    if order == 1:
+        return lam.copy()
+    corner = lam * (2 * lam - 1)
+    mid = np.stack([4 * lam[..., i] * lam[..., j] for i, j in _SIDES], axis=-1)
+    return np.concatenate([corner, mid], axis=-1)
+
+
+def barycentric_derivatives(order: int, lam: np.ndarray) -> np.ndarray:
+    """dN_a / dl_i, (..., k, 3), at barycentric coordinates lam (..., 3)."""
+    lam = np.asarray(lam, dtype=np.float64)
+    if order == 1:
+        return np.broadcast_to(np.eye(3), lam.shape[:-1] + (3, 3)).copy()
+    d = np.zeros(lam.shape[:-1] + (6, 3))
+    for i in range(3):
+        d[..., i, i] = 4 * lam[..., i] - 1
+    for a, (i, j) in enumerate(_SIDES):
+        d[..., 3 + a, i] = 4 * lam[..., j]
+        d[..., 3 + a, j] = 4 * lam[..., i]
+    return d
+
+
+def barycentric_gradients(mesh: Mesh) -> tuple[np.ndarray, np.ndarray]:
+    """Spatial gradients of the corners' barycentric coordinates (m, 3, 2), 1/mm, and the areas (m,), mm^2."""
+    p = mesh.points[mesh.corners]
+    dm = np.stack([p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]], axis=2)  # columns: the two edge vectors
+    inv = np.linalg.inv(dm)  # rows: gradients of l_1 and l_2
+    grad = np.concatenate([-(inv[:, 0] + inv[:, 1])[:, None], inv], axis=1)
+    return grad, 0.5 * np.linalg.det(dm)
+
+
+def shape_gradients(mesh: Mesh) -> tuple[np.ndarray, np.ndarray]:
+    """Gradients of every element's shape functions at its quadrature points, (m, q, k, 2) 1/mm,
+    and the quadrature weights times the element areas, (m, q) mm^2."""
+    grad_lam, area = barycentric_gradients(mesh)
+    points, weights = quadrature(mesh.order)
+    d = barycentric_derivatives(mesh.order, points)  # (q, k, 3)
+    return np.einsum("qai,mid->mqad", d, grad_lam), area[:, None] * weights[None, :]
+
+
+def locate(mesh: Mesh, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Element (p,) and barycentric coordinates (p, 3) of each point in the reference mesh.
+
+    Raises MeshError naming the points that lie outside the mesh.
+    """
+    from matplotlib.tri import Triangulation
+
+    points = np.atleast_2d(np.asarray(points, dtype=np.float64))
+    tri = Triangulation(mesh.points[:, 0], mesh.points[:, 1], mesh.corners)
+    k = tri.get_trifinder()(points[:, 0], points[:, 1])
+    if np.any(k < 0):
+        raise MeshError(f"points {points[k < 0].tolist()} lie outside the mesh; valid: points inside it")
+    p = mesh.points[mesh.corners[k]]
+    m = np.stack([p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]], axis=2)
+    lam = np.linalg.solve(m, (points - p[:, 0])[..., None])[..., 0]
+    return k, np.column_stack([1 - lam.sum(axis=1), lam])
+
+
+def interpolate(mesh: Mesh, field: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """A nodal field (n, ...) at points (p, 2) of the reference mesh, with the elements' own shape functions."""
+    field = np.asarray(field)
+    k, lam = locate(mesh, points)
+    n = values(mesh.order, lam)  # (p, k)
+    return np.einsum("pa,pa...->p...", n, field[mesh.triangles[k]])

@@ -1,0 +1,129 @@
+"""Quadratic (6-node) triangles: the mesh conversion, shape functions, patch test, bending against beam theory."""
+
+import meshio
+import numpy as np
+import pytest
+from shapely.geometry import Point, box
+
+from fem import (EdgeTraction, ElasticModel, Fixed, Mesh, MeshError, NeoHookean, SolverOptions, interpolate,
+                 mesh_polygon, rectangle_mesh, signed_areas, solve, write_vtu)
+from fem.elements import shape_gradients, values
+
+
+@pytest.fixture(scope="module")
+def plate():
+    # A plate with a hole and a line set on its left side.
+    geom = box(0, 0, 4, 2).difference(Point(2.5, 1).buffer(0.5, 16))
+    return mesh_polygon(geom, 0.5, regions={"left": box(0, 0, 4, 2).exterior.intersection(box(-1, -1, 0, 3))})
+
+
+def test_quadratic_mesh_adds_one_node_per_edge_at_its_midpoint(plate):
+    q = plate.quadratic()
+    t = plate.triangles
+    edges = np.unique(np.sort(np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]]), axis=1), axis=0)
+    assert q.order == 2 and q.triangles.shape == (plate.n_elements, 6)
+    assert q.n_nodes == plate.n_nodes + len(edges)
+    assert np.array_equal(q.corners, plate.triangles)
+    for a, (i, j) in zip(range(3, 6), ((0, 1), (1, 2), (2, 0))):
+        np.testing.assert_allclose(q.points[q.triangles[:, a]],
+                                   0.5 * (q.points[q.triangles[:, i]] + q.points[q.triangles[:, j]]), atol=1e-12)
+    # The boundary: twice the segments, the same length; its sides are the linear mesh's edges.
+    assert len(q.boundary_edges) == 2 * len(plate.boundary_edges)
+    seg = np.linalg.norm(np.diff(q.points[q.boundary_edges], axis=1)[:, 0], axis=1).sum()
+    ref = np.linalg.norm(np.diff(plate.points[plate.boundary_edges], axis=1)[:, 0], axis=1).sum()
+    assert seg == pytest.approx(ref, rel=1e-12)
+    assert np.array_equal(np.sort(q.boundary_sides, axis=1), np.sort(plate.boundary_edges, axis=1))
+
+
+def test_a_line_set_gains_its_sides_mid_nodes_and_nothing_across_the_interior(plate):
+    q = plate.quadratic()
+    left = q.nodes("left")
+    assert np.allclose(q.points[left, 0], 0.0)
+    # Every boundary side on x = 0 has its mid node in the set.
+    on_left = q.boundary_edges[np.all(np.isclose(q.points[q.boundary_edges, 0], 0.0), axis=1)]
+    assert set(np.unique(on_left)) == set(left)
+
+
+def test_curved_sides_are_rejected():
+    q = rectangle_mesh(1.0, 1.0, 1, 1).quadratic()
+    pts = q.points.copy()
+    pts[q.triangles[0, 3]] += [0.0, 0.05]
+    with pytest.raises(MeshError, match="mid-side node"):
+        Mesh(pts, q.triangles)
+
+
+def test_shape_functions_are_a_partition_of_unity_and_interpolate_quadratics_exactly(plate):
+    q = plate.quadratic()
+    rng = np.random.default_rng(1)
+    lam = rng.dirichlet(np.ones(3), 50)
+    assert np.allclose(values(2, lam).sum(axis=1), 1.0)
+    grads, weights = shape_gradients(q)
+    assert np.allclose(grads.sum(axis=2), 0.0, atol=1e-10)
+    assert weights.sum() == pytest.approx(q_area(q), rel=1e-12)
+    field = np.column_stack([q.points[:, 0] ** 2 - q.points[:, 0] * q.points[:, 1], q.points[:, 1] ** 2])
+    pts = np.array([[0.3, 0.2], [1.1, 1.7], [3.7, 0.4], [1.9, 0.45]])
+    exact = np.column_stack([pts[:, 0] ** 2 - pts[:, 0] * pts[:, 1], pts[:, 1] ** 2])
+    np.testing.assert_allclose(interpolate(q, field, pts), exact, atol=1e-12)
+    # Linear elements are exact for linear fields only.
+    assert np.abs(interpolate(plate, field[: plate.n_nodes], pts) - exact).max() > 1e-3
+
+
+def q_area(mesh):
+    p = mesh.points[mesh.corners]
+    return signed_areas(mesh.points, mesh.corners).sum()
+
+
+def test_lumping_is_positive_and_conserves_the_total(plate):
+    q = plate.quadratic()
+    v = np.random.default_rng(2).uniform(1, 2, q.n_elements)
+    w = q.lump(v)
+    assert w.sum() == pytest.approx(v.sum(), rel=1e-12)
+    assert w.min() > 0
+
+
+def test_affine_deformation_is_exact_patch_test(plate):
+    # A homogeneous deformation: energy W(F) x volume, no force on any interior node.
+    q = plate.quadratic()
+    mat = NeoHookean()
+    f = np.array([[1.2, 0.15], [-0.05, 0.9]])
+    x = q.points @ f.T
+    model = ElasticModel(q, mat, thickness=2.0)
+    e, g, _ = model.assemble(x)
+    lin = ElasticModel(plate, mat, thickness=2.0)
+    assert e == pytest.approx(lin.energy(plate.points @ f.T), rel=1e-12)
+    interior = np.setdiff1d(np.arange(q.n_nodes), q.nodes("boundary"))
+    assert np.abs(g[interior]).max() <= 1e-12 * np.abs(g).max()
+
+
+def _cantilever_tip_ratio(nx, ny, order, length=20.0, height=1.0):
+    # Tip deflection over Timoshenko's: P L^3 / (3 E I) + P L / (k G A), plane stress, E = 3 mu (incompressible).
+    mesh = rectangle_mesh(length, height, nx, ny)
+    mesh = mesh if order == 1 else mesh.quadratic()
+    mat = NeoHookean()
+    left = mesh.nodes_where(lambda x, y: np.isclose(x, 0))
+    right = mesh.nodes_where(lambda x, y: np.isclose(x, length))
+    e, i, area = 3 * mat.mu, height**3 / 12, height
+    load = 1e-6 * e * i / length**2  # small: the linear range
+    res = solve(ElasticModel(mesh, mat, 1.0), [Fixed(left), EdgeTraction(right, (0.0, load / height))],
+                options=SolverOptions(steps=1))
+    assert res.converged
+    ref = load * length**3 / (3 * e * i) + load * length / (5 / 6 * mat.mu * area)
+    return res.displacement[right, 1].mean() / ref
+
+
+def test_quadratic_triangles_bend_like_a_beam_where_linear_ones_lock():
+    # A slender cantilever (20 x 1 mm): what the lattice's 0.95 mm beams do.
+    p2_one, p2_two = _cantilever_tip_ratio(20, 1, 2), _cantilever_tip_ratio(40, 2, 2)
+    p1_two, p1_eight = _cantilever_tip_ratio(40, 2, 1), _cantilever_tip_ratio(160, 8, 1)
+    assert p2_one == pytest.approx(1.0, abs=0.02)
+    assert p2_two == pytest.approx(1.0, abs=0.01)
+    assert p1_two < 0.7  # shear locking of the constant-strain triangle
+    assert p1_eight < p2_one  # eight linear elements across are stiffer than one quadratic
+
+
+def test_vtu_holds_quadratic_cells(tmp_path, plate):
+    q = plate.quadratic()
+    path = write_vtu(tmp_path / "q.vtu", q, np.zeros((q.n_nodes, 2)))
+    back = meshio.read(path)
+    assert back.cells[0].type == "triangle6"
+    assert np.array_equal(back.cells[0].data, q.triangles)
