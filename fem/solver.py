@@ -23,6 +23,7 @@ Units: mm, N, MPa, s, tonne.
 from __future__ import annotations
 
 import inspect
+import logging
 import time
 from dataclasses import dataclass
 from typing import Protocol, Sequence
@@ -42,6 +43,8 @@ _TOLERANCE = 64 * np.finfo(np.float64).eps
 _SOLVE_RTOL = 1e-6
 
 LINEAR_SOLVERS = ("qdldl", "splu")
+
+log = logging.getLogger(__name__)
 
 
 class Potential(Protocol):
@@ -76,6 +79,13 @@ class SolverOptions:
     time_step: s per load step; adds the inertia term (lumped mass) when set.
     projection: "auto" (exact tangent, PSD projection when not a descent
         direction), "always" or "never".
+    stabilize: when Newton has not converged a step in `stabilize_after`
+        iterations, reach its load by viscous (proximal) continuation instead
+        (see `relax`): for snap-through past a limit point, where
+        load-controlled Newton has no nearby equilibrium to converge to.
+    stabilize_damping: the continuation's first damping rho M as a fraction
+        of the tangent's mean diagonal.
+    stabilize_iterations: most iterations of one continuation.
     line_search_min: smallest step fraction tried before giving up.
     collision_safety: fraction of the collision-free step taken when it is < 1.
     """
@@ -87,6 +97,10 @@ class SolverOptions:
     linear_solver: str = "qdldl"
     time_step: float | None = None
     projection: str = "auto"
+    stabilize: bool = False
+    stabilize_after: int = 6
+    stabilize_damping: float = 1e-6
+    stabilize_iterations: int = 300
     line_search_min: float = 1e-8
     collision_safety: float = 0.9
 
@@ -289,14 +303,15 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
                 return guess, spent
         return (q, spent) if admissible(q, t_prev, q, t) else (None, spent)
 
-    def newton(q, t, inertia, t_prev, history):
-        # Returns (q, iterations, reason or None).
+    def newton(q, t, inertia, t_prev, history, limit=None):
+        # Returns (q, iterations, reason or None); at most `limit` iterations (default max_iterations).
+        limit = options.max_iterations if limit is None else limit
         q_start, spent = start(q, t, t_prev, history)
         if q_start is None:
             return q, spent, "contact" if potentials and np.isfinite(model.energy(state(q, t)[0])) \
                 else "inverted element"
         q = q_start
-        for it in range(1, options.max_iterations + 1):
+        for it in range(1, limit + 1):
             x, u = state(q, t)
             project = options.projection == "always"
             e_el, g, k = full_gradient(x, u, t, inertia, project)
@@ -344,6 +359,7 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
             stats["line_search_seconds"] += time.perf_counter() - t0
             if alpha < options.line_search_min:
                 return q, spent + it, "line search" if any_finite else "inverted element"
+            log.debug("t %.4f it %d |g| %.3e slope %.3e alpha %.3g", t, it, gnorm, slope, alpha)
             q = q + alpha * dq
             xn, _ = state(q, t)
             for p in potentials:
@@ -352,8 +368,69 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
         g = full_gradient(x, u, t, inertia, False)[1]
         if _norm(red.restrict(g)) <= max(options.rtol * ref, atol):
             converged_gradient[0] = g
-            return q, spent + options.max_iterations, None
-        return q, spent + options.max_iterations, "iteration limit"
+            return q, spent + limit, None
+        return q, spent + limit, "iteration limit"
+
+    def relax(q, t, t_prev, history):
+        # Pseudo-transient continuation at the fixed load t, for a step Newton cannot take (the
+        # structure snapping through past a limit point, where load control has no equilibrium
+        # near the last one): Newton steps on the tangent plus a mass-proportional damping,
+        # (K + rho M) dq = -g, each accepted only if it lowers the energy and collides with nothing.
+        # rho falls after every full step and rises after a cut one (Levenberg-Marquardt), so the
+        # damping holds back the structure while it travels and vanishes as it settles, where the
+        # iteration becomes Newton's. As Abaqus' *STATIC, STABILIZE the path is a damped one, but
+        # nothing of the damping is left in the end state: the plain residual must converge.
+        q, spent = start(q, t, t_prev, history)
+        if q is None:
+            return None, spent, "contact"
+        mass_free = red.restrict(mass)
+        rho = None
+        for it in range(1, options.stabilize_iterations + 1):
+            x, u = state(q, t)
+            e_el, g, k = full_gradient(x, u, t, None, False)
+            gr = red.restrict(g)
+            gnorm = _norm(gr)
+            ref = max(_norm(g + ls.external_force(t)), _norm(ls.external_force(t)), atol)
+            if gnorm <= max(options.rtol * ref, atol):
+                converged_gradient[0] = g
+                stats["stabilized_steps"] = stats.get("stabilized_steps", 0) + 1
+                return q, spent + it - 1, None
+            if rho is None:
+                rho = options.stabilize_damping * float(np.mean(np.abs(k.diagonal()))) / float(np.mean(mass_free))
+            pi0, _ = potential(q, t, None)
+            while True:
+                dq, slope = _direction(k + sp.diags(rho * mass_free, format="csr"), gr, factor, stats)
+                # A direction that is not a descent, or that moves a node by more than a tenth of the
+                # body (a nearly singular system), gets more damping.
+                if slope is not None and slope < 0 and np.abs(red.prolongation @ dq).max() < 0.1 * size:
+                    break
+                rho *= 10.0
+                if not np.isfinite(rho):
+                    return q, spent + it, "no descent"
+            alpha = 1.0
+            if potentials:
+                a_max = min(float(p.max_step(x, (red.prolongation @ dq).reshape(-1, 2))) for p in potentials)
+                alpha = min(1.0, options.collision_safety * a_max) if a_max < 1 else 1.0
+            roundoff = _TOLERANCE * max(abs(pi0), abs(e_el))
+            blind = -slope <= roundoff  # as in `newton`: below round-off the energy cannot rank the states
+            cap = alpha
+            while alpha >= options.line_search_min:
+                pi, e_trial = potential(q + alpha * dq, t, None)
+                if np.isfinite(e_trial) and (blind or pi <= pi0 + 1e-4 * alpha * slope + roundoff):
+                    break
+                alpha *= 0.5
+            if alpha < options.line_search_min:
+                rho *= 10.0
+                continue
+            log.debug("relax t %.4f it %d |g| %.3e rho %.3e alpha %.3g", t, it, gnorm, rho, alpha)
+            q = q + alpha * dq
+            xn = state(q, t)[0]
+            for p in potentials:
+                p.update(xn)
+            # Levenberg-Marquardt control: less damping after a full step (or one only a contact
+            # capped), more after one the energy had to cut.
+            rho = rho / 3.0 if alpha == cap else rho * 3.0
+        return q, spent + options.stabilize_iterations, "iteration limit"
 
     q = np.zeros(red.n_unknowns)
     times, disps, energies, strain, reactions, iters = [0.0], [], [], [], [], []
@@ -386,7 +463,8 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
             if options.time_step is not None:
                 h = options.time_step * (t_next - t_cur) / dt
                 inertia = (x_prev + h * velocity, h)
-            q_new, it, why = newton(q.copy(), t_next, inertia, t_cur, history)
+            limit = options.stabilize_after if options.stabilize and inertia is None else None
+            q_new, it, why = newton(q.copy(), t_next, inertia, t_cur, history, limit)
             spent += it
             if why is None:
                 if inertia is not None:
@@ -401,6 +479,18 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
                 # Roll the potentials' lagged state (e.g. friction) back to the last converged state.
                 for p in potentials:
                     p.update(x_prev)
+                if options.stabilize and inertia is None:
+                    q_new, it, why = relax(q.copy(), t_next, t_cur, history)
+                    spent += it
+                    if why is None:
+                        history = None  # the secant through a snap would point the wrong way
+                        q, t_cur = q_new, t_next
+                        xn, _ = state(q, t_cur)
+                        for p in potentials:
+                            p.update(xn)
+                        continue
+                    for p in potentials:
+                        p.update(x_prev)
                 if cuts < options.max_cuts:
                     cuts += 1
                     stats["cuts"] += 1

@@ -203,3 +203,19 @@ def test_wire_with_prescribed_motion_and_patch_translation():
     u = res.displacement
     assert np.abs(u[right] - u[right][0]).max() <= 1e-12
     assert abs(u[mid, 0] - 0.5).max() <= 1e-12
+
+
+def test_stabilized_continuation_reaches_newtons_equilibrium():
+    # A large-deflection cantilever has one equilibrium: the viscous continuation, forced after one
+    # Newton iteration, must end on it with nothing of its damping left.
+    mesh = rectangle_mesh(20.0, 1.0, 40, 2).quadratic()
+    left = mesh.nodes_where(lambda x, y: np.isclose(x, 0))
+    right = mesh.nodes_where(lambda x, y: np.isclose(x, 20.0))
+    loads = [Fixed(left), EdgeTraction(right, (0.0, 0.005))]
+    model = ElasticModel(mesh, NeoHookean(), 1.0)
+    newton = solve(model, loads, options=SolverOptions(steps=1))
+    relaxed = solve(model, loads, options=SolverOptions(steps=1, stabilize=True, stabilize_after=1))
+    assert newton.converged and relaxed.converged
+    assert relaxed.stats["stabilized_steps"] == 1
+    assert newton.displacement[right, 1].mean() > 10.0  # large deflection: the tip turns by about 60 degrees
+    assert np.abs(relaxed.displacement - newton.displacement).max() < 1e-5
