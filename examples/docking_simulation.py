@@ -9,12 +9,11 @@ optimized designs), and writes a Fig. 7-like picture per position.
 """
 
 import argparse
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from models.docking import DockingParams, pair_clearances, simulate
+from models.docking import DockingParams, coarse, pair_clearances, simulate
 from models.figures import plot_mechanism
 from models.lattice import Design
 
@@ -28,7 +27,7 @@ def main(argv=None):
     args = p.parse_args(argv)
     params = DockingParams(current=args.current)
     if args.smoke:
-        params = replace(params, mesh_size=0.8)
+        params = coarse(params)
     design = Design.parse(args.design)
     sims = {}
     for position in ("upper", "lower"):

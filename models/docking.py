@@ -40,10 +40,14 @@ class DockingParams:
     """Out-of-plane thickness of the plane-stress model, mm (the module's thickness; not in the paper)."""
     material: object = field(default_factory=fem.NeoHookean)
     """Dragon Skin 10, incompressible Neo-Hookean in plane stress, by default."""
-    mesh_size: float = 0.4
-    """Target element edge length, mm. Not mesh-converged to 2 %: the upper uniform design's objective
-    is 11.10 / 12.54 / 12.02 / 11.60 mm^2 at 0.6 / 0.5 / 0.4 / 0.3 mm (linear triangles are stiff in
-    bending with few elements across a 0.95 mm beam, and the post-buckling path shifts with the mesh)."""
+    mesh_size: float = 0.8
+    """Target element edge length, mm (the 0.95 mm beams and the 0.1 mm bevels of the void tips refine
+    it locally: 14k DOFs at 0.8 mm, 43k at 0.4)."""
+    element_order: int = 2
+    """1: linear triangles; 2: quadratic (6-node) triangles, the default. The lattice deforms by beam
+    bending, which linear triangles resolve only with many elements across a 0.95 mm beam: on a
+    cantilever of 20 x 1 mm they reach 65 / 88 / 96 % of the Timoshenko deflection with 2 / 4 / 8
+    elements across, quadratic ones 99 / 99.6 % with 1 / 2 (tests/fem/test_quadratic.py)."""
     contact: bool = True
     """Self-contact of every boundary (IPC barrier)."""
     dhat: float | None = 0.05
@@ -57,6 +61,9 @@ class DockingParams:
     """Self-contact friction coefficient (the paper's Abaqus model used 1.0)."""
     steps: int = 10
     """Load steps of the smooth-step ramp."""
+    stabilize: bool = True
+    """Reach a load step Newton cannot converge (the lattice snapping through) by viscous continuation
+    (`fem.SolverOptions.stabilize`)."""
     load: str = "sma"
     """'sma': the wires' tension on rigid patches; 'distributed': the same total force as a uniform
     inward traction on the tab's two sides (docked operation, for comparison)."""
@@ -65,6 +72,8 @@ class DockingParams:
         for name in ("current",):
             if not getattr(self, name) >= 0:
                 raise ParameterError(name, getattr(self, name), "[0, inf) A")
+        if self.element_order not in (1, 2):
+            raise ParameterError("element_order", self.element_order, "1 or 2")
         for name in ("thickness", "mesh_size", "contact_scale"):
             if not getattr(self, name) > 0:
                 raise ParameterError(name, getattr(self, name), "(0, inf)")
@@ -72,6 +81,16 @@ class DockingParams:
             raise ParameterError("load", self.load, "'sma' or 'distributed'")
         if self.friction < 0:
             raise ParameterError("friction", self.friction, "[0, inf)")
+
+
+def coarse(params: DockingParams = DockingParams()) -> DockingParams:
+    """`params` at smoke-test size: linear triangles at 0.8 mm (4k DOFs, about a second).
+
+    For the test suite, `--smoke` examples and `demo --quick`; not for results: linear triangles are
+    stiff in the lattice's beam bending (the uniform upper design's side markers move 30-50 % less than
+    with the default quadratic elements).
+    """
+    return replace(params, mesh_size=0.8, element_order=1)
 
 
 @dataclass(frozen=True, eq=False)
@@ -120,9 +139,11 @@ def pair_clearances(upper: Simulation, lower: Simulation) -> dict[str, float]:
     return {"upper_into_lower_mm": up_w - upper.max_width, "lower_into_upper_mm": low_w - lower.max_width}
 
 
-def mesh_mechanism(mech: Mechanism, size: float) -> fem.Mesh:
+def mesh_mechanism(mech: Mechanism, size: float, order: int = 2) -> fem.Mesh:
     """Mesh the mechanism and name its parts: neck, the wires' patches, lattice and shell, exterior."""
     mesh = fem.mesh_polygon(mech.region, size)
+    if order == 2:
+        mesh = mesh.quadratic()
     pts = shapely.points(mesh.points)
     bnd = mesh.nodes("boundary")
     on = lambda geom: bnd[shapely.distance(geom, pts[bnd]) < _NODE_TOL]  # noqa: E731
@@ -135,7 +156,7 @@ def mesh_mechanism(mech: Mechanism, size: float) -> fem.Mesh:
         if len(idx) < 2:
             raise ParameterError("mesh_size", size, "a size that puts two or more nodes on every patch",
                                  why=f"node set {name!r} has {len(idx)} node(s)")
-    cen = mesh.points[mesh.triangles].mean(axis=1)
+    cen = mesh.points[mesh.corners].mean(axis=1)
     in_box = shapely.contains_xy(mech.lattice_box, cen[:, 0], cen[:, 1])
     return mesh.with_sets(nodes, {"lattice": np.flatnonzero(in_box), "shell": np.flatnonzero(~in_box)})
 
@@ -155,20 +176,11 @@ def _loads(mech: Mechanism, mesh: fem.Mesh, params: DockingParams, forces: np.nd
 
 
 def _interpolate(mesh: fem.Mesh, field_: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """Linear interpolation of a nodal field at points of the reference mesh."""
-    from matplotlib.tri import Triangulation
-
-    tri = Triangulation(mesh.points[:, 0], mesh.points[:, 1], mesh.triangles)
-    k = tri.get_trifinder()(points[:, 0], points[:, 1])
-    if np.any(k < 0):
-        raise ParameterError("markers", points[k < 0].tolist(), "points inside the mesh")
-    nodes = mesh.triangles[k]
-    p = mesh.points[nodes]
-    # Barycentric coordinates in each triangle.
-    m = np.stack([p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]], axis=2)
-    lam = np.linalg.solve(m, (points - p[:, 0])[..., None])[..., 0]
-    w = np.column_stack([1 - lam.sum(axis=1), lam])
-    return np.einsum("ij,ijk->ik", w, field_[nodes])
+    """A nodal field at points of the reference mesh (the elements' shape functions); outside points raise."""
+    try:
+        return fem.interpolate(mesh, field_, points)
+    except fem.MeshError as err:
+        raise ParameterError("markers", np.asarray(points).tolist(), "points inside the mesh", why=str(err)) from None
 
 
 def simulate(design: Design, position: str, params: DockingParams = DockingParams()) -> Simulation:
@@ -176,7 +188,7 @@ def simulate(design: Design, position: str, params: DockingParams = DockingParam
     t0 = time.perf_counter()
     check_design(design, params.mechanism.lattice)
     mech = build_mechanism(design, position, params.mechanism)
-    mesh = mesh_mechanism(mech, params.mesh_size)
+    mesh = mesh_mechanism(mech, params.mesh_size, params.element_order)
     t_mesh = time.perf_counter() - t0
     forces = wire_forces(params.current, mech.wire_lengths, params.sma, params.wire_gains)
     model = fem.ElasticModel(mesh, params.material, thickness=params.thickness)
@@ -188,7 +200,8 @@ def simulate(design: Design, position: str, params: DockingParams = DockingParam
         kappa = barrier_stiffness(params.material.mu, dhat, params.thickness, params.contact_scale)
         potentials.append(BarrierContact.from_mesh(mesh, dhat=dhat, kappa=kappa, friction=params.friction))
     t1 = time.perf_counter()
-    result = fem.solve(model, _loads(mech, mesh, params, forces), potentials, fem.SolverOptions(steps=params.steps))
+    result = fem.solve(model, _loads(mech, mesh, params, forces), potentials,
+                       fem.SolverOptions(steps=params.steps, stabilize=params.stabilize))
     t_solve = time.perf_counter() - t1
     u = result.displacement
     left, right = (int(np.argmin(np.linalg.norm(mesh.points - c, axis=1))) for c in mech.tab.tip)

@@ -46,6 +46,8 @@ G = 9810.0  # mm/s^2
 PLANE_STRAIN_NU = 0.45  # Poisson's ratio of the compressible law the plane-strain effect switches to
 FRICTION_SLIP = 0.01  # mm: slip below which substrate friction is a smooth stick
 MODEL_MESH = 0.8  # mm: the calibration model's default element size (a few seconds per solve)
+MODEL_ORDER = 1  # linear triangles: the loop solves the model hundreds of times, and its currents stay below
+# the lattice's buckling, where linear and quadratic elements differ least
 DATA_MESH = 0.7  # mm: synthetic data come from this finer mesh by default
 CHECK_MESH = 0.75  # the model's discretisation error is estimated against a mesh this much finer
 TARGET_MM = 20.0  # length of the scale bar the "target" probe proposes
@@ -168,8 +170,9 @@ def _solve(ph: Physics):
     mech = build_mechanism(Design.from_vector(ph.design, mp.lattice), ph.position, mp)
     ends = [np.asarray(c) for a, b in mech.patches for line in (a, b) for c in (line.coords[0], line.coords[-1])]
     mech = replace(mech, region=_with_vertices(mech.region, ends))
-    mesh = mesh_mechanism(mech, ph.mesh_size)
+    mesh = mesh_mechanism(mech, ph.mesh_size, MODEL_ORDER)
     params = replace(base, mechanism=mp, current=ph.current, material=_material(ph), mesh_size=ph.mesh_size,
+                     element_order=MODEL_ORDER,
                      wire_gains=(1 + ph.imbalance, 1 - ph.imbalance))
     sma = replace(params.sma, k=params.sma.k * ph.gain)
     forces = wire_forces(ph.current, mech.wire_lengths, sma, params.wire_gains)

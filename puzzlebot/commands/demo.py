@@ -39,13 +39,13 @@ def _topology(args: argparse.Namespace, out: Path, done: dict) -> dict:
 def _docking(args: argparse.Namespace, out: Path, done: dict) -> dict:
     from dataclasses import replace
 
-    from models.docking import DockingParams, pair_clearances, simulate, summary
+    from models.docking import DockingParams, coarse, pair_clearances, simulate, summary
     from models.figures import plot_mechanism
     from models.lattice import Design
 
     params = DockingParams()
     if args.quick:
-        params = replace(params, mesh_size=0.8)
+        params = coarse(params)
     sims = {p: simulate(Design.uniform(), p, params) for p in ("upper", "lower")}
     files = [plot_mechanism(sim, out / f"mechanism_{p}.png") for p, sim in sims.items()]
     return {"positions": {p: summary(sim) for p, sim in sims.items()},
@@ -58,13 +58,13 @@ def _optimize(args: argparse.Namespace, out: Path, done: dict) -> dict:
     import functools
     from dataclasses import replace
 
-    from models.docking import DockingParams, evaluate, pair_clearances, simulate
+    from models.docking import DockingParams, coarse, evaluate, pair_clearances, simulate
     from models.lattice import Design
     from optimizer import ProcessExecutor, RandomSearchConfig, minimize, paper_constraints
 
     params = DockingParams()
     if args.quick:
-        params = replace(params, mesh_size=0.8)
+        params = coarse(params)
     config = RandomSearchConfig(generations=1 if args.quick else 2, children=8 if args.quick else 24,
                                 population=4)
     constraints = paper_constraints()

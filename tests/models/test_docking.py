@@ -6,16 +6,17 @@ import numpy as np
 import pytest
 import shapely
 
-from models.docking import DockingParams, _interpolate, evaluate, mesh_mechanism, objective, pair_clearances, simulate
+from models.docking import (DockingParams, _interpolate, coarse, evaluate, mesh_mechanism, objective, pair_clearances,
+                            simulate)
 from models.lattice import Design, DesignError
 from models.mechanism import POSITIONS, MechanismParams, TopologyParams, build_mechanism, male_tab
 from models.errors import ParameterError
 
-COARSE = DockingParams(mesh_size=0.8)  # fast enough for the suite; the benchmark runs the default
+COARSE = coarse()  # linear triangles at 0.8 mm: fast enough for the suite; the default is tested below
 
 
 @functools.cache
-def coarse(position, load="sma"):
+def solved(position, load="sma"):
     from dataclasses import replace
 
     return simulate(Design.uniform(), position, replace(COARSE, load=load))
@@ -90,7 +91,7 @@ def test_unknown_position_is_rejected():
 
 @pytest.mark.parametrize("position", POSITIONS)
 def test_uniform_design_solves_and_narrows_the_tab(position):
-    sim = coarse(position)
+    sim = solved(position)
     assert sim.result.converged
     undeformed = np.ptp(sim.mechanism.tab.outline[:, 0])
     assert sim.max_width < undeformed - 2.0  # mm: the SMA pulls the free end in
@@ -119,7 +120,7 @@ def test_localized_sma_force_narrows_the_tab_far_more_than_the_same_force_spread
 
 
 def test_pair_clearances_follow_eq6():
-    up, low = coarse("upper"), coarse("lower")
+    up, low = solved("upper"), solved("lower")
     c = pair_clearances(up, low)
     assert c["upper_into_lower_mm"] == pytest.approx(
         up.mechanism.tab.female_neck_width + low.tip_inward[1] + up.tip_inward[0] - up.max_width)
@@ -134,3 +135,20 @@ def test_a_lattice_that_does_not_fit_the_tab_is_rejected():
     with pytest.raises(ParameterError, match="lattice"):
         build_mechanism(Design.uniform(), "upper", small)
 
+
+
+def test_upper_objective_changes_less_than_2_percent_when_the_element_size_is_halved():
+    """Issue 4's convergence check at the default resolution (quadratic triangles, 0.8 mm): the uniform upper
+    design gave 14.35 mm^2 at 0.8 mm and 14.13 at 0.4 (1.5 %) when this test was written. The lower position
+    does not meet it: 21.8 / 24.0 / 22.1 / 23.3 mm^2 at 0.8 / 0.6 / 0.5 / 0.4 mm, a 5 % scatter without a
+    trend (which cells fold in the collapsed, contact-bound state shifts with the mesh); see the issue.
+    Linear triangles met it nowhere affordable: their markers moved 10 % between 0.3 and 0.2 mm.
+    """
+    from dataclasses import replace
+
+    p = DockingParams()
+    default = simulate(Design.uniform(), "upper", p)
+    fine = simulate(Design.uniform(), "upper", replace(p, mesh_size=p.mesh_size / 2))
+    assert default.result.converged and fine.result.converged
+    assert 2 * fine.mesh.n_nodes > 2.5 * 2 * default.mesh.n_nodes  # the refinement is real
+    assert abs(default.objective - fine.objective) < 0.02 * fine.objective, (default.objective, fine.objective)
