@@ -45,10 +45,21 @@ def test_demo_quick_reports_every_stage(tmp_path):
     summary = json.loads(proc.stdout)
     assert proc.returncode == (0 if summary["ok"] else 1)
     names = [s["name"] for s in summary["stages"]]
-    assert "topology" in names
+    assert names == ["topology", "docking", "optimize", "calibrate", "gait"]
     for s in summary["stages"]:
-        assert {"name", "ok", "seconds"} <= set(s) and (s["ok"] or s["error"])
-    assert (tmp_path / "summary.json").exists()
+        assert {"name", "ok", "seconds"} <= set(s)
+        assert s["ok"], s.get("error")
+    assert summary["ok"] and proc.returncode == 0
+    # Every row of the paper's table has this run's number, and the gait rows name all four positions.
+    for row in summary["paper_table"]:
+        assert {"quantity", "paper", "this_run"} <= set(row) and row["this_run"] is not None, row
+    for row in summary["paper_table"][-2:]:
+        assert all(name in row["this_run"] for name in ("outer_1", "inner_2", "inner_3", "outer_4"))
+    assert json.loads((tmp_path / "summary.json").read_text())["paper_table"] == summary["paper_table"]
+    report = (tmp_path / "report.md").read_text()
+    figures = [line.split("(")[1].rstrip(")") for line in report.splitlines() if line.startswith("![")]
+    assert any("gait_collective" in f for f in figures) and any("mechanism_upper" in f for f in figures)
+    assert all((tmp_path / f).exists() for f in figures)
 
 
 def test_every_package_directory_is_listed_for_the_wheel():

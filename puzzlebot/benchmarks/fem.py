@@ -111,19 +111,23 @@ def _contact_lattice_case(repeats: int) -> dict:
     return case
 
 
-def _docking_case(name: str, position: str, repeats: int) -> dict:
-    """One docking evaluation at the model's default resolution (issue 4's target: under 0.5 s warm)."""
+def _docking_case(name: str, position: str, repeats: int, **changes) -> dict:
+    """One docking evaluation at the model's default resolution (issue 4's target: under 0.5 s warm),
+    or with `changes` to its DockingParams."""
+    from dataclasses import replace
+
     from models.docking import DockingParams, simulate
     from models.lattice import Design
     from puzzlebot.timing import median_seconds
 
-    params = DockingParams()
+    params = replace(DockingParams(), **changes)
     seconds, times, sim = median_seconds(lambda: simulate(Design.uniform(), position, params), repeats)
     r = sim.result
     return {"name": name, "seconds": seconds, "newton_iterations": r.newton_iterations,
             "linear_solve_share": r.stats["linear_solve_seconds"] / times[-1],
             "assembly_share": r.stats["assembly_seconds"] / times[-1], "dofs": 2 * sim.mesh.n_nodes,
-            "converged": r.converged, "objective": sim.objective, "mesh_size": params.mesh_size}
+            "converged": r.converged, "objective": sim.objective, "mesh_size": params.mesh_size,
+            "element_order": params.element_order, "stabilized_steps": r.stats.get("stabilized_steps", 0)}
 
 
 def run(args: argparse.Namespace) -> dict:
@@ -202,6 +206,9 @@ def run(args: argparse.Namespace) -> dict:
 
     cases.append(_contact_lattice_case(args.repeats))
     cases.append(_docking_case("docking_upper", "upper", max(1, args.repeats // 2)))
+    # The previous default, linear triangles at 0.4 mm: faster, but stiff in the beams' bending.
+    cases.append(_docking_case("docking_upper_linear_0.4", "upper", max(1, args.repeats // 2), element_order=1,
+                               mesh_size=0.4))
 
     result = {
         "cases": cases,

@@ -9,13 +9,15 @@ from __future__ import annotations
 
 import argparse
 import logging
+import sys
 import time
 import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
-HELP = "run the whole pipeline (topology, ...) and write a report next to the paper's numbers"
+HELP = ("run the whole pipeline (topology, docking, optimisation, calibration, gait) and write a report next to "
+        "the paper's numbers")
 
 log = logging.getLogger("puzzlebot.demo")
 
@@ -65,7 +67,8 @@ def _optimize(args: argparse.Namespace, out: Path, done: dict) -> dict:
     params = DockingParams()
     if args.quick:
         params = coarse(params)
-    config = RandomSearchConfig(generations=1 if args.quick else 2, children=8 if args.quick else 24,
+    # The paper's budget is 4 x 64; this one fits the 15-minute demo (quadratic elements, ~10 s a solve).
+    config = RandomSearchConfig(generations=1 if args.quick else 2, children=8 if args.quick else 12,
                                 population=4)
     constraints = paper_constraints()
     best, sims = {}, {}
@@ -95,25 +98,65 @@ def _calibrate(args: argparse.Namespace, out: Path, done: dict) -> dict:
     return result
 
 
+def _gait_scenario(scenario: str, cycles: int, out: Path) -> dict:
+    """One `puzzlebot gait` run (a process of its own): the uniform design's tabs, the model's defaults."""
+    from puzzlebot.commands import gait
+
+    ns = argparse.Namespace(scenario=scenario, cycles=cycles, period=None, current=None, ground_friction=None,
+                            tab_stiffness=None, design=None, seed=0, video=None, out=out)
+    return gait.run(ns)
+
+
+def _gait(args: argparse.Namespace, out: Path, done: dict) -> dict:
+    """The paper's locomotion test (section IV-C): `collective` and `single`, side by side in two processes."""
+    import concurrent.futures
+
+    cycles = QUICK_CYCLES if args.quick else 120
+    with concurrent.futures.ProcessPoolExecutor(max_workers=2) as pool:
+        futures = {sc: pool.submit(_gait_scenario, sc, cycles, out) for sc in ("collective", "single")}
+        scenarios = {sc: f.result() for sc, f in futures.items()}
+    return {"scenarios": scenarios, "files": [f for r in scenarios.values() for f in r["files"]]}
+
+
+QUICK_CYCLES = 2
+"""Gait cycles of `--quick` (the default is the paper's 120)."""
+
 STAGES = (
     Stage("topology", _topology),
     Stage("docking", _docking),
     Stage("optimize", _optimize, needs=("docking",)),
     Stage("calibrate", _calibrate, needs=("docking",)),
+    Stage("gait", _gait),
 )
+
+
+def _gait_row(result: dict | None) -> str | None:
+    """Slip / lock height at the end per position, and which disconnected when."""
+    if result is None:
+        return None
+    pos = result["positions"]
+    slips = ", ".join(f"{p['name']} {p['slip_fraction']:.2f}" for p in pos)
+    broke = [f"{p['name']} at cycle {p['disconnected_at_cycle']}" for p in pos if p["disconnected_at_cycle"] is not None]
+    return f"slip/lock after {result['cycles']} cycles: {slips}; disconnected: {', '.join(broke) or 'none'}"
 
 
 def paper_table(done: dict) -> list[dict]:
     """The paper's results (NOTES.md section 5) next to this run's numbers, where a stage produced them."""
     dock = done.get("optimize", done.get("docking", {})).get("clearances", {})
     cal = done.get("calibrate", {}).get("compare", {})
+    gait = done.get("gait", {}).get("scenarios", {})
+    opt = done.get("optimize", {}).get("positions", {})
+    best = {p: [round(v, 3) for v in r["best_by_generation"]] for p, r in opt.items()}
     rows = [
         ("model vs specimen, mean marker displacement error (6 markers), mm", 0.2949, cal.get("mean_error_mm")),
         ("minimum docking clearance, upper male into lower female, mm", 1.3, dock.get("upper_into_lower_mm")),
         ("minimum docking clearance, lower male into upper female, mm", 4.9, dock.get("lower_into_upper_mm")),
+        ("best objective by generation (Eq. 4, mm^2), upper / lower", "Fig. 6 (curves, no table)",
+         f"upper {best['upper']}, lower {best['lower']}" if best else None),
         ("two modules, both actuated, 120 rotation-gait cycles", "outer positions slipped about halfway; inner held",
-         None),
-        ("two modules, one actuated", "one outer position broke after 32 cycles on average; the other 3 held", None),
+         _gait_row(gait.get("collective"))),
+        ("two modules, one actuated", "one outer position broke after 32 cycles on average; the other 3 held",
+         _gait_row(gait.get("single"))),
     ]
     return [{"quantity": q, "paper": p, "this_run": t} for q, p, t in rows]
 
@@ -129,6 +172,11 @@ def write_report(out: Path, stages: list[dict], table: list[dict]) -> Path:
     lines += ["", "The clearances are those of the best designs of the optimisation stage (of the uniform",
               "design X0 if it did not run); the paper's are for its optimised designs. The marker error",
               "is the nominal model against a generated specimen whose beams are 0.1 mm thicker.",
+              "Each best-by-generation entry is the best of that generation's new candidates.",
+              "The gait rows: two docked cube modules in MuJoCo, the uniform design's tab stiffness",
+              "(lattice FEM), the default rotation gait (4 s period, 0.5 A); `--quick` runs "
+              f"{QUICK_CYCLES} cycles. A disconnection is a slip beyond 90 % of the lock height",
+              "or the tab riding over its slot (`sim_env.metrics.disconnected`).",
               "", "## Stages", ""]
     for st in stages:
         lines.append(f"### {st['name']}: {'ok' if st['ok'] else 'FAILED'} ({st['seconds']:.1f} s)")
@@ -157,7 +205,11 @@ def run(args: argparse.Namespace) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     done: dict[str, dict] = {}
     stages = []
-    for stage in STAGES:
+    from tqdm import tqdm
+
+    bar = tqdm(STAGES, desc="demo", unit="stage", file=sys.stderr)
+    for stage in bar:
+        bar.set_postfix_str(stage.name)
         t0 = time.perf_counter()
         missing = [n for n in stage.needs if n not in done]
         entry = {"name": stage.name, "ok": False, "seconds": 0.0}

@@ -104,8 +104,10 @@ def test_uniform_design_solves_and_narrows_the_tab(position):
 def test_localized_sma_force_narrows_the_tab_far_more_than_the_same_force_spread(position):
     """Paper section I/III: the structure buckles under localized forces and barely deforms under distributed ones.
 
-    Measured as the narrowing of the tab's largest width (what undocking needs), at the default resolution:
-    4.5 vs 1.5 mm (upper) and 8.0 vs 0.09 mm (lower) when this test was written.
+    Measured as the change of the tab's largest width (what undocking needs), at the default resolution when
+    this test was written: the SMA narrows it by 6.7 mm (upper) and 8.1 mm (lower); the same total force
+    spread over the sides changes it by 0.24 and 1.7 mm, and outward (the free-end corners flare while the
+    sides bow in): ratios 28 and 4.6.
     """
     from dataclasses import replace
 
@@ -114,9 +116,9 @@ def test_localized_sma_force_narrows_the_tab_far_more_than_the_same_force_spread
     spread = simulate(Design.uniform(), position, replace(p, load="distributed"))
     assert sma.result.converged and spread.result.converged
     undeformed = np.ptp(sma.mechanism.tab.outline[:, 0])
-    narrowing_sma, narrowing_spread = undeformed - sma.max_width, undeformed - spread.max_width
+    narrowing_sma, change_spread = undeformed - sma.max_width, abs(undeformed - spread.max_width)
     assert narrowing_sma > 4.0  # mm
-    assert narrowing_sma > 2.5 * narrowing_spread, (narrowing_sma, narrowing_spread)
+    assert narrowing_sma > 2.5 * change_spread, (narrowing_sma, change_spread)
 
 
 def test_pair_clearances_follow_eq6():
