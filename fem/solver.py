@@ -303,6 +303,45 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
                 return guess, spent
         return (q, spent) if admissible(q, t_prev, q, t) else (None, spent)
 
+    def residual(g, t):
+        # The unknowns' residual, its norm, and whether it is converged (then kept for the reactions).
+        gr = red.restrict(g)
+        gnorm = _norm(gr)
+        # Force scale: the loads, or the internal forces including reactions.
+        ref = max(_norm(g + ls.external_force(t)), _norm(ls.external_force(t)), atol)
+        done = gnorm <= max(options.rtol * ref, atol)
+        if done:
+            converged_gradient[0] = g
+        return gr, gnorm, done
+
+    def collision_cap(x, dq):
+        # The first trial fraction of a step: 1, or a safe fraction of the potentials' collision-free one.
+        if not potentials:
+            return 1.0
+        a_max = min(float(p.max_step(x, (red.prolongation @ dq).reshape(-1, 2))) for p in potentials)
+        return options.collision_safety * a_max if a_max < 1 else 1.0
+
+    def line_search(q, dq, slope, t, inertia, alpha, e_el):
+        # Backtracking from `alpha` on the total potential: (the fraction taken or None, whether any
+        # trial state had finite energy).
+        t0 = time.perf_counter()
+        pi0, _ = potential(q, t, inertia)
+        roundoff = _TOLERANCE * max(abs(pi0), abs(e_el))
+        # When the predicted decrease is below the round-off of the energy,
+        # the energy cannot rank trial states: Newton is in its quadratic
+        # range, so take the step unless it inverts an element.
+        blind = -slope <= roundoff
+        any_finite = False
+        while alpha >= options.line_search_min:
+            pi, e_trial = potential(q + alpha * dq, t, inertia)
+            if np.isfinite(e_trial):
+                any_finite = True
+                if blind or pi <= pi0 + 1e-4 * alpha * slope + roundoff:
+                    break
+            alpha *= 0.5
+        stats["line_search_seconds"] += time.perf_counter() - t0
+        return (alpha if alpha >= options.line_search_min else None), any_finite
+
     def newton(q, t, inertia, t_prev, history, limit=None):
         # Returns (q, iterations, reason or None); at most `limit` iterations (default max_iterations).
         limit = options.max_iterations if limit is None else limit
@@ -313,14 +352,9 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
         q = q_start
         for it in range(1, limit + 1):
             x, u = state(q, t)
-            project = options.projection == "always"
-            e_el, g, k = full_gradient(x, u, t, inertia, project)
-            gr = red.restrict(g)
-            gnorm = _norm(gr)
-            # Force scale: the loads, or the internal forces including reactions.
-            ref = max(_norm(g + ls.external_force(t)), _norm(ls.external_force(t)), atol)
-            if gnorm <= max(options.rtol * ref, atol):
-                converged_gradient[0] = g
+            e_el, g, k = full_gradient(x, u, t, inertia, options.projection == "always")
+            gr, gnorm, done = residual(g, t)
+            if done:
                 return q, spent + it - 1, None
             dq, slope = _direction(k, gr, factor, stats)
             if slope is None or slope >= 0:
@@ -333,31 +367,11 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
                     return q, spent + it, "singular matrix"
                 if slope >= 0:
                     return q, spent + it, "no descent"
-            t0 = time.perf_counter()
-            alpha = 1.0
-            if potentials:
-                dx = red.prolongation @ dq
-                a_max = min(float(p.max_step(x, dx.reshape(-1, 2))) for p in potentials)
-                if a_max <= 0:
-                    return q, spent + it, "contact"
-                if a_max < 1:
-                    alpha = options.collision_safety * a_max
-            pi0, _ = potential(q, t, inertia)
-            roundoff = _TOLERANCE * max(abs(pi0), abs(e_el))
-            # When the predicted decrease is below the round-off of the energy,
-            # the energy cannot rank trial states: Newton is in its quadratic
-            # range, so take the step unless it inverts an element.
-            blind = -slope <= roundoff
-            any_finite = False
-            while alpha >= options.line_search_min:
-                pi, e_trial = potential(q + alpha * dq, t, inertia)
-                if np.isfinite(e_trial):
-                    any_finite = True
-                    if blind or pi <= pi0 + 1e-4 * alpha * slope + roundoff:
-                        break
-                alpha *= 0.5
-            stats["line_search_seconds"] += time.perf_counter() - t0
-            if alpha < options.line_search_min:
+            cap = collision_cap(x, dq)
+            if cap <= 0:
+                return q, spent + it, "contact"
+            alpha, any_finite = line_search(q, dq, slope, t, inertia, cap, e_el)
+            if alpha is None:
                 return q, spent + it, "line search" if any_finite else "inverted element"
             log.debug("t %.4f it %d |g| %.3e slope %.3e alpha %.3g", t, it, gnorm, slope, alpha)
             q = q + alpha * dq
@@ -365,9 +379,7 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
             for p in potentials:
                 p.update(xn)
         x, u = state(q, t)
-        g = full_gradient(x, u, t, inertia, False)[1]
-        if _norm(red.restrict(g)) <= max(options.rtol * ref, atol):
-            converged_gradient[0] = g
+        if residual(full_gradient(x, u, t, inertia, False)[1], t)[2]:
             return q, spent + limit, None
         return q, spent + limit, "iteration limit"
 
@@ -388,16 +400,12 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
         for it in range(1, options.stabilize_iterations + 1):
             x, u = state(q, t)
             e_el, g, k = full_gradient(x, u, t, None, False)
-            gr = red.restrict(g)
-            gnorm = _norm(gr)
-            ref = max(_norm(g + ls.external_force(t)), _norm(ls.external_force(t)), atol)
-            if gnorm <= max(options.rtol * ref, atol):
-                converged_gradient[0] = g
+            gr, gnorm, done = residual(g, t)
+            if done:
                 stats["stabilized_steps"] = stats.get("stabilized_steps", 0) + 1
                 return q, spent + it - 1, None
             if rho is None:
                 rho = options.stabilize_damping * float(np.mean(np.abs(k.diagonal()))) / float(np.mean(mass_free))
-            pi0, _ = potential(q, t, None)
             while True:
                 dq, slope = _direction(k + sp.diags(rho * mass_free, format="csr"), gr, factor, stats)
                 # A direction that is not a descent, or that moves a node by more than a tenth of the
@@ -407,19 +415,9 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
                 rho *= 10.0
                 if not np.isfinite(rho):
                     return q, spent + it, "no descent"
-            alpha = 1.0
-            if potentials:
-                a_max = min(float(p.max_step(x, (red.prolongation @ dq).reshape(-1, 2))) for p in potentials)
-                alpha = min(1.0, options.collision_safety * a_max) if a_max < 1 else 1.0
-            roundoff = _TOLERANCE * max(abs(pi0), abs(e_el))
-            blind = -slope <= roundoff  # as in `newton`: below round-off the energy cannot rank the states
-            cap = alpha
-            while alpha >= options.line_search_min:
-                pi, e_trial = potential(q + alpha * dq, t, None)
-                if np.isfinite(e_trial) and (blind or pi <= pi0 + 1e-4 * alpha * slope + roundoff):
-                    break
-                alpha *= 0.5
-            if alpha < options.line_search_min:
+            cap = collision_cap(x, dq)
+            alpha = None if cap <= 0 else line_search(q, dq, slope, t, None, cap, e_el)[0]
+            if alpha is None:
                 rho *= 10.0
                 continue
             log.debug("relax t %.4f it %d |g| %.3e rho %.3e alpha %.3g", t, it, gnorm, rho, alpha)
