@@ -58,7 +58,7 @@ def viewer_support() -> str | None:
 def video_support() -> str | None:
     """None when an MP4 can be rendered here, else the reason it cannot."""
     if _ffmpeg() is None:
-        return "no ffmpeg to encode the MP4 (install ffmpeg, or `pip install imageio-ffmpeg`)"
+        return "no ffmpeg to encode the MP4 (install ffmpeg, or `pip install puzzlebot[video]` for imageio-ffmpeg)"
     return gl_support()
 
 

@@ -22,10 +22,28 @@ def test_gait_json_contract(tmp_path, capsys):
         assert (tmp_path / name).stat().st_size > 0
 
 
-def test_video_says_why_it_cannot_render(tmp_path, capsys):
-    reason = video_support()
-    if reason is None:
-        pytest.skip("this machine can render video")
+def test_video_without_an_encoder_is_refused_with_the_reason(tmp_path, capsys, monkeypatch):
+    import sim_env.video
+
+    monkeypatch.setattr(sim_env.video, "_ffmpeg", lambda: None)
     code = main(["gait", "--cycles", "1", "--out", str(tmp_path), "--video", str(tmp_path / "a.mp4"), "--json"])
     assert code == 2
-    assert "cannot render" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "cannot render" in err and "ffmpeg" in err
+    assert not (tmp_path / "a.mp4").exists()
+
+
+def test_video_renders_one_frame_per_tenth_of_a_simulated_second(tmp_path, capsys):
+    # The test extra brings imageio-ffmpeg; offscreen GL (EGL) is what this machine and CI have.
+    # Where GL is missing the command must say so instead.
+    video = tmp_path / "gait.mp4"
+    code = main(["gait", "--cycles", "1", "--period", "2", "--out", str(tmp_path), "--video", str(video), "--json"])
+    reason = video_support()
+    if reason is not None:
+        assert code == 2 and "cannot render" in capsys.readouterr().err
+        return
+    assert code == 0
+    import imageio_ffmpeg
+
+    frames, seconds = imageio_ffmpeg.count_frames_and_secs(str(video))
+    assert frames == 4 * 5  # 4 states held 0.5 s each, at 10 frames per simulated second
