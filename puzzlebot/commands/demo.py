@@ -68,7 +68,7 @@ def _optimize(args: argparse.Namespace, out: Path, done: dict) -> dict:
     if args.quick:
         params = coarse(params)
     # The paper's budget is 4 x 64; this one fits the 15-minute demo (quadratic elements, ~10 s a solve).
-    config = RandomSearchConfig(generations=1 if args.quick else 2, children=8 if args.quick else 12,
+    config = RandomSearchConfig(generations=1 if args.quick else 2, children=8,
                                 population=4)
     constraints = paper_constraints()
     best, sims = {}, {}
