@@ -6,9 +6,11 @@ The engine knows nothing of the FEM. A *model* is any object with
     observations: an `Observations` (measured values, their one-sigma uncertainty, and labels),
     predict(values: dict) -> (n,) predictions, values keyed "effect.param" (missing = the model's baseline),
 
-and optionally `probes()`, `predict_probe(values, probe)`, `describe_probe(probe)` for the extra
-measurements that could separate two effects. The docking markers are one such model
-(`models.docking_calibration.DockingMarkerModel`); a gait's slip series can be another.
+and optionally `systematic` ((n,) the model's own error, or (draws, n) equally likely draws of it, which
+widen the fitted intervals), `probes()`, `predict_probe(values, probe)`, `describe_probe(probe)` for the
+extra measurements that could separate two effects. The docking markers are one such model
+(`models.docking_calibration.DockingMarkerModel`), the gait's slip series another
+(`sim_env.slip_calibration.GaitSlipModel`).
 
 Statistics: residuals are weighted by the observations' sigma, chi2 = sum(((y - f) / sigma)^2).
 Effects are ranked by BIC = chi2 + k ln n (k fitted parameters). An effect is claimed only if its
@@ -261,8 +263,11 @@ class Calibration:
             half = Z95 * np.sqrt(np.maximum(np.diag(cov), 0))
             sysv = getattr(self.model, "systematic", None)
             if sysv is not None:
-                # The model's own systematic error moves the fitted values by J+ (its weighted vector).
-                shift = np.linalg.pinv(jw) @ (w * np.asarray(sysv))
+                # The model's own systematic error moves the fitted values by J+ (its weighted vector); rows
+                # of a 2D one are equally likely draws of it, whose shifts' RMS is a standard deviation.
+                sysv = np.asarray(sysv)
+                shifts = np.linalg.pinv(jw) @ (w[:, None] * np.atleast_2d(sysv).T)
+                shift = shifts[:, 0] if sysv.ndim == 1 else Z95 * np.sqrt(np.mean(shifts**2, axis=1))
                 half = np.sqrt(half**2 + shift**2)
             half[np.all(jw == 0, axis=0)] = np.inf
             for j, key in enumerate(free):

@@ -1,4 +1,4 @@
-"""Figures of the calibration loop: model against markers (the paper's Fig. 5(b)) and the error ladder."""
+"""Figures of the calibration loop: model against markers (the paper's Fig. 5(b)), slip against cycle, the ladder."""
 
 from __future__ import annotations
 
@@ -8,9 +8,18 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 import numpy as np  # noqa: E402
 
 ARROW_GAIN = 10.0  # error arrows are drawn this many times longer than they are
+
+
+def _save(fig, path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=130, bbox_inches="tight")
+    plt.close(fig)
+    return path
 
 
 def plot_compare(model, values: dict, path: Path, level: int = -1) -> Path:
@@ -38,11 +47,7 @@ def plot_compare(model, values: dict, path: Path, level: int = -1) -> Path:
     ax.set_xlabel("x (mm)")
     ax.set_ylabel("y (mm)")
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=130, bbox_inches="tight")
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_ladder(ladder: dict, path: Path) -> Path:
@@ -58,8 +63,26 @@ def plot_ladder(ladder: dict, path: Path) -> Path:
     ax.set_ylabel("marker error (mm)")
     ax.set_title("error after each effect added", fontsize=9)
     ax.legend(fontsize=8)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=130, bbox_inches="tight")
-    plt.close(fig)
-    return path
+    return _save(fig, path)
+
+
+def plot_slip(model, values: dict, path: Path) -> Path:
+    """Measured (with one-sigma bars, the model's own error included) and predicted slip against cycle,
+    one panel per docking position."""
+    data = model.data
+    pred = model.fields(values)
+    sigma = model.observations.sigma.reshape(pred.shape)
+    n = len(data.positions)
+    fig, axes = plt.subplots(1, n, figsize=(2.6 * n + 0.6, 3.0), sharey=True, squeeze=False)
+    for j, (ax, name) in enumerate(zip(axes[0], data.positions)):
+        ax.errorbar(data.cycles, data.slip[:, j], yerr=sigma[:, j], fmt="o", color="tab:red", ms=4, capsize=2,
+                    label="measured")
+        ax.plot(data.cycles, pred[:, j], "x-", color="k", ms=6, label="predicted")
+        e = np.abs(data.slip[:, j] - pred[:, j])
+        ax.set_title(f"{name}: mean error {e.mean():.3f} mm", fontsize=9)
+        ax.set_xlabel("cycle")
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    axes[0][0].set_ylabel("slip (mm)")
+    axes[0][0].legend(fontsize=8)
+    fig.suptitle(f"{data.scenario} gait, period {data.period:g} s, {data.current:g} A", fontsize=9)
+    return _save(fig, path)

@@ -22,10 +22,8 @@ interpolation only.
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass, field, replace
 from functools import lru_cache
-from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sp
@@ -35,7 +33,7 @@ from shapely.geometry import Polygon
 import fem
 from fem.contact import BarrierContact, barrier_stiffness
 from models.docking import DockingParams, _interpolate, _loads, mesh_mechanism
-from models.effects import PARAMS, REGISTRY, check_values
+from models.effects import PARAMS, REGISTRY, check_values, read_config
 from models.errors import ParameterError
 from models.lattice import Design
 from models.measurement import Measurement
@@ -231,23 +229,8 @@ class ModelConfig:
     @classmethod
     def from_toml(cls, path) -> "ModelConfig":
         """Read `[model] mesh_size, model_error_mm` and `[effects.NAME] PARAM = VALUE` tables."""
-        data = tomllib.loads(Path(path).read_text())
-        unknown = set(data) - {"model", "effects"}
-        if unknown:
-            raise ValueError(f"model config {path}: unknown table {sorted(unknown)[0]!r}; "
-                             f"valid: [model], [effects.NAME]")
-        model = data.get("model", {})
-        bad = set(model) - {"mesh_size", "model_error_mm"}
-        if bad:
-            raise ValueError(f"model config {path}: [model] has unknown key {sorted(bad)[0]!r}; "
-                             f"valid: mesh_size, model_error_mm")
-        values = {}
-        for name, table in data.get("effects", {}).items():
-            if not isinstance(table, dict):
-                raise ValueError(f"model config {path}: effects.{name} must be a table of PARAM = VALUE")
-            for param, v in table.items():
-                values[f"{name}.{param}"] = float(v)
-        return cls(mesh_size=float(model.get("mesh_size", MODEL_MESH)), effects=check_values(values),
+        model, effects = read_config(path, ("mesh_size", "model_error_mm"))
+        return cls(mesh_size=float(model.get("mesh_size", MODEL_MESH)), effects=effects,
                    model_error_mm=model.get("model_error_mm"))
 
 

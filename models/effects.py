@@ -1,14 +1,22 @@
-"""The registry of physical (and measurement-side) effects the docking model can switch on.
+"""The registries of effects the calibration models can switch on: the docking model's and the gait's.
 
 Each effect is a named mechanism with parameters (unit, "off" value, bounds)
 and a one-line physical description. `models.docking_calibration` applies
-them to the forward model; `models.calibration` fits them without knowing
-what they mean. Parameter values are addressed as "effect.param".
+`REGISTRY` to the docking FEM, `sim_env.slip_calibration` applies
+`GAIT_REGISTRY` to the MuJoCo gait; `models.calibration` fits them without
+knowing what they mean. Parameter values are addressed as "effect.param".
+
+The two registries are apart because their models are: a docking diagnosis
+over gait effects would fit parameters the FEM cannot feel (zero
+sensitivity, infinite intervals) and widen the Bonferroni correction of
+every docking claim, and the reverse for the gait.
 """
 
 from __future__ import annotations
 
+import tomllib
 from dataclasses import dataclass
+from pathlib import Path
 
 
 @dataclass(frozen=True)
@@ -70,6 +78,19 @@ REGISTRY: tuple[Effect, ...] = (
            kind="measurement"),
 )
 
+GAIT_REGISTRY: tuple[Effect, ...] = (
+    Effect("ground_friction", "the modules' Coulomb friction on the ground differs from the scene's 0.8 "
+                              "(another surface, dust, a skin on the silicone)",
+           (Param("mu", "1", 0.8, (0.3, 1.5), 0.2),)),
+    Effect("interlock_stiffness_scale", "the male tabs are stiffer (> 1) or softer than the lattice FEM says "
+                                        "(lattice made thicker or thinner, another silicone batch)",
+           (Param("scale", "1", 1.0, (0.3, 3.0), 0.5),)),
+    Effect("gait_period", "the limbs cycled at another period than the one recorded (controller timing); "
+                          "off: the recorded period, 4 s unless the file says otherwise",
+           (Param("period_s", "s", 4.0, (2.0, 8.0), 0.5),)),
+)
+"""Gait-level effects of `sim_env.slip_calibration.GaitSlipModel` (its gait_period is off at the file's period)."""
+
 BY_NAME = {e.name: e for e in REGISTRY}
 PARAMS = {f"{e.name}.{p.name}": p for e in REGISTRY for p in e.params}
 
@@ -78,7 +99,7 @@ class EffectError(ValueError):
     """An unknown effect or parameter, or a value outside its bounds; the message names it."""
 
 
-def parse_assignment(text: str) -> dict[str, float]:
+def parse_assignment(text: str, registry=REGISTRY) -> dict[str, float]:
     """'NAME=VALUE' (one-parameter effect) or 'NAME.PARAM=VALUE' -> {'name.param': value}, checked."""
     if "=" not in text:
         raise EffectError(f"--effect {text!r}: expected NAME=VALUE or NAME.PARAM=VALUE")
@@ -88,14 +109,15 @@ def parse_assignment(text: str) -> dict[str, float]:
     except ValueError:
         raise EffectError(f"--effect {text!r}: value {value!r} is not a number") from None
     name, _, param = key.partition(".")
-    return check_values({resolve_key(name, param): v})
+    return check_values({resolve_key(name, param, registry): v}, registry)
 
 
-def resolve_key(name: str, param: str = "") -> str:
+def resolve_key(name: str, param: str = "", registry=REGISTRY) -> str:
     """The full 'effect.param' key of an effect (and parameter, optional for one-parameter effects)."""
-    if name not in BY_NAME:
-        raise EffectError(f"effect {name!r} is unknown; valid: {', '.join(BY_NAME)}")
-    eff = BY_NAME[name]
+    by_name = {e.name: e for e in registry}
+    if name not in by_name:
+        raise EffectError(f"effect {name!r} is unknown; valid: {', '.join(by_name)}")
+    eff = by_name[name]
     if not param:
         if len(eff.params) != 1:
             raise EffectError(f"effect {name!r} has parameters {[p.name for p in eff.params]}; "
@@ -106,12 +128,13 @@ def resolve_key(name: str, param: str = "") -> str:
     return f"{name}.{param}"
 
 
-def check_values(values: dict[str, float]) -> dict[str, float]:
+def check_values(values: dict[str, float], registry=REGISTRY) -> dict[str, float]:
     """Raise EffectError for an unknown key or a value outside its parameter's bounds."""
+    params = {f"{e.name}.{p.name}": p for e in registry for p in e.params}
     for key, v in values.items():
-        if key not in PARAMS:
-            raise EffectError(f"parameter {key!r} is unknown; valid: {', '.join(PARAMS)}")
-        p = PARAMS[key]
+        if key not in params:
+            raise EffectError(f"parameter {key!r} is unknown; valid: {', '.join(params)}")
+        p = params[key]
         lo, hi = p.bounds
         if not lo <= v <= hi:
             raise EffectError(f"{key} = {v} is outside its bounds [{lo}, {hi}] {p.unit}")
@@ -120,8 +143,29 @@ def check_values(values: dict[str, float]) -> dict[str, float]:
     return dict(values)
 
 
-def describe() -> list[dict]:
-    """The registry, JSON-ready (the `calibrate effects` contract)."""
+def read_config(path, model_keys: tuple[str, ...], registry=REGISTRY) -> tuple[dict, dict[str, float]]:
+    """A model config (TOML): its `[model]` table (only `model_keys`) and its checked effect values
+    from `[effects.NAME] PARAM = VALUE` tables -> ({key: value}, {'name.param': value})."""
+    data = tomllib.loads(Path(path).read_text())
+    unknown = set(data) - {"model", "effects"}
+    if unknown:
+        raise ValueError(f"model config {path}: unknown table {sorted(unknown)[0]!r}; valid: [model], [effects.NAME]")
+    model = data.get("model", {})
+    bad = set(model) - set(model_keys)
+    if bad:
+        raise ValueError(f"model config {path}: [model] has unknown key {sorted(bad)[0]!r}; "
+                         f"valid: {', '.join(model_keys)}")
+    values = {}
+    for name, table in data.get("effects", {}).items():
+        if not isinstance(table, dict):
+            raise ValueError(f"model config {path}: effects.{name} must be a table of PARAM = VALUE")
+        for param, v in table.items():
+            values[f"{name}.{param}"] = float(v)
+    return model, check_values(values, registry)
+
+
+def describe(registry=REGISTRY) -> list[dict]:
+    """A registry, JSON-ready (the `calibrate effects` contract)."""
     return [{"name": e.name, "kind": e.kind, "description": e.description,
              "params": [{"name": p.name, "unit": p.unit, "off": p.off, "bounds": list(p.bounds),
-                         "discrete": p.discrete} for p in e.params]} for e in REGISTRY]
+                         "discrete": p.discrete} for p in e.params]} for e in registry]

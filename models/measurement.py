@@ -123,14 +123,75 @@ def _require(obj: dict, key: str, where: str, kind):
     return obj[key]
 
 
-def from_json(obj) -> Measurement:
-    """Validate a parsed JSON object of the format and build the Measurement."""
+def check_header(obj, fmt: str, version: int) -> dict:
+    """`obj` if it is a JSON object of format `fmt` at `version`, else MeasurementError naming the field."""
     if not isinstance(obj, dict):
         raise MeasurementError("(top level)", "is not a JSON object")
-    if obj.get("format") != FORMAT:
-        raise MeasurementError("format", f"{obj.get('format')!r}; expected {FORMAT!r}")
-    if obj.get("version") != VERSION:
-        raise MeasurementError("version", f"{obj.get('version')!r}; this reader knows version {VERSION}")
+    if obj.get("format") != fmt:
+        raise MeasurementError("format", f"{obj.get('format')!r}; expected {fmt!r}")
+    if obj.get("version") != version:
+        raise MeasurementError("version", f"{obj.get('version')!r}; this reader knows version {version}")
+    return obj
+
+
+def positive(name: str, value) -> float:
+    """A finite number > 0, else MeasurementError naming the field."""
+    if not _number(name, value) > 0:
+        raise MeasurementError(name, f"{value!r}; must be > 0")
+    return float(value)
+
+
+def entries(obj: dict, key: str, id_key: str, what: str) -> list[tuple[str, dict]]:
+    """The non-empty array `key` of objects, each with a string `id_key` unique among them: (where, entry)."""
+    items = _require(obj, key, "", list)
+    if not items:
+        raise MeasurementError(key, "is empty")
+    seen = []
+    for i, e in enumerate(items):
+        where = f"{key}[{i}]"
+        if not isinstance(e, dict):
+            raise MeasurementError(where, "is not an object")
+        name = _require(e, id_key, where, str)
+        if name in seen:
+            raise MeasurementError(f"{where}.{id_key}", f"{name!r} repeats an earlier {what}'s {id_key}")
+        seen.append(name)
+    return [(f"{key}[{i}]", e) for i, e in enumerate(items)]
+
+
+def file_noise(obj: dict) -> float | None:
+    """The file's default uncertainty `noise_mm` (> 0), or None."""
+    noise = obj.get("noise_mm")
+    return None if noise is None else positive("noise_mm", noise)
+
+
+def csv_number(row: dict, line: int, col: str) -> float:
+    """A CSV cell as a number, else MeasurementError naming the line and the column."""
+    try:
+        return float(row[col])
+    except (TypeError, ValueError):
+        raise MeasurementError(f"(csv line {line}) {col}", f"{row[col]!r} is not a number") from None
+
+
+def entry_sigma(entry: dict, where: str, default) -> float:
+    """An entry's `sigma_mm`, or the file's `noise_mm` default; one of them must be there, > 0."""
+    s = entry.get("sigma_mm", default)
+    if s is None:
+        raise MeasurementError(f"{where}.sigma_mm", "missing, and the file gives no 'noise_mm' default")
+    return positive(f"{where}.sigma_mm", s)
+
+
+def read_json(path):
+    """The parsed JSON of a measurement file, or MeasurementError saying it is not JSON."""
+    path = Path(path)
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise MeasurementError("(file)", f"{path} is not valid JSON: {exc}") from None
+
+
+def from_json(obj) -> Measurement:
+    """Validate a parsed JSON object of the format and build the Measurement."""
+    check_header(obj, FORMAT, VERSION)
     spec = _require(obj, "specimen", "", dict)
     position = _require(spec, "position", "specimen", str)
     if position not in POSITIONS:
@@ -149,33 +210,17 @@ def from_json(obj) -> Measurement:
     currents = tuple(_number(f"actuation.currents_a[{i}]", c) for i, c in enumerate(currents))
     if any(c <= 0 for c in currents):
         raise MeasurementError("actuation.currents_a", f"{list(currents)}; every level must be > 0 A")
-    noise = obj.get("noise_mm")
-    if noise is not None and not _number("noise_mm", noise) > 0:
-        raise MeasurementError("noise_mm", f"{noise!r}; must be > 0 mm")
-    markers = _require(obj, "markers", "", list)
-    if not markers:
-        raise MeasurementError("markers", "is empty")
+    noise = file_noise(obj)
     ids, ref, meas, sig = [], [], [], []
-    for i, m in enumerate(markers):
-        where = f"markers[{i}]"
-        if not isinstance(m, dict):
-            raise MeasurementError(where, "is not an object")
-        mid = _require(m, "id", where, str)
-        if mid in ids:
-            raise MeasurementError(f"{where}.id", f"{mid!r} repeats an earlier marker's id")
-        ids.append(mid)
+    for where, m in entries(obj, "markers", "id", "marker"):
+        ids.append(m["id"])
         ref.append(_point(f"{where}.reference", _require(m, "reference", where, list)))
         levels = _require(m, "measured", where, list)
         if len(levels) != len(currents):
             raise MeasurementError(f"{where}.measured", f"has {len(levels)} positions; expected one per current "
                                                         f"level ({len(currents)})")
         meas.append([_point(f"{where}.measured[{k}]", p) for k, p in enumerate(levels)])
-        s = m.get("sigma_mm", noise)
-        if s is None:
-            raise MeasurementError(f"{where}.sigma_mm", "missing, and the file gives no 'noise_mm' default")
-        if not _number(f"{where}.sigma_mm", s) > 0:
-            raise MeasurementError(f"{where}.sigma_mm", f"{s!r}; must be > 0 mm")
-        sig.append(float(s))
+        sig.append(entry_sigma(m, where, noise))
     return Measurement(position=position, design=design, currents=currents, marker_ids=tuple(ids),
                        reference=np.array(ref), measured=np.array(meas).transpose(1, 0, 2), sigma=np.array(sig),
                        nominal=dict(nominal), notes=str(obj.get("notes", "")))
@@ -183,12 +228,7 @@ def from_json(obj) -> Measurement:
 
 def load(path) -> Measurement:
     """Read and validate a measurement JSON file."""
-    path = Path(path)
-    try:
-        obj = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise MeasurementError("(file)", f"{path} is not valid JSON: {exc}") from None
-    return from_json(obj)
+    return from_json(read_json(path))
 
 
 def from_csv(path, position: str, design, noise_mm: float | None = None) -> Measurement:
@@ -202,12 +242,7 @@ def from_csv(path, position: str, design, noise_mm: float | None = None) -> Meas
     if missing:
         raise MeasurementError(f"(csv column) {missing[0]}", f"missing; the header must hold {', '.join(CSV_COLUMNS)}")
 
-    def num(row, line, col):
-        try:
-            return float(row[col])
-        except (TypeError, ValueError):
-            raise MeasurementError(f"(csv line {line}) {col}", f"{row[col]!r} is not a number") from None
-
+    num = csv_number
     currents, markers = [], {}
     for line, row in enumerate(rows, start=2):
         c = num(row, line, "current_a")

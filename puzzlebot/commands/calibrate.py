@@ -1,20 +1,29 @@
-"""`puzzlebot calibrate ACTION`: the docking model against marker measurements.
+"""`puzzlebot calibrate ACTION`: a model against measurements, the docking markers or the gait's slip.
 
-Actions: `effects` (the registry), `synthesize` (a measurement file made with hidden effects),
-`import` (a CSV marker table to the JSON format), `compare` (errors and the Fig. 5(b) figure),
-`diagnose` (which effect explains the residual), `ladder` (the error after each effect added).
+Actions: `effects` (a registry), `synthesize` (a measurement file made with hidden effects),
+`import` (a CSV table to the JSON format), `compare` (errors and the figure: Fig. 5(b) for markers,
+slip against cycle for the gait), `diagnose` (which effect explains the residual), `ladder` (the error
+after each effect added). `--kind slip` selects the gait where a file does not say; `compare`,
+`diagnose` and `ladder` read the kind from the file's `format`.
 """
 
 from __future__ import annotations
 
 import argparse
 
-HELP = "compare the docking model with marker measurements, diagnose and add the missing effect"
+HELP = "compare the docking model with marker measurements (or the gait with slip), diagnose the missing effect"
+KINDS = ("docking", "slip")
 
 
 def _data_args(p) -> None:
-    p.add_argument("--data", required=True, help="measurement file (JSON, format puzzlebot-measurement v1)")
+    p.add_argument("--data", required=True, help="measurement file (JSON, format puzzlebot-measurement v1 "
+                                                 "for markers or puzzlebot-slip v1 for gait slip)")
     p.add_argument("--config", default=None, help="model configuration (TOML: [model], [effects.NAME])")
+
+
+def _kind_arg(p) -> None:
+    p.add_argument("--kind", choices=KINDS, default="docking",
+                   help="docking: markers of the docking FEM (default); slip: slip of the MuJoCo gait")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -22,10 +31,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     sub = parser.add_subparsers(dest="action", required=True, metavar="ACTION")
     p = sub.add_parser("effects", help="list the registry of effects")
+    _kind_arg(p)
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout and nothing else there")
     p.set_defaults(_action=_effects)
 
     p = sub.add_parser("synthesize", help="write a measurement made by the model with hidden effects")
+    _kind_arg(p)
     p.add_argument("--effect", action="append", default=[], metavar="NAME=VALUE",
                    help="an effect to hide (NAME=VALUE or NAME.PARAM=VALUE); repeat for more")
     p.add_argument("--noise-mm", type=float, default=0.02, help="marker reading noise, one sigma, mm (default 0.02)")
@@ -35,15 +46,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--design", default="5,5,5:5,5,5,5,5", help="'h1,h2,h3:w1,...,w5', mm")
     p.add_argument("--currents", default="0.2,0.3", help="current levels, A, comma-separated (default 0.2,0.3)")
     p.add_argument("--mesh-size", type=float, default=None, help="element size of the data's mesh, mm (default 0.6)")
+    _gait_args(p)
+    p.add_argument("--cycles", type=int, default=4, help="slip: gait cycles, one reading after each (default 4)")
     p.add_argument("--out", required=True, help="measurement file to write")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout and nothing else there")
     p.set_defaults(_action=_synthesize)
 
-    p = sub.add_parser("import", help="convert a CSV marker table to the measurement format")
+    p = sub.add_parser("import", help="convert a CSV marker table (or a gait_<scenario>.csv) to the JSON format")
+    _kind_arg(p)
     p.add_argument("--csv", required=True)
-    p.add_argument("--position", required=True, choices=("upper", "lower"))
-    p.add_argument("--design", required=True, help="'h1,h2,h3:w1,...,w5', mm")
-    p.add_argument("--noise-mm", type=float, default=None, help="default marker sigma, mm, for rows without one")
+    p.add_argument("--position", default=None, choices=("upper", "lower"), help="docking: required")
+    p.add_argument("--design", default=None, help="docking: required, 'h1,h2,h3:w1,...,w5', mm")
+    p.add_argument("--noise-mm", type=float, default=None, help="default sigma, mm, for rows without one "
+                                                                "(slip: required)")
+    _gait_args(p, scenario_default=None)
     p.add_argument("--out", required=True, help="measurement file to write")
     p.add_argument("--json", action="store_true")
     p.set_defaults(_action=_import)
@@ -60,14 +76,28 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         p.set_defaults(_action=fn)
 
 
+def _gait_args(p, scenario_default="collective") -> None:
+    p.add_argument("--scenario", choices=("collective", "single"), default=scenario_default,
+                   help="slip: the gait scenario" + (" (default: from the file name gait_<scenario>.csv)"
+                                                     if scenario_default is None else f" (default {scenario_default})"))
+    p.add_argument("--period", type=float, default=4.0, help="slip: commanded seconds per gait cycle (default 4)")
+    p.add_argument("--current", type=float, default=None, help="slip: limb SMA current, A (default: the model's)")
+
+
 def run(args: argparse.Namespace) -> dict:
     return args._action(args)
+
+
+def _registry(kind: str):
+    from models.effects import GAIT_REGISTRY, REGISTRY
+
+    return GAIT_REGISTRY if kind == "slip" else REGISTRY
 
 
 def _effects(args) -> dict:
     from models.effects import describe
 
-    return {"effects": describe()}
+    return {"effects": describe(_registry(args.kind))}
 
 
 def _design(text):
@@ -77,12 +107,21 @@ def _design(text):
 
 
 def _synthesize(args) -> dict:
-    from models.docking_calibration import DATA_MESH, synthesize
     from models.effects import parse_assignment
 
     values = {}
     for e in args.effect:
-        values.update(parse_assignment(e))
+        values.update(parse_assignment(e, _registry(args.kind)))
+    if args.kind == "slip":
+        from sim_env.slip_calibration import synthesize_slip
+
+        if args.cycles < 1:
+            raise ValueError(f"--cycles = {args.cycles} is invalid; valid range: [1, inf)")
+        data = synthesize_slip(values, scenario=args.scenario, cycles=args.cycles, noise_mm=args.noise_mm,
+                               seed=args.seed, period=args.period, current=args.current)
+        return {"file": str(data.save(args.out)), "positions": len(data.positions), "cycles": len(data.cycles)}
+    from models.docking_calibration import DATA_MESH, synthesize
+
     try:
         currents = tuple(float(c) for c in args.currents.split(","))
     except ValueError:
@@ -95,13 +134,47 @@ def _synthesize(args) -> dict:
 
 
 def _import(args) -> dict:
+    if args.kind == "slip":
+        from models.slip_measurement import from_gait_csv
+
+        if args.noise_mm is None:
+            raise ValueError("--noise-mm is required with --kind slip: a gait table holds no uncertainty")
+        current = args.current
+        if current is None:
+            from sim_env.gait import params_from
+
+            current = params_from({}).wires.current
+        data = from_gait_csv(args.csv, args.period, current, args.noise_mm, args.scenario)
+        return {"file": str(data.save(args.out)), "positions": len(data.positions), "cycles": len(data.cycles)}
     from models.measurement import from_csv
 
+    for name in ("position", "design"):
+        if getattr(args, name) is None:
+            raise ValueError(f"--{name} is required with --kind docking: a marker table does not hold it")
     data = from_csv(args.csv, args.position, _design(args.design), args.noise_mm)
     return {"file": str(data.save(args.out)), "markers": len(data.marker_ids), "levels": len(data.currents)}
 
 
+def _file_kind(path) -> str:
+    """'slip' or 'docking', from the file's `format` field."""
+    from models import measurement, slip_measurement
+    from models.measurement import MeasurementError
+
+    obj = measurement.read_json(path)
+    fmt = obj.get("format") if isinstance(obj, dict) else None
+    kinds = {measurement.FORMAT: "docking", slip_measurement.FORMAT: "slip"}
+    if fmt not in kinds:
+        raise MeasurementError("format", f"{fmt!r}; expected {measurement.FORMAT!r} (markers) or "
+                                         f"{slip_measurement.FORMAT!r} (gait slip)")
+    return kinds[fmt]
+
+
 def _model(args):
+    if _file_kind(args.data) == "slip":
+        from models.slip_measurement import load
+        from sim_env.slip_calibration import GaitSlipModel, SlipConfig
+
+        return GaitSlipModel(load(args.data), SlipConfig.from_toml(args.config) if args.config else SlipConfig())
     from models.docking_calibration import DockingMarkerModel, ModelConfig
     from models.measurement import load
 
@@ -109,14 +182,22 @@ def _model(args):
     return DockingMarkerModel(load(args.data), config)
 
 
+def _model_error(model) -> float:
+    """The model's own one-sigma error, mm (RMS over the values where it varies)."""
+    import numpy as np
+
+    return float(np.sqrt(np.mean(np.square(model.model_error))))
+
+
 def _compare(args) -> dict:
     import numpy as np
 
     from models.calibration import error_summary
     from models.calibration_figures import plot_compare
-    from puzzlebot.io import write_json_atomic
 
     model = _model(args)
+    if _file_kind(args.data) == "slip":
+        return _compare_slip(model, args)
     pred = model.fields({})
     data = model.data
     result = error_summary(model.observations, pred.ravel())
@@ -125,9 +206,36 @@ def _compare(args) -> dict:
                           "predicted_mm": pred[k, i].tolist(), "error_mm": err[k, i].tolist(),
                           "error_norm_mm": float(np.hypot(*err[k, i]))}
                          for k, c in enumerate(data.currents) for i, mid in enumerate(data.marker_ids)]
+    return _write_compare(model, result, plot_compare, args)
+
+
+def _compare_slip(model, args) -> dict:
+    import numpy as np
+
+    from models.calibration import error_summary
+    from models.calibration_figures import plot_slip
+
+    pred = model.fields({})
+    data = model.data
+    result = error_summary(model.observations, pred.ravel())
+    err = np.abs(data.slip - pred)
+    own = model.model_error.reshape(pred.shape)
+    result["cycles"] = list(data.cycles)
+    result["positions"] = [{"name": n, "mean_error_mm": float(err[:, j].mean()),
+                            "rms_error_mm": float(np.sqrt(np.mean(err[:, j] ** 2))),
+                            "max_error_mm": float(err[:, j].max()), "measured_mm": data.slip[:, j].tolist(),
+                            "predicted_mm": pred[:, j].tolist(),
+                            "model_error_mm": float(np.sqrt(np.mean(own[:, j] ** 2)))}
+                           for j, n in enumerate(data.positions)]
+    return _write_compare(model, result, plot_slip, args)
+
+
+def _write_compare(model, result: dict, plot, args) -> dict:
+    from puzzlebot.io import write_json_atomic
+
     result["effects_on"] = model.config.effects
-    result["model_error_mm"] = model.model_error
-    files = [plot_compare(model, {}, args.out / "compare.png")]
+    result["model_error_mm"] = _model_error(model)
+    files = [plot(model, {}, args.out / "compare.png")]
     files.append(write_json_atomic(args.out / "compare.json", result))
     result["files"] = [str(f) for f in files]
     return result
@@ -139,7 +247,7 @@ def _diagnose(args) -> dict:
 
     model = _model(args)
     result = Calibration(model).diagnose()
-    result["model_error_mm"] = model.model_error
+    result["model_error_mm"] = _model_error(model)
     result["files"] = [str(write_json_atomic(args.out / "diagnose.json", result))]
     return result
 
@@ -147,16 +255,16 @@ def _diagnose(args) -> dict:
 def _ladder(args) -> dict:
     from models.calibration import Calibration
     from models.calibration_figures import plot_ladder
-    from models.effects import BY_NAME
     from puzzlebot.io import write_json_atomic
 
+    model = _model(args)
     order = None
     if args.order:
         order = [n.strip() for n in args.order.split(",")]
-        unknown = [n for n in order if n not in BY_NAME]
+        names = [e.name for e in model.effects]
+        unknown = [n for n in order if n not in names]
         if unknown:
-            raise ValueError(f"--order: effect {unknown[0]!r} is unknown; valid: {', '.join(BY_NAME)}")
-    model = _model(args)
+            raise ValueError(f"--order: effect {unknown[0]!r} is unknown; valid: {', '.join(names)}")
     result = Calibration(model).ladder(order)
     files = [plot_ladder(result, args.out / "ladder.png")]
     files.append(write_json_atomic(args.out / "ladder.json", result))

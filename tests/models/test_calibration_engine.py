@@ -220,3 +220,30 @@ def test_an_effect_the_model_cannot_evaluate_is_ranked_last_and_never_claimed():
     assert "tip.f" in diag["failed"]
     assert diag["ranking"][-1]["effect"] == "tip" or diag["ranking"][-1]["error_after_mm"] >= \
         diag["ranking"][0]["error_after_mm"]
+
+
+def test_draws_of_the_models_own_error_widen_the_interval_by_their_rms_shift():
+    # a line y = a x; the model's own error is 0.05 x: as one vector it shifts a by 0.05, as equally likely
+    # draws (+-0.05 x) it is a standard deviation of 0.05 in a, i.e. 1.96 x 0.05 at 95%
+    x = np.linspace(0.1, 1.0, 8)
+
+    class Line:
+        effects = (Effect("slope", "a line's slope", (Param("a", "1", 0.0, (-10.0, 10.0), 0.1),)),)
+        observations = Observations(values=2 * x + np.random.default_rng(0).normal(0, 0.1, 8), sigma=np.full(8, 0.1),
+                                    site=np.array([f"s{i}" for i in range(8)]), condition=np.full(8, "c"),
+                                    component=np.full(8, "y"))
+
+        def __init__(self, systematic=None):
+            if systematic is not None:
+                self.systematic = systematic
+
+        def predict(self, v):
+            return v.get("slope.a", 0.0) * x
+
+    def half(model):
+        lo, hi = Calibration(model).fit(["slope"], refine=False).ci95[0]
+        return (hi - lo) / 2
+
+    h0 = half(Line())
+    assert half(Line(0.05 * x)) == pytest.approx(np.hypot(h0, 0.05))
+    assert half(Line(np.stack([0.05 * x, -0.05 * x]))) == pytest.approx(np.hypot(h0, 1.959964 * 0.05))
