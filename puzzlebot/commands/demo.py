@@ -87,9 +87,10 @@ def _calibrate(args: argparse.Namespace, out: Path, done: dict) -> dict:
 
     data = out / "specimen.json"
     out.mkdir(parents=True, exist_ok=True)
-    calibrate._synthesize(argparse.Namespace(effect=["beam_thickness=0.1"], noise_mm=0.02, placement_mm=0.05,
-                                             seed=1, position="upper", design="5,5,5:5,5,5,5,5",
-                                             currents="0.2,0.3", mesh_size=None, out=data))
+    calibrate._synthesize(argparse.Namespace(kind="docking", effect=["beam_thickness=0.1"], noise_mm=0.02,
+                                             placement_mm=0.05, seed=1, position="upper",
+                                             design="5,5,5:5,5,5,5,5", currents="0.2,0.3", mesh_size=None,
+                                             out=data))
     ns = argparse.Namespace(data=str(data), config=None, out=out)
     result = {"compare": calibrate._compare(ns)}
     if not args.quick:
