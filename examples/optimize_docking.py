@@ -41,9 +41,13 @@ def main(argv=None):
     args.out.mkdir(parents=True, exist_ok=True)
     objective = functools.partial(evaluate, position=args.position, params=params)
     start = objective(Design.uniform().vector)
-    res = minimize(objective, paper_constraints(), RandomSearchConfig(generations=generations, children=children,
-                                                                      population=4),
-                   seed=0, executor=ProcessExecutor(args.workers), log_path=args.out / "search.jsonl")
+    executor = ProcessExecutor(args.workers)
+    try:
+        res = minimize(objective, paper_constraints(),
+                       RandomSearchConfig(generations=generations, children=children, population=4),
+                       seed=0, executor=executor, log_path=args.out / "search.jsonl")
+    finally:
+        executor.close()
     best = Design.from_vector(res.best_x)
     print(f"{args.position}: uniform design {start['objective']:.3f} mm^2 -> best {res.best_value:.3f} mm^2 "
           f"({best}) after {res.evaluations} evaluations; best by generation {res.best_by_generation}")

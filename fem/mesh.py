@@ -39,7 +39,8 @@ class Mesh:
     boundary_edges: (k, 2) int32 node indices of the edges used by one
         triangle only, oriented so that the body lies on the left; for
         quadratic elements each side is two segments through its mid node
-        (contact and edge loads see the boundary as a polyline through all nodes).
+        (edge loads see the boundary as a polyline through all nodes; contact
+        uses the corner chords, `boundary_sides`).
     node_sets: name -> sorted int32 node indices ("boundary" always present).
     element_sets: name -> sorted int32 triangle indices.
     """

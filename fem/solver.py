@@ -220,7 +220,7 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
     # Residuals below this (N) are round-off for this mesh and material.
     atol = 1e3 * np.finfo(np.float64).eps * model.shear_modulus * model.thickness * size
     stats = {"assembly_seconds": 0.0, "linear_solve_seconds": 0.0, "line_search_seconds": 0.0,
-             "cuts": 0, "projected_steps": 0, "linear_solver": options.linear_solver}
+             "cuts": 0, "projected_steps": 0, "stabilized_steps": 0, "linear_solver": options.linear_solver}
 
     def state(q, t):
         u = red.displacement(q, t)
@@ -402,7 +402,7 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
             e_el, g, k = full_gradient(x, u, t, None, False)
             gr, gnorm, done = residual(g, t)
             if done:
-                stats["stabilized_steps"] = stats.get("stabilized_steps", 0) + 1
+                stats["stabilized_steps"] += 1
                 return q, spent + it - 1, None
             if rho is None:
                 rho = options.stabilize_damping * float(np.mean(np.abs(k.diagonal()))) / float(np.mean(mass_free))
@@ -461,34 +461,33 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
             if options.time_step is not None:
                 h = options.time_step * (t_next - t_cur) / dt
                 inertia = (x_prev + h * velocity, h)
-            limit = options.stabilize_after if options.stabilize and inertia is None else None
-            q_new, it, why = newton(q.copy(), t_next, inertia, t_cur, history, limit)
+            stabilizing = options.stabilize and inertia is None
+            q_new, it, why = newton(q.copy(), t_next, inertia, t_cur, history,
+                                    options.stabilize_after if stabilizing else None)
             spent += it
+            relaxed = False
+            if why is not None and stabilizing:
+                # Roll the potentials' lagged state back, then reach the load by continuation.
+                for p in potentials:
+                    p.update(x_prev)
+                q_new, it, why = relax(q.copy(), t_next, t_cur, history)
+                spent += it
+                relaxed = why is None
             if why is None:
                 if inertia is not None:
                     velocity = (state(q_new, t_next)[0] - x_prev) / inertia[1]
-                history = (q, t_cur)
+                # After a continuation the secant through the snap would point the wrong way.
+                history = None if relaxed else (q, t_cur)
                 q, t_cur = q_new, t_next
                 xn, _ = state(q, t_cur)
                 for p in potentials:
                     p.update(xn)
-                sub = min(2 * sub, dt)
+                if not relaxed:  # a continued step keeps the step size it was tried at
+                    sub = min(2 * sub, dt)
             else:
                 # Roll the potentials' lagged state (e.g. friction) back to the last converged state.
                 for p in potentials:
                     p.update(x_prev)
-                if options.stabilize and inertia is None:
-                    q_new, it, why = relax(q.copy(), t_next, t_cur, history)
-                    spent += it
-                    if why is None:
-                        history = None  # the secant through a snap would point the wrong way
-                        q, t_cur = q_new, t_next
-                        xn, _ = state(q, t_cur)
-                        for p in potentials:
-                            p.update(xn)
-                        continue
-                    for p in potentials:
-                        p.update(x_prev)
                 if cuts < options.max_cuts:
                     cuts += 1
                     stats["cuts"] += 1

@@ -139,7 +139,7 @@ def pair_clearances(upper: Simulation, lower: Simulation) -> dict[str, float]:
     return {"upper_into_lower_mm": up_w - upper.max_width, "lower_into_upper_mm": low_w - lower.max_width}
 
 
-def mesh_mechanism(mech: Mechanism, size: float, order: int = 2) -> fem.Mesh:
+def mesh_mechanism(mech: Mechanism, size: float, order: int = DockingParams.element_order) -> fem.Mesh:
     """Mesh the mechanism and name its parts: neck, the wires' patches, lattice and shell, exterior."""
     mesh = fem.mesh_polygon(mech.region, size)
     if order == 2:

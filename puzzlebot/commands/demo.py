@@ -39,8 +39,6 @@ def _topology(args: argparse.Namespace, out: Path, done: dict) -> dict:
 
 
 def _docking(args: argparse.Namespace, out: Path, done: dict) -> dict:
-    from dataclasses import replace
-
     from models.docking import DockingParams, coarse, pair_clearances, simulate, summary
     from models.figures import plot_mechanism
     from models.lattice import Design
@@ -58,7 +56,6 @@ def _docking(args: argparse.Namespace, out: Path, done: dict) -> dict:
 def _optimize(args: argparse.Namespace, out: Path, done: dict) -> dict:
     """The paper's random search on both positions (a reduced budget; the paper's is 4 x 64)."""
     import functools
-    from dataclasses import replace
 
     from models.docking import DockingParams, coarse, evaluate, pair_clearances, simulate
     from models.lattice import Design
@@ -72,12 +69,16 @@ def _optimize(args: argparse.Namespace, out: Path, done: dict) -> dict:
                                 population=4)
     constraints = paper_constraints()
     best, sims = {}, {}
-    for position in ("upper", "lower"):
-        res = minimize(functools.partial(evaluate, position=position, params=params), constraints, config,
-                       seed=0, executor=ProcessExecutor(2), log_path=out / f"{position}.jsonl")
-        best[position] = {"best_x": res.best_x, "best_value": res.best_value,
-                          "best_by_generation": res.best_by_generation, "evaluations": res.evaluations}
-        sims[position] = simulate(Design.from_vector(res.best_x), position, params)
+    executor = ProcessExecutor(2)  # one pool for both positions, shut down when done
+    try:
+        for position in ("upper", "lower"):
+            res = minimize(functools.partial(evaluate, position=position, params=params), constraints, config,
+                           seed=0, executor=executor, log_path=out / f"{position}.jsonl")
+            best[position] = {"best_x": res.best_x, "best_value": res.best_value,
+                              "best_by_generation": res.best_by_generation, "evaluations": res.evaluations}
+            sims[position] = simulate(Design.from_vector(res.best_x), position, params)
+    finally:
+        executor.close()
     return {"positions": best, "clearances": pair_clearances(sims["upper"], sims["lower"]), "files": []}
 
 
