@@ -141,9 +141,13 @@ def test_a_lattice_that_does_not_fit_the_tab_is_rejected():
 
 def test_upper_objective_changes_less_than_2_percent_when_the_element_size_is_halved():
     """Issue 4's convergence check at the default resolution (quadratic triangles, 0.8 mm): the uniform upper
-    design gave 14.35 mm^2 at 0.8 mm and 14.13 at 0.4 (1.5 %) when this test was written. The lower position
-    does not meet it: 21.8 / 24.0 / 22.1 / 23.3 mm^2 at 0.8 / 0.6 / 0.5 / 0.4 mm, a 5 % scatter without a
-    trend (which cells fold in the collapsed, contact-bound state shifts with the mesh); see the issue.
+    design gave 14.35 mm^2 at 0.8 mm and 14.13 at 0.4 (1.5 %) when this test was written, and it is smooth in the
+    element size (14.37 / 14.37 / 14.36 at 0.78 / 0.80 / 0.82 mm, 14.29 at 0.6). The lower position does not
+    meet it: 21.7 / 23.2 / 23.6 / 19.9 mm^2 at 0.8 / 0.6 / 0.5 / 0.4 mm, and 22.3 / 23.2 / 22.3 at 0.59 /
+    0.60 / 0.61, 21.7 / 23.6 / 22.4 at 0.49 / 0.50 / 0.51: its crushed, contact-bound end state has several
+    stable equilibria (positive definite tangents at t = 1, energies 87.9-88.5 N mm), and a change of the mesh
+    far below its discretisation error picks another. Neither finer load steps (40) nor a geometric
+    imperfection along the first buckling mode (0.03 or 0.1 mm) removed the scatter; see the issue.
     Linear triangles met it nowhere affordable: their markers moved 10 % between 0.3 and 0.2 mm.
     """
     from dataclasses import replace
