@@ -141,6 +141,9 @@ class RigidPatch:
 class SMAWire:
     """A constant-tension wire, N, between the centroids of two rigid patches, pulling them together.
 
+    A patch on the boundary (every node on it) has the centroid of its boundary line, any other the
+    mean of its nodes.
+
     Its potential is force x current length, so the force acts along the wire;
     both ends become rigid patches. The default ramp is the smooth step.
     """
@@ -243,6 +246,19 @@ def edge_lengths(mesh: Mesh, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     e = mesh.boundary_edges[inside[mesh.boundary_edges].all(axis=1)]
     d = mesh.points[e[:, 1]] - mesh.points[e[:, 0]]
     return e, np.hypot(d[:, 0], d[:, 1])
+
+
+def _patch_centroid(mesh: Mesh, nodes: np.ndarray) -> np.ndarray:
+    """Centroid of a patch: of its boundary line (length-weighted edge midpoints) when every node of it
+    is on the boundary, else of its nodes. For a line patch not the nodes' mean: that moves along the
+    patch with the mesher's node spacing, and with it the wire's line of action (on the docking tab a
+    patch that gained or lost a node tilted the wire enough to move the markers by 0.02 mm)."""
+    edges, lengths = edge_lengths(mesh, nodes)
+    on_boundary = np.isin(nodes, mesh.boundary_edges).all()
+    if not on_boundary or not len(edges) or lengths.sum() == 0:
+        return mesh.points[nodes].mean(axis=0)
+    mids = mesh.points[edges].mean(axis=1)
+    return (lengths[:, None] * mids).sum(axis=0) / lengths.sum()
 
 
 def build_loads(mesh: Mesh, loads: Sequence[Load], thickness: float, nodal_mass: np.ndarray,
@@ -359,7 +375,7 @@ def build_loads(mesh: Mesh, loads: Sequence[Load], thickness: float, nodal_mass:
     wire_terms = []
     for pa, pb, force, ramp in wires:
         a, b = patches[pa], patches[pb]
-        offset = mesh.points[b].mean(axis=0) - mesh.points[a].mean(axis=0)
+        offset = _patch_centroid(mesh, b) - _patch_centroid(mesh, a)
         if np.hypot(*offset) == 0:
             raise LoadError("an SMAWire has patches with coincident centroids (length 0); valid: length > 0 mm")
         wire_terms.append((int(a[0]), int(b[0]), force, ramp, offset))

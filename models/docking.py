@@ -183,6 +183,17 @@ def _interpolate(mesh: fem.Mesh, field_: np.ndarray, points: np.ndarray) -> np.n
         raise ParameterError("markers", np.asarray(points).tolist(), "points inside the mesh", why=str(err)) from None
 
 
+def contact_potentials(mesh: fem.Mesh, params: DockingParams) -> list:
+    """The self-contact barrier of `params` on the mesh's boundary ([] without contact)."""
+    if not params.contact:
+        return []
+    auto = BarrierContact.from_mesh(mesh)  # its dhat: half the median edge, capped at half the closest rest gap
+    # A design with a rest gap narrower than the barrier (a sharp void tip) gets the mesh's own dhat.
+    dhat = auto.dhat if params.dhat is None or 2 * auto.dhat < params.dhat else params.dhat
+    kappa = barrier_stiffness(params.material.mu, dhat, params.thickness, params.contact_scale)
+    return [BarrierContact.from_mesh(mesh, dhat=dhat, kappa=kappa, friction=params.friction)]
+
+
 def simulate(design: Design, position: str, params: DockingParams = DockingParams()) -> Simulation:
     """Solve one docking position. Bad input raises (DesignError, ParameterError); a failed solve does not."""
     t0 = time.perf_counter()
@@ -192,13 +203,7 @@ def simulate(design: Design, position: str, params: DockingParams = DockingParam
     t_mesh = time.perf_counter() - t0
     forces = wire_forces(params.current, mech.wire_lengths, params.sma, params.wire_gains)
     model = fem.ElasticModel(mesh, params.material, thickness=params.thickness)
-    potentials = []
-    if params.contact:
-        auto = BarrierContact.from_mesh(mesh)  # its dhat: half the median edge, capped at half the closest rest gap
-        # A design with a rest gap narrower than the barrier (a sharp void tip) gets the mesh's own dhat.
-        dhat = auto.dhat if params.dhat is None or 2 * auto.dhat < params.dhat else params.dhat
-        kappa = barrier_stiffness(params.material.mu, dhat, params.thickness, params.contact_scale)
-        potentials.append(BarrierContact.from_mesh(mesh, dhat=dhat, kappa=kappa, friction=params.friction))
+    potentials = contact_potentials(mesh, params)
     t1 = time.perf_counter()
     result = fem.solve(model, _loads(mech, mesh, params, forces), potentials,
                        fem.SolverOptions(steps=params.steps, stabilize=params.stabilize))
