@@ -21,7 +21,9 @@ Two claims whose BIC differ by less than `TIE_BIC` cannot be told apart by these
 Few model evaluations: one finite-difference column per parameter at the baseline (cached and reused
 for the linearised fits of every candidate and pair, the intervals and "which sites it moves"), then
 `scipy.optimize.least_squares` with bounds on the real model for the leading candidates, its Jacobian
-kept up to date by Broyden updates instead of new finite differences.
+kept up to date by Broyden updates instead of new finite differences. A parameter whose response is
+not monotone (`Param.scan`) is also scanned across its bounds, and its one-parameter fit starts from
+the best scanned point (bounded Brent between its neighbours) as well as from the linearised one.
 """
 
 from __future__ import annotations
@@ -56,26 +58,35 @@ class Observations:
     site: np.ndarray
     condition: np.ndarray
     component: np.ndarray
+    auxiliary: np.ndarray | None = None
+    """(n,) bool, True for values that enter the fit but not the error metrics (a scale bar beside the
+    specimen: it measures the camera, it is not a marker); None = none."""
 
     def __post_init__(self):
         n = len(self.values)
-        for name in ("sigma", "site", "condition", "component"):
+        if self.auxiliary is None:
+            object.__setattr__(self, "auxiliary", np.zeros(n, bool))
+        for name in ("sigma", "site", "condition", "component", "auxiliary"):
             if len(getattr(self, name)) != n:
                 raise ValueError(f"Observations.{name} has {len(getattr(self, name))} entries; need {n}")
         if not np.all(np.asarray(self.sigma) > 0):
             raise ValueError("Observations.sigma must be > 0 everywhere")
+        if np.all(self.auxiliary):
+            raise ValueError("Observations: every value is auxiliary; the error metrics need at least one")
 
     @property
     def points(self) -> list[tuple[str, str]]:
-        """The (site, condition) pairs in order of first appearance."""
-        return list(dict.fromkeys(zip(self.site.tolist(), self.condition.tolist())))
+        """The scored (site, condition) pairs in order of first appearance (auxiliary values left out)."""
+        keep = ~self.auxiliary
+        return list(dict.fromkeys(zip(self.site[keep].tolist(), self.condition[keep].tolist())))
 
     def vectors(self, r: np.ndarray) -> np.ndarray:
-        """Norm of r over the components of each (site, condition): (points,)."""
-        key = list(zip(self.site.tolist(), self.condition.tolist()))
+        """Norm of r over the components of each scored (site, condition): (points,)."""
+        keep = ~self.auxiliary
+        key = list(zip(self.site[keep].tolist(), self.condition[keep].tolist()))
         idx = {p: i for i, p in enumerate(self.points)}
         out = np.zeros(len(idx))
-        np.add.at(out, [idx[k] for k in key], np.asarray(r, float) ** 2)
+        np.add.at(out, [idx[k] for k in key], np.asarray(r, float)[keep] ** 2)
         return np.sqrt(out)
 
     def noise_floor(self) -> float:
@@ -144,6 +155,7 @@ class Calibration:
         self.params = {f"{e.name}.{p.name}": p for e in model.effects for p in e.params}
         self._f0 = None
         self._cols: dict[str, np.ndarray] = {}
+        self._scans: dict[str, tuple] = {}
         self.evaluations = 0
         self.failed: set[str] = set()
         """Parameters or candidates whose model evaluations failed (reported by diagnose)."""
@@ -172,6 +184,62 @@ class Calibration:
                 self.failed.add(key)
                 self._cols[key] = np.zeros_like(self.f0)
         return self._cols[key]
+
+    def scan(self, key: str) -> tuple[np.ndarray, list]:
+        """The model across a parameter's bounds at `Param.scan` points (cached): (points, predictions).
+
+        Points whose solve fails are left out; the baseline (the `off` value) is always one of them.
+        """
+        if key not in self._scans:
+            p = self.params[key]
+            xs, fs = [p.off], [self.f0]
+            for x in np.linspace(*p.bounds, p.scan):
+                if abs(x - p.off) < 1e-9 * max(1.0, abs(p.off)):
+                    continue
+                try:
+                    fs.append(self.predict({key: float(x)}))
+                    xs.append(float(x))
+                except RuntimeError:  # no mechanism there (e.g. no shell left): that part of the bounds is out
+                    pass
+            order = np.argsort(xs)
+            self._scans[key] = (np.asarray(xs)[order], [fs[i] for i in order])
+        return self._scans[key]
+
+    def _scanned_start(self, key: str):
+        """The best scanned point of a one-parameter fit: (x, prediction, slope there from its neighbours,
+        (left, right) neighbours)."""
+        xs, fs = self.scan(key)
+        c2 = [self.chi2(f) for f in fs]
+        b = int(np.argmin(c2))
+        lo, hi = max(b - 1, 0), min(b + 1, len(xs) - 1)
+        return xs[b], fs[b], (fs[hi] - fs[lo]) / (xs[hi] - xs[lo]), (xs[lo], xs[hi])
+
+    def _bracketed(self, key: str, start) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+        """Minimise chi2 over one scanned parameter between the best scanned point's neighbours (bounded
+        Brent: the response may turn within a scan step, where a gradient step would stall) -> (x, pred,
+        slope there from the nearest evaluated points on either side, evaluations)."""
+        x0, f0, _, (lo, hi) = start
+        seen = {float(x0): f0}
+        xs, fs = self.scan(key)
+        seen.update({float(a): f for a, f in zip(xs, fs) if lo <= a <= hi})
+
+        def chi2_at(x):
+            try:
+                seen[float(x)] = self.predict({key: float(x)})
+            except RuntimeError:
+                return np.inf
+            return self.chi2(seen[float(x)])
+
+        res = optimize.minimize_scalar(chi2_at, bounds=(lo, hi), method="bounded",
+                                       options={"xatol": 0.05 * self.params[key].step, "maxiter": MAX_NFEV})
+        best = min(seen, key=lambda a: self.chi2(seen[a]))
+        # Neighbours closer than a quarter step would measure the remeshing, not the slope.
+        left = [a for a in seen if a < best - 0.25 * self.params[key].step]
+        right = [a for a in seen if a > best + 0.25 * self.params[key].step]
+        a = max(left) if left else best
+        b = min(right) if right else best
+        slope = (seen[b] - seen[a]) / (b - a) if b > a else np.zeros_like(f0)
+        return np.array([best]), seen[best], slope[:, None], int(res.nfev)
 
     def chi2(self, pred) -> float:
         return float(np.sum(((self.obs.values - pred) / self.obs.sigma) ** 2))
@@ -211,6 +279,10 @@ class Calibration:
             pred = base + J @ lin.x
         else:
             x, pred = off, base
+        # A response that is not monotone: also try the best point of a scan across the bounds.
+        start = self._scanned_start(free[0]) if len(free) == 1 and not fixed and self.params[free[0]].scan else None
+        if start is not None and not refine and self.chi2(start[1]) < self.chi2(pred):
+            x, pred, J = np.array([start[0]]), start[1], start[2][:, None]
         nfev = 0
         if refine:
             # Exact value of the switches and the linearised point on the model, then least squares from there.
@@ -244,6 +316,11 @@ class Calibration:
                     return self._failed(names, keys)
                 _, x, pred = state["best"]
                 J = state["J"]
+                if start is not None:  # the local fit, or the bracketed one around the best scanned point
+                    xb, fb, jb, nb = self._bracketed(free[0], start)
+                    nfev += nb
+                    if self.chi2(fb) < self.chi2(pred):
+                        x, pred, J = xb, fb, jb
             else:
                 nfev = 1
                 try:

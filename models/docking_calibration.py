@@ -31,12 +31,11 @@ import shapely
 from shapely.geometry import Polygon
 
 import fem
-from fem.contact import BarrierContact, barrier_stiffness
-from models.docking import DockingParams, _interpolate, _loads, mesh_mechanism
+from models.docking import DockingParams, _interpolate, _loads, contact_potentials, mesh_mechanism
 from models.effects import PARAMS, REGISTRY, check_values, read_config
 from models.errors import ParameterError
 from models.lattice import Design
-from models.measurement import Measurement
+from models.measurement import Measurement, ScaleBar
 from models.mechanism import build_mechanism
 from models.sma import wire_forces
 
@@ -50,6 +49,8 @@ DATA_MESH = 0.7  # mm: synthetic data come from this finer mesh by default
 CHECK_MESH = 0.75  # the model's discretisation error is estimated against a mesh this much finer
 TARGET_MM = 20.0  # length of the scale bar the "target" probe proposes
 DATA_CURRENTS = (0.2, 0.3)  # A: below the buckling of the uniform upper design, where meshes agree
+SWEEP_CURRENTS = (0.2, 0.3, 0.35)  # A: the benchmark's protocol; the third level separates stiffening (0.4 A buckles)
+MARKER_RADIUS = 0.3  # mm: an ink dot 0.6 mm across; its centroid follows the mean displacement of its material
 
 
 @dataclass(frozen=True)
@@ -182,30 +183,55 @@ def _solve(ph: Physics):
         node = int(np.argmin(np.linalg.norm(mesh.points - np.asarray(point), axis=1)))
         loads.append(fem.NodalForce(np.array([node]), tuple(force), ramp="smooth"))
     model = fem.ElasticModel(mesh, params.material, thickness=params.thickness)
-    contact = BarrierContact.from_mesh(mesh, dhat=None, friction=0.0, kappa=1.0)
-    kappa = barrier_stiffness(params.material.mu, contact.dhat, params.thickness, params.contact_scale)
-    potentials = [BarrierContact.from_mesh(mesh, dhat=contact.dhat, kappa=kappa, friction=0.0)]
+    # The docking model's barrier (its fixed dhat: one derived from the mesh moves with every geometry change).
+    potentials = contact_potentials(mesh, params)
     if ph.friction:
         potentials.append(SubstrateFriction(mesh.points, model.lumped_mass * G, ph.friction))
     result = fem.solve(model, loads, potentials, fem.SolverOptions(steps=params.steps))
     return mesh, result.displacement, bool(result.converged), mech
 
 
-def displacement_at(ph: Physics, points: np.ndarray) -> np.ndarray:
-    """Displacement (m, 2), mm, at points of the reference mesh, relative to the rest state under the same
-    dead loads (the reference image is taken with gravity already acting)."""
+def _dot_samples(radius: float) -> np.ndarray:
+    """(19, 2) points covering a disc of `radius` evenly (centre, and rings of 6 and 12), mm."""
+    rings = [np.zeros((1, 2))]
+    for r, k in ((radius / 2, 6), (radius, 12)):
+        a = 2 * np.pi * np.arange(k) / k
+        rings.append(r * np.column_stack([np.cos(a), np.sin(a)]))
+    return np.vstack(rings)
+
+
+def _dot_mean(mesh, region, u: np.ndarray, points: np.ndarray, radius: float) -> np.ndarray:
+    """Mean displacement (m, 2) over the material of a disc of `radius` around each point (a marker dot)."""
+    points = np.asarray(points, float)
+    if radius <= 0:
+        return _interpolate(mesh, u, points)
+    s = (points[:, None, :] + _dot_samples(radius)[None]).reshape(-1, 2)
+    inside = shapely.contains_xy(region, s[:, 0], s[:, 1]).reshape(len(points), -1)
+    inside[:, 0] |= ~inside.any(axis=1)  # a dot with no material sample: its centre (which then must be inside)
+    d = np.zeros((len(points), 2))
+    flat = inside.ravel()
+    d_s = np.zeros((len(s), 2))
+    d_s[flat] = _interpolate(mesh, u, s[flat])
+    d = (d_s.reshape(len(points), -1, 2) * inside[..., None]).sum(axis=1) / inside.sum(axis=1)[:, None]
+    return d
+
+
+def displacement_at(ph: Physics, points: np.ndarray, radius: float = MARKER_RADIUS) -> np.ndarray:
+    """Displacement (m, 2), mm, of marker dots of `radius` centred at points of the reference mesh: the mean
+    over the dot's material, which its centroid follows. Relative to the rest state under the same dead
+    loads (the reference image is taken with gravity already acting)."""
     try:
-        mesh, u, ok, _ = _solve(ph)
+        mesh, u, ok, mech = _solve(ph)
     except ParameterError as exc:  # the effect values give no valid mechanism (e.g. no side shell left)
         raise SolveFailed(ph, str(exc)) from None
     if not ok:
         raise SolveFailed(ph)
-    d = _interpolate(mesh, u, np.asarray(points, float))
+    d = _dot_mean(mesh, mech.region, u, points, radius)
     if any(ph.gravity) or ph.extra_force:
         rest = replace(ph, current=0.0, extra_force=())
         if any(rest.gravity):
-            mesh0, u0, _, _ = _solve(rest)
-            d = d - _interpolate(mesh0, u0, np.asarray(points, float))
+            mesh0, u0, _, mech0 = _solve(rest)
+            d = d - _dot_mean(mesh0, mech0.region, u0, points, radius)
     return d
 
 
@@ -252,11 +278,23 @@ class DockingMarkerModel:
         self.model_error = (config.model_error_mm if config.model_error_mm is not None
                             else float(np.sqrt(np.mean(self.systematic**2))))
         sigma = np.sqrt(np.broadcast_to(data.sigma[None, :, None], (lv, m, 2)) ** 2 + self.model_error**2)
+        levels = [f"{c:g} A" for c in data.currents]
+        values, sig = [data.displacement.ravel()], [sigma.ravel()]
+        site = [np.repeat(np.tile(np.array(data.marker_ids), lv), 2)]
+        cond = [np.repeat(np.repeat(levels, m), 2)]
+        bar = data.scale_bar
+        if bar is not None:
+            # The bar's end-to-end vector as read at rest, against its true one; its ends' motion at each level.
+            values += [np.diff(bar.reference, axis=0).ravel() - bar.vector, (bar.measured - bar.reference).ravel()]
+            sig.append(np.full(2 + 4 * lv, bar.sigma))
+            site.append(np.array(["scale_bar"] * 2 + [f"scale_bar_{e}" for _ in levels for e in (0, 0, 1, 1)]))
+            cond.append(np.array(["rest"] * 2 + [c for c in levels for _ in range(4)]))
+            self.systematic = np.concatenate([self.systematic, np.zeros(2 + 4 * lv)])
+        n_bar = sum(len(v) for v in values[1:])
         self.observations = Observations(
-            values=data.displacement.ravel(), sigma=sigma.ravel(),
-            site=np.repeat(np.tile(np.array(data.marker_ids), lv), 2),
-            condition=np.repeat(np.repeat([f"{c:g} A" for c in data.currents], m), 2),
-            component=np.tile(["x", "y"], lv * m))
+            values=np.concatenate(values), sigma=np.concatenate(sig), site=np.concatenate(site),
+            condition=np.concatenate(cond), component=np.tile(["x", "y"], len(np.concatenate(values)) // 2),
+            auxiliary=np.r_[np.zeros(lv * m * 2, bool), np.ones(n_bar, bool)])
         self.noise = float(np.sqrt(np.mean(data.sigma**2)))
 
     def _physics(self, values, current, mesh_size=None):
@@ -271,7 +309,16 @@ class DockingMarkerModel:
         return np.stack([camera(v, displacement_at(self._physics(values, c), points)) for c in currents])
 
     def predict(self, values: dict) -> np.ndarray:
-        return self.fields(values).ravel()
+        markers = self.fields(values).ravel()
+        bar = self.data.scale_bar
+        if bar is None:
+            return markers
+        v = {**self.config.effects, **values}
+        b = bar.vector[None]
+        zero = np.zeros((1, 2))
+        read = camera(v, b) - camera(v, zero) - b  # scale and rotation seen in the bar at rest
+        moved = np.tile(camera(v, zero), (len(self.data.currents), 2, 1))  # a still bar moves by the offset only
+        return np.concatenate([markers, read.ravel(), moved.ravel()])
 
     def mesh(self, values: dict | None = None, level: int = -1):
         """The reference mesh, displacement field and mechanism of a level (for figures)."""
@@ -323,11 +370,12 @@ class DockingMarkerModel:
 
 def synthesize(values: dict, *, position: str = "upper", design=(5, 5, 5, 5, 5, 5, 5, 5),
                currents=DATA_CURRENTS, noise_mm: float = 0.02, placement_mm: float = 0.05, seed: int = 0,
-               mesh_size: float = DATA_MESH, extra_force=()) -> Measurement:
+               mesh_size: float = DATA_MESH, extra_force=(), scale_bar: bool = True) -> Measurement:
     """A measurement made by the forward model with hidden effects, on a finer mesh, with noise.
 
     Markers sit at the lattice-shell interface points of the true geometry, each placed with an error
     (placement_mm, one sigma); positions are then read with noise (noise_mm, one sigma per coordinate).
+    With `scale_bar`, a TARGET_MM bar lies still along x below the neck and is read in every image too.
     The file records the noise level, never the effects.
     """
     values = check_values(dict(values))
@@ -339,9 +387,19 @@ def synthesize(values: dict, *, position: str = "upper", design=(5, 5, 5, 5, 5, 
     ref = true_ref + rng.normal(0.0, noise_mm, true_ref.shape)
     measured = true_ref[None] + disp + rng.normal(0.0, noise_mm, disp.shape)
     ids = [f"{side}{k + 1}" for side in "LR" for k in range(len(mech.markers) // 2)]
+    bar = None
+    if scale_bar:
+        ends = np.array([[-TARGET_MM / 2, -4.0], [TARGET_MM / 2, -4.0]])
+        zero = np.zeros((1, 2))
+        seen = camera(values, ends) - camera(values, zero)  # read through the camera's scale and rotation
+        moved = seen[None] + camera(values, zero)[None]
+        bar = ScaleBar(length=TARGET_MM, angle_deg=0.0, reference=seen + rng.normal(0.0, noise_mm, seen.shape),
+                       measured=np.repeat(moved, len(currents), axis=0)
+                       + rng.normal(0.0, noise_mm, (len(currents), 2, 2)), sigma=noise_mm * np.sqrt(2.0))
     # The reference reading's noise enters every displacement: the per-coordinate sigma of a displacement.
     return Measurement(position=position, design=tuple(float(x) for x in design), currents=tuple(currents),
                        marker_ids=tuple(ids), reference=ref, measured=measured,
                        sigma=np.full(len(ids), noise_mm * np.sqrt(2.0)),
                        nominal={"lattice_beam_mm": 0.95, "top_shell_mm": 1.5, "out_of_plane_mm": 10.0},
-                       notes=f"synthetic: {len(currents)} levels, marker noise {noise_mm:g} mm (seed {seed})")
+                       notes=f"synthetic: {len(currents)} levels, marker noise {noise_mm:g} mm (seed {seed})",
+                       scale_bar=bar)

@@ -32,6 +32,9 @@ class Param:
     """Finite-difference step of its sensitivity: large enough to stand above the remeshing noise."""
     discrete: bool = False
     """True for an on/off switch (values `off` or `bounds[1]` only)."""
+    scan: int = 0
+    """Points of a scan across the bounds before the local fit (0: none), for a response that is not
+    monotone: geometry that moves the lattice's features past markers that stay where they are."""
 
 
 @dataclass(frozen=True)
@@ -52,7 +55,7 @@ REGISTRY: tuple[Effect, ...] = (
            (Param("offset_mm", "mm", 0.0, (-0.3, 0.3), 0.1),)),
     Effect("shell_thickness", "shell between the lattice top and the tab's free end thicker than 1.5 mm "
                               "(the lattice sits that much lower)",
-           (Param("offset_mm", "mm", 0.0, (-0.5, 0.5), 0.2),)),
+           (Param("offset_mm", "mm", 0.0, (-0.5, 0.5), 0.2, scan=11),)),
     Effect("sma_gain", "every SMA wire pulls harder or softer than F = 0.18 I L (coil batch, temperature)",
            (Param("gain", "1", 1.0, (0.5, 1.5), 0.1),)),
     Effect("wire_imbalance", "the two wires' forces differ (inconsistent wire lengths): lower x (1+d), upper x (1-d) "

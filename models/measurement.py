@@ -18,6 +18,11 @@ Format `puzzlebot-measurement`, version 1 (JSON object; lengths in mm, currents 
          "measured": [[x, y], [x, y]],            # one position per current level, mm
          "sigma_mm": 0.028}                       # optional: this marker's uncertainty, mm (below)
       ],
+      "scale_bar": {                              # optional: a rigid bar beside the specimen (below)
+        "length_mm": 20.0, "angle_deg": 0.0,      # its true length and direction in the tab frame
+        "reference": [[x, y], [x, y]],            # its two ends at rest, mm
+        "measured": [[[x, y], [x, y]], ...],      # its two ends at each current level, mm
+        "sigma_mm": 0.028},                       # optional, as a marker's
       "notes": "free text"                        # optional
     }
 
@@ -28,6 +33,16 @@ the one-sigma uncertainty of each coordinate of the marker's *displacement*
 (measured minus reference), i.e. of both readings combined: sqrt(2) times the
 reading noise when the two images are equally sharp.
 A malformed file raises `MeasurementError` naming the field.
+
+The scale bar is a ruler (or any rigid part of known length) lying still in
+the camera's view, read in every image like the markers. It moves with no
+load, so it measures the camera alone: its length and direction in the
+reference image give the camera's scale and rotation, its ends' apparent
+motion between images the frame offset. Without it those look like physics
+(a weaker SMA and a camera that shrinks every displacement are the same
+thing to the markers). The markers' reference positions are taken to be in
+the tab frame (registered to the design), so the camera shows in
+displacements and in the bar only.
 
 CSV import (`from_csv`): one row per marker and level, with the header
 `marker,current_a,x_ref_mm,y_ref_mm,x_mm,y_mm[,sigma_mm]`; the specimen
@@ -75,6 +90,7 @@ class Measurement:
     """(markers,) one-sigma uncertainty of each coordinate of a marker's displacement, mm."""
     nominal: dict = field(default_factory=dict)
     notes: str = ""
+    scale_bar: "ScaleBar | None" = None
 
     @property
     def displacement(self) -> np.ndarray:
@@ -91,12 +107,60 @@ class Measurement:
                          "measured": self.measured[:, i].tolist(), "sigma_mm": float(self.sigma[i])}
                         for i, m in enumerate(self.marker_ids)],
             "notes": self.notes,
+            **({"scale_bar": self.scale_bar.to_json()} if self.scale_bar is not None else {}),
         }
 
     def save(self, path) -> Path:
         from puzzlebot.io import write_json_atomic
 
         return write_json_atomic(path, self.to_json())
+
+
+@dataclass(frozen=True, eq=False)
+class ScaleBar:
+    """A rigid bar of known length lying still beside the specimen, read in every image (see the module doc)."""
+
+    length: float
+    """True length, mm."""
+    angle_deg: float
+    """True direction in the tab frame, degrees from x."""
+    reference: np.ndarray
+    """(2, 2) its ends read at rest, mm."""
+    measured: np.ndarray
+    """(levels, 2, 2) its ends read at each level, mm."""
+    sigma: float
+    """One-sigma uncertainty of each coordinate of a difference of two readings, mm (as a marker's)."""
+
+    @property
+    def vector(self) -> np.ndarray:
+        """The bar's true end-to-end vector in the tab frame, mm."""
+        a = np.radians(self.angle_deg)
+        return self.length * np.array([np.cos(a), np.sin(a)])
+
+    def to_json(self) -> dict:
+        return {"length_mm": self.length, "angle_deg": self.angle_deg, "reference": self.reference.tolist(),
+                "measured": self.measured.tolist(), "sigma_mm": self.sigma}
+
+
+def _scale_bar(obj: dict, levels: int, default_sigma) -> ScaleBar:
+    where = "scale_bar"
+    bar = _require(obj, where, "", dict)
+    length = positive(f"{where}.length_mm", _require(bar, "length_mm", where, object))
+    angle = _number(f"{where}.angle_deg", bar.get("angle_deg", 0.0))
+    ends = lambda name, v: np.array([_point(f"{name}[{k}]", p) for k, p in enumerate(v)])  # noqa: E731
+    ref = _require(bar, "reference", where, list)
+    if len(ref) != 2:
+        raise MeasurementError(f"{where}.reference", f"has {len(ref)} points; expected its two ends")
+    meas = _require(bar, "measured", where, list)
+    if len(meas) != levels:
+        raise MeasurementError(f"{where}.measured", f"has {len(meas)} entries; expected one per current level "
+                                                    f"({levels})")
+    for k, m in enumerate(meas):
+        if not isinstance(m, list) or len(m) != 2:
+            raise MeasurementError(f"{where}.measured[{k}]", f"{m!r} is not a pair of ends [[x, y], [x, y]]")
+    return ScaleBar(length=length, angle_deg=angle, reference=ends(f"{where}.reference", ref),
+                    measured=np.array([ends(f"{where}.measured[{k}]", m) for k, m in enumerate(meas)]),
+                    sigma=entry_sigma(bar, where, default_sigma))
 
 
 def _number(name: str, value) -> float:
@@ -221,9 +285,10 @@ def from_json(obj) -> Measurement:
                                                         f"level ({len(currents)})")
         meas.append([_point(f"{where}.measured[{k}]", p) for k, p in enumerate(levels)])
         sig.append(entry_sigma(m, where, noise))
+    bar = _scale_bar(obj, len(currents), noise) if "scale_bar" in obj else None
     return Measurement(position=position, design=design, currents=currents, marker_ids=tuple(ids),
                        reference=np.array(ref), measured=np.array(meas).transpose(1, 0, 2), sigma=np.array(sig),
-                       nominal=dict(nominal), notes=str(obj.get("notes", "")))
+                       nominal=dict(nominal), notes=str(obj.get("notes", "")), scale_bar=bar)
 
 
 def load(path) -> Measurement:

@@ -19,7 +19,7 @@ HELP = "diagnose over the registry: runtime of one diagnose, and recovery of eve
 # A realistic magnitude of each effect ('effect.param' -> value) and why.
 REALISTIC = {
     "beam_thickness": {"beam_thickness.offset_mm": 0.1},          # the paper's measured mould error
-    "shell_thickness": {"shell_thickness.offset_mm": 0.3},        # FDM mould, 0.4 mm nozzle
+    "shell_thickness": {"shell_thickness.offset_mm": 0.27},       # FDM mould, 0.4 mm nozzle (off the scan grid)
     "sma_gain": {"sma_gain.gain": 0.85},                          # coil batch / ambient temperature
     "wire_imbalance": {"wire_imbalance.d": 0.2},                  # wire lengths off by ~ 20 %
     "wire_shift": {"wire_shift.dy_mm": 1.0},                      # a wire out of its channel
@@ -37,14 +37,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-sweep", action="store_true", help="time one diagnose only")
     p.add_argument("--noise-mm", type=float, default=0.02)
     p.add_argument("--effects", default=None, help="comma-separated subset of the sweep")
+    p.add_argument("--currents", default=None,
+                   help="comma-separated current levels of the sweep's files, A (default: SWEEP_CURRENTS, "
+                        "three levels: the third one tells stiffening from a thicker beam)")
 
 
-def sweep_case(name: str, truth: dict, noise_mm: float, seed: int) -> dict:
+def sweep_case(name: str, truth: dict, noise_mm: float, seed: int, currents) -> dict:
     """Hide `truth`, diagnose, and compare: the numbers of one row of the sweep."""
     from models.calibration import Calibration
     from models.docking_calibration import DockingMarkerModel, synthesize
 
-    data = synthesize(truth, noise_mm=noise_mm, seed=seed)
+    data = synthesize(truth, noise_mm=noise_mm, seed=seed, currents=currents)
     t0 = time.perf_counter()
     cal = Calibration(DockingMarkerModel(data))
     diag = cal.diagnose()
@@ -82,8 +85,12 @@ def run(args: argparse.Namespace) -> dict:
               "model_evaluations": diag["model_evaluations"], "verdict": diag["verdict"]}
     if not args.no_sweep:
         names = args.effects.split(",") if args.effects else list(REALISTIC)
-        cases = [sweep_case(n, REALISTIC[n], args.noise_mm, seed=10 + i) for i, n in enumerate(names)]
-        none = synthesize({}, noise_mm=args.noise_mm, seed=99)
+        currents = (tuple(float(c) for c in args.currents.split(",")) if args.currents
+                    else docking_calibration.SWEEP_CURRENTS)
+        result["sweep_currents"] = list(currents)
+        cases = [sweep_case(n, REALISTIC[n], args.noise_mm, seed=10 + i, currents=currents)
+                 for i, n in enumerate(names)]
+        none = synthesize({}, noise_mm=args.noise_mm, seed=99, currents=currents)
         d0 = Calibration(DockingMarkerModel(none)).diagnose()
         result["cases"] = cases
         result["no_effect"] = {"verdict": d0["verdict"], "claimed": d0["claimed"], "status": d0["status"]}

@@ -200,8 +200,14 @@ def _compare(args) -> dict:
         return _compare_slip(model, args)
     pred = model.fields({})
     data = model.data
-    result = error_summary(model.observations, pred.ravel())
+    result = error_summary(model.observations, model.predict({}))
     err = data.displacement - pred
+    bar = data.scale_bar
+    if bar is not None:  # what the bar says of the camera: its length and direction as read at rest
+        v = np.diff(bar.reference, axis=0)[0]
+        result["scale_bar"] = {"length_mm": bar.length, "length_read_mm": float(np.hypot(*v)),
+                               "angle_deg": bar.angle_deg, "angle_read_deg": float(np.degrees(np.arctan2(v[1], v[0]))),
+                               "moved_mm": (bar.measured - bar.reference).mean(axis=(0, 1)).tolist()}
     result["markers"] = [{"id": mid, "current_a": c, "measured_mm": data.displacement[k, i].tolist(),
                           "predicted_mm": pred[k, i].tolist(), "error_mm": err[k, i].tolist(),
                           "error_norm_mm": float(np.hypot(*err[k, i]))}

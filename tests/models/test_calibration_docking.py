@@ -2,8 +2,10 @@
 
 The data come from `synthesize` on a finer mesh than the model's (DATA_MESH < MODEL_MESH), with marker
 noise and placement error; the truth is passed only inside the test that hid it. The suite runs a
-representative subset of the registry (one geometric, one load, one camera effect); the benchmark
-`puzzlebot bench calibration` sweeps all of it.
+representative subset of the registry (one geometric, two load, one camera effect); the benchmark
+`puzzlebot bench calibration` sweeps all of it on three-level files (the shell offset, whose response
+turns within its bounds, is visible only there; its scan is tested on an analytic model in
+test_calibration_engine.py).
 """
 
 import functools
@@ -21,13 +23,13 @@ NOISE = 0.02
 
 
 @functools.cache
-def _data(truth: tuple, seed: int, extra_force=()):
-    return synthesize(dict(truth), noise_mm=NOISE, seed=seed, extra_force=extra_force)
+def _data(truth: tuple, seed: int, extra_force=(), bar=True):
+    return synthesize(dict(truth), noise_mm=NOISE, seed=seed, extra_force=extra_force, scale_bar=bar)
 
 
 @functools.cache
-def _diagnose(truth: tuple, seed: int, extra_force=()):
-    cal = Calibration(DockingMarkerModel(_data(truth, seed, extra_force)))
+def _diagnose(truth: tuple, seed: int, extra_force=(), bar=True):
+    cal = Calibration(DockingMarkerModel(_data(truth, seed, extra_force, bar)))
     return cal.diagnose()
 
 
@@ -38,13 +40,15 @@ def test_the_data_come_from_another_mesh_and_do_not_name_their_effects(tmp_path)
     text = json.dumps(obj)
     for name in BY_NAME:
         assert name not in text
-    assert set(obj) == {"format", "version", "specimen", "actuation", "markers", "notes"}
+    assert set(obj) == {"format", "version", "specimen", "actuation", "markers", "notes", "scale_bar"}
     assert all(set(m) == {"id", "reference", "measured", "sigma_mm"} for m in obj["markers"])
+    assert set(obj["scale_bar"]) == {"length_mm", "angle_deg", "reference", "measured", "sigma_mm"}
 
 
 @pytest.mark.parametrize("truth", [
     (("beam_thickness.offset_mm", 0.1),),             # the paper's thicker beams
     (("wire_imbalance.d", 0.2),),                      # inconsistent wire lengths
+    (("sma_gain.gain", 0.85),),                        # told from the camera's scale by the scale bar
     (("camera_rotation.angle_deg", 5.0),),             # the camera, not physics
 ], ids=lambda t: t[0][0].split(".")[0])
 def test_a_hidden_effect_is_ranked_first_fitted_and_brings_the_error_to_the_noise_floor(truth):
@@ -118,8 +122,9 @@ def test_cli_contract(tmp_path, capsys):
 
 
 def test_look_alikes_are_reported_with_the_measurement_that_separates_them():
-    # a weaker SMA and a camera scale error both shrink every displacement by about the same factor
-    diag = _diagnose((("sma_gain.gain", 0.85),), 5)
+    # a weaker SMA and a camera scale error both shrink every displacement by about the same factor:
+    # without the scale bar in the images the markers alone cannot tell them apart
+    diag = _diagnose((("sma_gain.gain", 0.85),), 5, bar=False)
     assert "sma_gain" in [r["effect"] for r in diag["ranking"][:2]]
     if diag["verdict"] != "sma_gain":
         assert diag["verdict"] is None

@@ -247,3 +247,46 @@ def test_draws_of_the_models_own_error_widen_the_interval_by_their_rms_shift():
     h0 = half(Line())
     assert half(Line(0.05 * x)) == pytest.approx(np.hypot(h0, 0.05))
     assert half(Line(np.stack([0.05 * x, -0.05 * x]))) == pytest.approx(np.hypot(h0, 1.959964 * 0.05))
+
+
+class Wavy:
+    """A response that turns within its bounds: ux = sin(4 x), uy = 0.3 x per site. Data made at x = 0.7,
+    past the crest at pi / 8, have the ux of x = 0.08 as well, where a fit started at 0 stops (the shell
+    offset moving the lattice past the markers does this)."""
+
+    def __init__(self, truth=None, scan=11, sigma=0.01, seed=0):
+        self.effects = (Effect("wave", "a non-monotone response", (Param("x", "1", 0.0, (-1.0, 1.0), 0.1, scan=scan),)),)
+        self.w = np.linspace(0.5, 1.5, 6)
+        n = 12
+        y = np.zeros(n) if truth is None else self.predict({"wave.x": truth})
+        y = y + np.random.default_rng(seed).normal(0, sigma, n)
+        self.observations = Observations(values=y, sigma=np.full(n, sigma), site=np.repeat(SITES, 2),
+                                         condition=np.full(n, "1"), component=np.tile(["x", "y"], 6))
+
+    def predict(self, v):
+        x = v.get("wave.x", 0.0)
+        return np.column_stack([self.w * np.sin(4 * x), 0.3 * self.w * x]).ravel()
+
+
+def test_a_scanned_effect_is_fitted_where_its_response_has_turned():
+    truth = 0.7
+    diag = Calibration(Wavy(truth)).diagnose()
+    best = diag["ranking"][0]["params"]["wave.x"]
+    assert diag["verdict"] == "wave"
+    assert abs(best["value"] - truth) < 0.01 and best["ci95"][0] < truth < best["ci95"][1], best
+    # without the scan the same data stall at the crest nearest the start
+    stalled = Calibration(Wavy(truth, scan=0)).diagnose()["ranking"][0]["params"]["wave.x"]["value"]
+    assert abs(stalled - truth) > 0.2, stalled
+
+
+def test_auxiliary_observations_enter_the_fit_but_not_the_error_metrics():
+    obs = Observations(values=np.array([3.0, 4.0, 30.0, 40.0]), sigma=np.full(4, 0.1),
+                       site=np.array(["m", "m", "bar", "bar"]), condition=np.full(4, "1"),
+                       component=np.array(["x", "y", "x", "y"]), auxiliary=np.array([False, False, True, True]))
+    err = error_summary(obs, np.zeros(4))
+    assert err["mean_error_mm"] == pytest.approx(5.0) and err["max_error_mm"] == pytest.approx(5.0)
+    assert err["chi2"] == pytest.approx((9 + 16 + 900 + 1600) / 0.01)
+    assert [c["site"] for c in err["concentrated_at"]] == ["m"]
+    with pytest.raises(ValueError, match="auxiliary"):
+        Observations(values=np.zeros(2), sigma=np.ones(2), site=np.array(["a", "a"]), condition=np.full(2, "1"),
+                     component=np.array(["x", "y"]), auxiliary=np.ones(2, bool))
