@@ -32,8 +32,10 @@ def main(argv=None):
     p.add_argument("--smoke", action="store_true", help="fit the one effect instead of diagnosing all")
     args = p.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
-    path = synthesize(HIDDEN, seed=1).save(args.out / "specimen.json")
-    model = DockingMarkerModel(load(path), ModelConfig())
+    # --smoke: linear triangles (data at 0.7 mm, the model at 0.8), 3-5 times cheaper and stiff in bending
+    quick = dict(mesh_size=0.7, order=1) if args.smoke else {}
+    path = synthesize(HIDDEN, seed=1, **quick).save(args.out / "specimen.json")
+    model = DockingMarkerModel(load(path), ModelConfig(mesh_size=0.8, element_order=1) if args.smoke else ModelConfig())
     engine = Calibration(model)
     before = error_summary(model.observations, engine.none().pred)
     print(f"nominal model: mean marker error {before['mean_error_mm']:.3f} mm")

@@ -226,8 +226,8 @@ class Calibration:
         def chi2_at(x):
             try:
                 seen[float(x)] = self.predict({key: float(x)})
-            except RuntimeError:
-                return np.inf
+            except RuntimeError:  # no solution there: worse than anything seen (finite, for the parabolic steps)
+                return 1e30
             return self.chi2(seen[float(x)])
 
         res = optimize.minimize_scalar(chi2_at, bounds=(lo, hi), method="bounded",

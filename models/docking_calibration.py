@@ -42,14 +42,17 @@ from models.sma import wire_forces
 G = 9810.0  # mm/s^2
 PLANE_STRAIN_NU = 0.45  # Poisson's ratio of the compressible law the plane-strain effect switches to
 FRICTION_SLIP = 0.01  # mm: slip below which substrate friction is a smooth stick
-MODEL_MESH = 0.8  # mm: the calibration model's default element size (a few seconds per solve)
-MODEL_ORDER = 1  # linear triangles: the loop solves the model hundreds of times, and its currents stay below
-# the lattice's buckling, where linear and quadratic elements differ least
-DATA_MESH = 0.7  # mm: synthetic data come from this finer mesh by default
+MODEL_MESH = 1.0  # mm: the calibration model's default element size (quadratic: 1-1.5 s per solve)
+MODEL_ORDER = 2  # quadratic triangles: linear ones lock in the lattice's beam bending, and moved the markers
+# a third less under gravity at 0.8 mm (0.022 against 0.070 mm) while their own error did not fall with h
+# (0.013-0.014 mm between 0.8 / 0.6, 0.5 / 0.375 and 0.4 / 0.3 mm); quadratic: 0.004 mm at 1.0 / 0.75
+SOLVE_STEPS = 4  # load steps of a calibration solve: below the buckling the end state is the same to
+# 1e-4 mm as with the docking model's 10, at half the cost
+DATA_MESH = 0.8  # mm: synthetic data come from this finer mesh by default
 CHECK_MESH = 0.75  # the model's discretisation error is estimated against a mesh this much finer
 TARGET_MM = 20.0  # length of the scale bar the "target" probe proposes
-DATA_CURRENTS = (0.2, 0.3)  # A: below the buckling of the uniform upper design, where meshes agree
-SWEEP_CURRENTS = (0.2, 0.3, 0.35)  # A: the benchmark's protocol; the third level separates stiffening (0.4 A buckles)
+DATA_CURRENTS = (0.2, 0.3)  # A: below the snap-through of the uniform upper design (about 0.33 A)
+SWEEP_CURRENTS = (0.2, 0.25, 0.3)  # A: the benchmark's protocol, three levels below the snap (about 0.33 A)
 MARKER_RADIUS = 0.3  # mm: an ink dot 0.6 mm across; its centroid follows the mean displacement of its material
 
 
@@ -61,6 +64,8 @@ class Physics:
     design: tuple[float, ...]
     current: float
     mesh_size: float
+    order: int = MODEL_ORDER
+    """Element order, 1 or 2."""
     beam_offset: float = 0.0
     shell_offset: float = 0.0
     gain: float = 1.0
@@ -74,12 +79,13 @@ class Physics:
     """((x, y) point, (fx, fy) N): a dead force on the node nearest the point, outside every effect (for tests)."""
 
 
-def physics_of(values: dict, position: str, design, current: float, mesh_size: float, extra_force=()) -> Physics:
+def physics_of(values: dict, position: str, design, current: float, mesh_size: float, extra_force=(),
+               order: int = MODEL_ORDER) -> Physics:
     """The solve that the effect values (full 'effect.param' keys, missing = off) call for."""
     v = {k: p.off for k, p in PARAMS.items()}
     v.update(values)
     return Physics(position=position, design=tuple(float(x) for x in design), current=float(current),
-                   mesh_size=float(mesh_size), beam_offset=v["beam_thickness.offset_mm"],
+                   mesh_size=float(mesh_size), order=int(order), beam_offset=v["beam_thickness.offset_mm"],
                    shell_offset=v["shell_thickness.offset_mm"], gain=v["sma_gain.gain"],
                    imbalance=v["wire_imbalance.d"], wire_shift=v["wire_shift.dy_mm"], c20=v["stiffening.c20_mpa"],
                    plane_strain=v["plane_strain.on"] > 0.5, gravity=(v["gravity.gx_g"], v["gravity.gy_g"]),
@@ -169,9 +175,9 @@ def _solve(ph: Physics):
     mech = build_mechanism(Design.from_vector(ph.design, mp.lattice), ph.position, mp)
     ends = [np.asarray(c) for a, b in mech.patches for line in (a, b) for c in (line.coords[0], line.coords[-1])]
     mech = replace(mech, region=_with_vertices(mech.region, ends))
-    mesh = mesh_mechanism(mech, ph.mesh_size, MODEL_ORDER)
+    mesh = mesh_mechanism(mech, ph.mesh_size, ph.order)
     params = replace(base, mechanism=mp, current=ph.current, material=_material(ph), mesh_size=ph.mesh_size,
-                     element_order=MODEL_ORDER,
+                     element_order=ph.order,
                      wire_gains=(1 + ph.imbalance, 1 - ph.imbalance))
     sma = replace(params.sma, k=params.sma.k * ph.gain)
     forces = wire_forces(ph.current, mech.wire_lengths, sma, params.wire_gains)
@@ -187,7 +193,7 @@ def _solve(ph: Physics):
     potentials = contact_potentials(mesh, params)
     if ph.friction:
         potentials.append(SubstrateFriction(mesh.points, model.lumped_mass * G, ph.friction))
-    result = fem.solve(model, loads, potentials, fem.SolverOptions(steps=params.steps))
+    result = fem.solve(model, loads, potentials, fem.SolverOptions(steps=SOLVE_STEPS))
     return mesh, result.displacement, bool(result.converged), mech
 
 
@@ -245,19 +251,28 @@ class SolveFailed(RuntimeError):
 
 @dataclass(frozen=True)
 class ModelConfig:
-    """The user's model: element size and the effects switched on ('effect.param' -> value)."""
+    """The user's model: element size and order, and the effects switched on ('effect.param' -> value)."""
 
     mesh_size: float = MODEL_MESH
     effects: dict = field(default_factory=dict)
     model_error_mm: float | None = None
     """One-sigma discretisation error of the model per coordinate, mm; None estimates it (two extra solves)."""
+    element_order: int = MODEL_ORDER
+    """2: quadratic triangles (the default); 1: linear, 3-5 times cheaper and stiff in bending (tests)."""
+
+    def __post_init__(self):
+        if self.element_order not in (1, 2):
+            raise ParameterError("element_order", self.element_order, "1 or 2")
+        if not self.mesh_size > 0:
+            raise ParameterError("mesh_size", self.mesh_size, "(0, inf) mm")
 
     @classmethod
     def from_toml(cls, path) -> "ModelConfig":
-        """Read `[model] mesh_size, model_error_mm` and `[effects.NAME] PARAM = VALUE` tables."""
-        model, effects = read_config(path, ("mesh_size", "model_error_mm"))
+        """Read `[model] mesh_size, element_order, model_error_mm` and `[effects.NAME] PARAM = VALUE` tables."""
+        model, effects = read_config(path, ("mesh_size", "element_order", "model_error_mm"))
         return cls(mesh_size=float(model.get("mesh_size", MODEL_MESH)), effects=effects,
-                   model_error_mm=model.get("model_error_mm"))
+                   model_error_mm=model.get("model_error_mm"),
+                   element_order=int(model.get("element_order", MODEL_ORDER)))
 
 
 class DockingMarkerModel:
@@ -299,7 +314,8 @@ class DockingMarkerModel:
 
     def _physics(self, values, current, mesh_size=None):
         v = {**self.config.effects, **values}
-        return physics_of(v, self.data.position, self.data.design, current, mesh_size or self.config.mesh_size)
+        return physics_of(v, self.data.position, self.data.design, current, mesh_size or self.config.mesh_size,
+                          order=self.config.element_order)
 
     def fields(self, values: dict, points=None, currents=None) -> np.ndarray:
         """(levels, points, 2) displacements as measured (camera included), mm."""
@@ -370,7 +386,8 @@ class DockingMarkerModel:
 
 def synthesize(values: dict, *, position: str = "upper", design=(5, 5, 5, 5, 5, 5, 5, 5),
                currents=DATA_CURRENTS, noise_mm: float = 0.02, placement_mm: float = 0.05, seed: int = 0,
-               mesh_size: float = DATA_MESH, extra_force=(), scale_bar: bool = True) -> Measurement:
+               mesh_size: float = DATA_MESH, extra_force=(), scale_bar: bool = True,
+               order: int = MODEL_ORDER) -> Measurement:
     """A measurement made by the forward model with hidden effects, on a finer mesh, with noise.
 
     Markers sit at the lattice-shell interface points of the true geometry, each placed with an error
@@ -380,7 +397,7 @@ def synthesize(values: dict, *, position: str = "upper", design=(5, 5, 5, 5, 5, 
     """
     values = check_values(dict(values))
     rng = np.random.default_rng(seed)
-    ph = physics_of(values, position, design, currents[0], mesh_size, extra_force)
+    ph = physics_of(values, position, design, currents[0], mesh_size, extra_force, order)
     mech = _solve(ph)[3]
     true_ref = mech.markers + rng.normal(0.0, placement_mm, mech.markers.shape)
     disp = np.stack([camera(values, displacement_at(replace(ph, current=c), true_ref)) for c in currents])

@@ -45,7 +45,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--position", default="upper", choices=("upper", "lower"))
     p.add_argument("--design", default="5,5,5:5,5,5,5,5", help="'h1,h2,h3:w1,...,w5', mm")
     p.add_argument("--currents", default="0.2,0.3", help="current levels, A, comma-separated (default 0.2,0.3)")
-    p.add_argument("--mesh-size", type=float, default=None, help="element size of the data's mesh, mm (default 0.6)")
+    p.add_argument("--mesh-size", type=float, default=None, help="element size of the data's mesh, mm (default 0.8)")
+    p.add_argument("--element-order", type=int, default=None, choices=(1, 2),
+                   help="element order of the data's mesh (default 2, quadratic)")
     _gait_args(p)
     p.add_argument("--cycles", type=int, default=4, help="slip: gait cycles, one reading after each (default 4)")
     p.add_argument("--out", required=True, help="measurement file to write")
@@ -120,7 +122,7 @@ def _synthesize(args) -> dict:
         data = synthesize_slip(values, scenario=args.scenario, cycles=args.cycles, noise_mm=args.noise_mm,
                                seed=args.seed, period=args.period, current=args.current)
         return {"file": str(data.save(args.out)), "positions": len(data.positions), "cycles": len(data.cycles)}
-    from models.docking_calibration import DATA_MESH, synthesize
+    from models.docking_calibration import DATA_MESH, MODEL_ORDER, synthesize
 
     try:
         currents = tuple(float(c) for c in args.currents.split(","))
@@ -128,7 +130,7 @@ def _synthesize(args) -> dict:
         raise ValueError(f"--currents = {args.currents!r} is invalid; valid: comma-separated numbers in A") from None
     data = synthesize(values, position=args.position, design=_design(args.design), currents=currents,
                       noise_mm=args.noise_mm, placement_mm=args.placement_mm, seed=args.seed,
-                      mesh_size=args.mesh_size or DATA_MESH)
+                      mesh_size=args.mesh_size or DATA_MESH, order=getattr(args, "element_order", None) or MODEL_ORDER)
     path = data.save(args.out)
     return {"file": str(path), "markers": len(data.marker_ids), "levels": len(data.currents)}
 

@@ -88,11 +88,16 @@ def _calibrate(args: argparse.Namespace, out: Path, done: dict) -> dict:
 
     data = out / "specimen.json"
     out.mkdir(parents=True, exist_ok=True)
+    config = None
+    if args.quick:  # linear triangles, as the other quick stages: data at 0.7 mm, the model at 0.8
+        config = out / "model_quick.toml"
+        config.write_text("[model]\nmesh_size = 0.8\nelement_order = 1\n")
     calibrate._synthesize(argparse.Namespace(kind="docking", effect=["beam_thickness=0.1"], noise_mm=0.02,
                                              placement_mm=0.05, seed=1, position="upper",
-                                             design="5,5,5:5,5,5,5,5", currents="0.2,0.3", mesh_size=None,
-                                             out=data))
-    ns = argparse.Namespace(data=str(data), config=None, out=out)
+                                             design="5,5,5:5,5,5,5,5", currents="0.2,0.3",
+                                             mesh_size=0.7 if args.quick else None,
+                                             element_order=1 if args.quick else None, out=data))
+    ns = argparse.Namespace(data=str(data), config=config and str(config), out=out)
     result = {"compare": calibrate._compare(ns)}
     if not args.quick:
         result["diagnose"] = calibrate._diagnose(argparse.Namespace(data=str(data), config=None, out=out))

@@ -20,21 +20,25 @@ from models.effects import BY_NAME
 from puzzlebot.cli import main
 
 NOISE = 0.02
+# Linear triangles, 3-5 times cheaper than the default quadratic ones: the data at 0.7 mm, the model at 0.8.
+FAST = ModelConfig(mesh_size=0.8, element_order=1)
+FAST_DATA = dict(mesh_size=0.7, order=1)
+FAST_TOML = "[model]\nmesh_size = 0.8\nelement_order = 1\n"
 
 
 @functools.cache
 def _data(truth: tuple, seed: int, extra_force=(), bar=True):
-    return synthesize(dict(truth), noise_mm=NOISE, seed=seed, extra_force=extra_force, scale_bar=bar)
+    return synthesize(dict(truth), noise_mm=NOISE, seed=seed, extra_force=extra_force, scale_bar=bar, **FAST_DATA)
 
 
 @functools.cache
 def _diagnose(truth: tuple, seed: int, extra_force=(), bar=True):
-    cal = Calibration(DockingMarkerModel(_data(truth, seed, extra_force, bar)))
+    cal = Calibration(DockingMarkerModel(_data(truth, seed, extra_force, bar), FAST))
     return cal.diagnose()
 
 
 def test_the_data_come_from_another_mesh_and_do_not_name_their_effects(tmp_path):
-    assert DATA_MESH < MODEL_MESH
+    assert DATA_MESH < MODEL_MESH and FAST_DATA["mesh_size"] < FAST.mesh_size
     truth = (("beam_thickness.offset_mm", 0.1),)
     obj = _data(truth, 1).to_json()
     text = json.dumps(obj)
@@ -81,7 +85,7 @@ def test_a_load_no_effect_touches_is_reported_as_unexplained():
 
 def test_the_ladder_finds_two_hidden_effects(tmp_path):
     truth = (("beam_thickness.offset_mm", 0.1), ("camera_offset.dx_mm", 0.08), ("camera_offset.dy_mm", -0.06))
-    model = DockingMarkerModel(_data(truth, 4))
+    model = DockingMarkerModel(_data(truth, 4), FAST)
     lad = Calibration(model).ladder()
     assert {"beam_thickness", "camera_offset"} <= set(lad["effects"])
     errs = [s["mean_error_mm"] for s in lad["steps"]]
@@ -92,10 +96,12 @@ def test_switching_the_effect_on_in_the_toml_config_makes_compare_fall(tmp_path)
     truth = (("beam_thickness.offset_mm", 0.1),)
     data = tmp_path / "m.json"
     _data(truth, 1).save(data)
+    plain = tmp_path / "plain.toml"
+    plain.write_text(FAST_TOML)
     cfg = tmp_path / "model.toml"
-    cfg.write_text("[model]\nmesh_size = 0.8\n\n[effects.beam_thickness]\noffset_mm = 0.1\n")
+    cfg.write_text(FAST_TOML + "\n[effects.beam_thickness]\noffset_mm = 0.1\n")
     out = {}
-    for name, extra in (("plain", []), ("with", ["--config", str(cfg)])):
+    for name, extra in (("plain", ["--config", str(plain)]), ("with", ["--config", str(cfg)])):
         assert main(["calibrate", "compare", "--data", str(data), "--out", str(tmp_path / name), *extra]) == 0
         out[name] = json.loads((tmp_path / name / "compare.json").read_text())
         assert (tmp_path / name / "compare.png").exists()
@@ -112,7 +118,7 @@ def test_cli_contract(tmp_path, capsys):
     assert all({"name", "unit", "off", "bounds"} <= set(p) for e in eff for p in e["params"])
     f = tmp_path / "syn.json"
     assert main(["calibrate", "synthesize", "--effect", "sma_gain=0.9", "--noise-mm", "0.02", "--seed", "1",
-                 "--out", str(f), "--mesh-size", "0.8", "--json"]) == 0
+                 "--out", str(f), "--mesh-size", "0.8", "--element-order", "1", "--json"]) == 0
     capsys.readouterr()
     assert json.loads(f.read_text())["format"] == "puzzlebot-measurement"
     bad = tmp_path / "bad.json"
@@ -138,7 +144,10 @@ def test_cli_diagnose_and_ladder_contract(tmp_path, capsys):
     data = tmp_path / "m.json"
     _data(truth, 1).save(data)
     _diagnose(truth, 1)
-    assert main(["calibrate", "diagnose", "--data", str(data), "--out", str(tmp_path / "d"), "--json"]) == 0
+    cfg = tmp_path / "fast.toml"
+    cfg.write_text(FAST_TOML)
+    assert main(["calibrate", "diagnose", "--data", str(data), "--config", str(cfg), "--out", str(tmp_path / "d"),
+                 "--json"]) == 0
     diag = json.loads(capsys.readouterr().out)
     # the same rule as the engine test above: named, or tied with a look-alike and the tie reported
     assert diag["ranking"][0]["effect"] == "beam_thickness"
@@ -146,8 +155,8 @@ def test_cli_diagnose_and_ladder_contract(tmp_path, capsys):
     assert len(diag["separations"]) == len(diag["indistinguishable"])
     assert all({"effect", "params", "error_after_mm", "score"} <= set(r) for r in diag["ranking"])
     assert [r["score"] for r in diag["ranking"]] == sorted(r["score"] for r in diag["ranking"])
-    assert main(["calibrate", "ladder", "--data", str(data), "--order", "beam_thickness", "--out",
-                 str(tmp_path / "l"), "--json"]) == 0
+    assert main(["calibrate", "ladder", "--data", str(data), "--config", str(cfg), "--order", "beam_thickness",
+                 "--out", str(tmp_path / "l"), "--json"]) == 0
     lad = json.loads(capsys.readouterr().out)
     assert [s["added"] for s in lad["steps"]] == [None, "beam_thickness"]
     assert lad["steps"][1]["mean_error_mm"] < lad["steps"][0]["mean_error_mm"]
