@@ -11,9 +11,10 @@ The forward model is `models.docking`'s, rebuilt here from its public pieces
 because some effects need hooks `simulate` does not have (gravity, substrate
 friction, an extra load): `build_mechanism`, `mesh_mechanism`, its loads, the
 contact barrier and `fem.solve`. One addition: the ends of the wires' rigid
-patches are inserted as vertices of the outline before meshing, so a patch
-covers exactly its length whatever the mesh, and a shifted wire moves its
-load continuously instead of by whole elements.
+patches, and PATCH_VERTICES points evenly between them, are inserted as
+vertices of the outline before meshing, so a patch covers exactly its length
+whatever the mesh, the mesh at the patch moves with it, and a shifted wire
+moves its load continuously instead of by whole elements.
 
 Solves are cached per process (`_solve`), keyed by everything that defines
 them; the displacement field is kept, so new marker places cost an
@@ -50,6 +51,9 @@ SOLVE_STEPS = 4  # load steps of a calibration solve: below the buckling the end
 # 1e-4 mm as with the docking model's 10, at half the cost
 DATA_MESH = 0.8  # mm: synthetic data come from this finer mesh by default
 CHECK_MESH = 0.75  # the model's discretisation error is estimated against a mesh this much finer
+PATCH_VERTICES = 7  # vertices along each wire patch besides its ends, evenly spaced: the mesh at a patch then
+# follows it as the geometry moves (with its ends only, a 0.02 mm shell offset moved the markers by 0.029 mm,
+# with 7 by 0.005; the response of 0.05 mm: 0.032 and 0.011 mm)
 TARGET_MM = 20.0  # length of the scale bar the "target" probe proposes
 DATA_CURRENTS = (0.2, 0.3)  # A: below the snap-through of the uniform upper design (about 0.33 A)
 SWEEP_CURRENTS = (0.2, 0.25, 0.3)  # A: the benchmark's protocol, three levels below the snap (about 0.33 A)
@@ -173,7 +177,8 @@ def _solve(ph: Physics):
                  shell=base.mechanism.shell + ph.shell_offset,
                  wire_heights=(heights[0], heights[1] + ph.wire_shift / spec.H))
     mech = build_mechanism(Design.from_vector(ph.design, mp.lattice), ph.position, mp)
-    ends = [np.asarray(c) for a, b in mech.patches for line in (a, b) for c in (line.coords[0], line.coords[-1])]
+    ends = [np.asarray(line.interpolate(f, normalized=True).coords[0]) for a, b in mech.patches for line in (a, b)
+            for f in np.linspace(0.0, 1.0, PATCH_VERTICES + 2)]
     mech = replace(mech, region=_with_vertices(mech.region, ends))
     mesh = mesh_mechanism(mech, ph.mesh_size, ph.order)
     params = replace(base, mechanism=mp, current=ph.current, material=_material(ph), mesh_size=ph.mesh_size,

@@ -89,7 +89,8 @@ def test_the_ladder_finds_two_hidden_effects(tmp_path):
     lad = Calibration(model).ladder()
     assert {"beam_thickness", "camera_offset"} <= set(lad["effects"])
     errs = [s["mean_error_mm"] for s in lad["steps"]]
-    assert errs[-1] < errs[0] and errs[-1] <= lad["steps"][0]["noise_floor_mm"]
+    # the floor is an expectation: the same +-15 % rule for one noise draw as in the single-effect test
+    assert errs[-1] < 0.5 * errs[0] and errs[-1] <= 1.15 * lad["steps"][0]["noise_floor_mm"]
 
 
 def test_switching_the_effect_on_in_the_toml_config_makes_compare_fall(tmp_path):
