@@ -20,7 +20,7 @@ import json
 from pathlib import Path
 
 from models.calibration import Calibration, error_summary
-from models.docking_calibration import DockingMarkerModel, ModelConfig, synthesize
+from models.docking_calibration import QUICK_DATA, DockingMarkerModel, ModelConfig, synthesize
 from models.measurement import load
 
 HIDDEN = {"beam_thickness.offset_mm": 0.1}
@@ -32,10 +32,9 @@ def main(argv=None):
     p.add_argument("--smoke", action="store_true", help="fit the one effect instead of diagnosing all")
     args = p.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
-    # --smoke: linear triangles (data at 0.7 mm, the model at 0.8), 3-5 times cheaper and stiff in bending
-    quick = dict(mesh_size=0.7, order=1) if args.smoke else {}
-    path = synthesize(HIDDEN, seed=1, **quick).save(args.out / "specimen.json")
-    model = DockingMarkerModel(load(path), ModelConfig(mesh_size=0.8, element_order=1) if args.smoke else ModelConfig())
+    # --smoke: linear triangles, 3-5 times cheaper and stiff in bending
+    path = synthesize(HIDDEN, seed=1, **(QUICK_DATA if args.smoke else {})).save(args.out / "specimen.json")
+    model = DockingMarkerModel(load(path), ModelConfig.quick() if args.smoke else ModelConfig())
     engine = Calibration(model)
     before = error_summary(model.observations, engine.none().pred)
     print(f"nominal model: mean marker error {before['mean_error_mm']:.3f} mm")

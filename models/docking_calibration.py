@@ -57,6 +57,7 @@ PATCH_VERTICES = 7  # vertices along each wire patch besides its ends, evenly sp
 TARGET_MM = 20.0  # length of the scale bar the "target" probe proposes
 DATA_CURRENTS = (0.2, 0.3)  # A: below the snap-through of the uniform upper design (about 0.33 A)
 SWEEP_CURRENTS = (0.2, 0.25, 0.3)  # A: the benchmark's protocol, three levels below the snap (about 0.33 A)
+QUICK_DATA = {"mesh_size": 0.7, "order": 1}  # `synthesize` arguments of the quick (linear) setting
 MARKER_RADIUS = 0.3  # mm: an ink dot 0.6 mm across; its centroid follows the mean displacement of its material
 
 
@@ -96,13 +97,25 @@ def physics_of(values: dict, position: str, design, current: float, mesh_size: f
                    friction=v["substrate_friction.mu"], extra_force=tuple(extra_force))
 
 
-def camera(values: dict, u: np.ndarray) -> np.ndarray:
-    """Displacements (..., 2) as the camera effects make them appear."""
+def camera_map(values: dict) -> tuple[np.ndarray, np.ndarray]:
+    """The camera effects as an affine map of displacements: (scale x rotation (2, 2), frame offset (2,))."""
     s = 1.0 + values.get("camera_scale.s", 0.0)
     a = np.radians(values.get("camera_rotation.angle_deg", 0.0))
     rot = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
-    off = np.array([values.get("camera_offset.dx_mm", 0.0), values.get("camera_offset.dy_mm", 0.0)])
-    return s * u @ rot.T + off
+    return s * rot, np.array([values.get("camera_offset.dx_mm", 0.0), values.get("camera_offset.dy_mm", 0.0)])
+
+
+def camera(values: dict, u: np.ndarray) -> np.ndarray:
+    """Displacements (..., 2) as the camera effects make them appear."""
+    lin, off = camera_map(values)
+    return u @ lin.T + off
+
+
+def bar_readings(values: dict, vector: np.ndarray, levels: int) -> np.ndarray:
+    """What the camera makes a still scale bar read: its end-to-end vector at rest minus the true `vector`
+    (scale and rotation), then its two ends' motion at each level (the offset alone), flat (2 + 4 levels,)."""
+    lin, off = camera_map(values)
+    return np.concatenate([lin @ vector - vector, np.tile(off, 2 * levels)])
 
 
 class SubstrateFriction:
@@ -219,12 +232,10 @@ def _dot_mean(mesh, region, u: np.ndarray, points: np.ndarray, radius: float) ->
     s = (points[:, None, :] + _dot_samples(radius)[None]).reshape(-1, 2)
     inside = shapely.contains_xy(region, s[:, 0], s[:, 1]).reshape(len(points), -1)
     inside[:, 0] |= ~inside.any(axis=1)  # a dot with no material sample: its centre (which then must be inside)
-    d = np.zeros((len(points), 2))
     flat = inside.ravel()
     d_s = np.zeros((len(s), 2))
     d_s[flat] = _interpolate(mesh, u, s[flat])
-    d = (d_s.reshape(len(points), -1, 2) * inside[..., None]).sum(axis=1) / inside.sum(axis=1)[:, None]
-    return d
+    return (d_s.reshape(len(points), -1, 2) * inside[..., None]).sum(axis=1) / inside.sum(axis=1)[:, None]
 
 
 def displacement_at(ph: Physics, points: np.ndarray, radius: float = MARKER_RADIUS) -> np.ndarray:
@@ -272,6 +283,12 @@ class ModelConfig:
             raise ParameterError("mesh_size", self.mesh_size, "(0, inf) mm")
 
     @classmethod
+    def quick(cls) -> "ModelConfig":
+        """Linear triangles at 0.8 mm (for data made with QUICK_DATA): for the test suite and smoke runs,
+        not for results (stiff in the lattice's bending)."""
+        return cls(mesh_size=0.8, element_order=1)
+
+    @classmethod
     def from_toml(cls, path) -> "ModelConfig":
         """Read `[model] mesh_size, element_order, model_error_mm` and `[effects.NAME] PARAM = VALUE` tables."""
         model, effects = read_config(path, ("mesh_size", "element_order", "model_error_mm"))
@@ -304,17 +321,19 @@ class DockingMarkerModel:
         cond = [np.repeat(np.repeat(levels, m), 2)]
         bar = data.scale_bar
         if bar is not None:
-            # The bar's end-to-end vector as read at rest, against its true one; its ends' motion at each level.
-            values += [np.diff(bar.reference, axis=0).ravel() - bar.vector, (bar.measured - bar.reference).ravel()]
-            sig.append(np.full(2 + 4 * lv, bar.sigma))
+            # The bar's end-to-end vector as read at rest, against its true one; its ends' motion at each level
+            # (the layout of `bar_readings`).
+            read = np.concatenate([np.diff(bar.reference, axis=0).ravel() - bar.vector,
+                                   (bar.measured - bar.reference).ravel()])
+            values.append(read)
+            sig.append(np.full(len(read), bar.sigma))
             site.append(np.array(["scale_bar"] * 2 + [f"scale_bar_{e}" for _ in levels for e in (0, 0, 1, 1)]))
             cond.append(np.array(["rest"] * 2 + [c for c in levels for _ in range(4)]))
-            self.systematic = np.concatenate([self.systematic, np.zeros(2 + 4 * lv)])
-        n_bar = sum(len(v) for v in values[1:])
+            self.systematic = np.concatenate([self.systematic, np.zeros(len(read))])
+        values = np.concatenate(values)
         self.observations = Observations(
-            values=np.concatenate(values), sigma=np.concatenate(sig), site=np.concatenate(site),
-            condition=np.concatenate(cond), component=np.tile(["x", "y"], len(np.concatenate(values)) // 2),
-            auxiliary=np.r_[np.zeros(lv * m * 2, bool), np.ones(n_bar, bool)])
+            values=values, sigma=np.concatenate(sig), site=np.concatenate(site), condition=np.concatenate(cond),
+            component=np.tile(["x", "y"], len(values) // 2), auxiliary=np.arange(len(values)) >= lv * m * 2)
         self.noise = float(np.sqrt(np.mean(data.sigma**2)))
 
     def _physics(self, values, current, mesh_size=None):
@@ -334,12 +353,8 @@ class DockingMarkerModel:
         bar = self.data.scale_bar
         if bar is None:
             return markers
-        v = {**self.config.effects, **values}
-        b = bar.vector[None]
-        zero = np.zeros((1, 2))
-        read = camera(v, b) - camera(v, zero) - b  # scale and rotation seen in the bar at rest
-        moved = np.tile(camera(v, zero), (len(self.data.currents), 2, 1))  # a still bar moves by the offset only
-        return np.concatenate([markers, read.ravel(), moved.ravel()])
+        return np.concatenate([markers, bar_readings({**self.config.effects, **values}, bar.vector,
+                                                     len(self.data.currents))])
 
     def mesh(self, values: dict | None = None, level: int = -1):
         """The reference mesh, displacement field and mechanism of a level (for figures)."""
@@ -411,12 +426,10 @@ def synthesize(values: dict, *, position: str = "upper", design=(5, 5, 5, 5, 5, 
     ids = [f"{side}{k + 1}" for side in "LR" for k in range(len(mech.markers) // 2)]
     bar = None
     if scale_bar:
-        ends = np.array([[-TARGET_MM / 2, -4.0], [TARGET_MM / 2, -4.0]])
-        zero = np.zeros((1, 2))
-        seen = camera(values, ends) - camera(values, zero)  # read through the camera's scale and rotation
-        moved = seen[None] + camera(values, zero)[None]
+        lin, off = camera_map(values)
+        seen = np.array([[-TARGET_MM / 2, -4.0], [TARGET_MM / 2, -4.0]]) @ lin.T  # read through scale and rotation
         bar = ScaleBar(length=TARGET_MM, angle_deg=0.0, reference=seen + rng.normal(0.0, noise_mm, seen.shape),
-                       measured=np.repeat(moved, len(currents), axis=0)
+                       measured=np.repeat((seen + off)[None], len(currents), axis=0)
                        + rng.normal(0.0, noise_mm, (len(currents), 2, 2)), sigma=noise_mm * np.sqrt(2.0))
     # The reference reading's noise enters every displacement: the per-coordinate sigma of a displacement.
     return Measurement(position=position, design=tuple(float(x) for x in design), currents=tuple(currents),

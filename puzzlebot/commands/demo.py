@@ -84,19 +84,21 @@ def _optimize(args: argparse.Namespace, out: Path, done: dict) -> dict:
 
 def _calibrate(args: argparse.Namespace, out: Path, done: dict) -> dict:
     """A generated specimen with the paper's defect (beams 0.1 mm thicker), compared with the nominal model."""
+    from models.docking_calibration import QUICK_DATA, ModelConfig
     from puzzlebot.commands import calibrate
 
     data = out / "specimen.json"
     out.mkdir(parents=True, exist_ok=True)
     config = None
-    if args.quick:  # linear triangles, as the other quick stages: data at 0.7 mm, the model at 0.8
+    if args.quick:  # linear triangles, as the other quick stages
+        quick = ModelConfig.quick()
         config = out / "model_quick.toml"
-        config.write_text("[model]\nmesh_size = 0.8\nelement_order = 1\n")
+        config.write_text(f"[model]\nmesh_size = {quick.mesh_size}\nelement_order = {quick.element_order}\n")
     calibrate._synthesize(argparse.Namespace(kind="docking", effect=["beam_thickness=0.1"], noise_mm=0.02,
                                              placement_mm=0.05, seed=1, position="upper",
                                              design="5,5,5:5,5,5,5,5", currents="0.2,0.3",
-                                             mesh_size=0.7 if args.quick else None,
-                                             element_order=1 if args.quick else None, out=data))
+                                             mesh_size=QUICK_DATA["mesh_size"] if args.quick else None,
+                                             element_order=QUICK_DATA["order"] if args.quick else None, out=data))
     ns = argparse.Namespace(data=str(data), config=config and str(config), out=out)
     result = {"compare": calibrate._compare(ns)}
     if not args.quick:

@@ -15,14 +15,15 @@ import numpy as np
 import pytest
 
 from models.calibration import Calibration
-from models.docking_calibration import DATA_MESH, MODEL_MESH, DockingMarkerModel, ModelConfig, synthesize
+from models.docking_calibration import (DATA_MESH, MODEL_MESH, QUICK_DATA, DockingMarkerModel, ModelConfig,
+                                       synthesize)
 from models.effects import BY_NAME
 from puzzlebot.cli import main
 
 NOISE = 0.02
 # Linear triangles, 3-5 times cheaper than the default quadratic ones: the data at 0.7 mm, the model at 0.8.
-FAST = ModelConfig(mesh_size=0.8, element_order=1)
-FAST_DATA = dict(mesh_size=0.7, order=1)
+FAST = ModelConfig.quick()
+FAST_DATA = QUICK_DATA
 FAST_TOML = "[model]\nmesh_size = 0.8\nelement_order = 1\n"
 
 
