@@ -2,7 +2,8 @@
 
 Units: N, mm, MPa. Every load is scaled by its ramp, a function of the
 pseudo-time t in [0, 1] of the load ramp: "linear" (t), "smooth" (the smooth
-step t^3 (10 - 15 t + 6 t^2), zero slope at both ends) or "constant" (1).
+step t^3 (10 - 15 t + 6 t^2), zero slope at both ends), "constant" (1), or a
+`Path` through several levels (a loading and unloading history).
 
 Rigid patches move as rigid bodies with their rotation held fixed (the
 paper's rigid shells that carry the SMA wires), so a patch has two unknowns,
@@ -38,8 +39,38 @@ def smooth_step(t):
     return xi**3 * (10.0 - 15.0 * xi + 6.0 * xi**2)
 
 
-def ramp_value(ramp: str, t: float) -> float:
-    """Scale of a load with the named ramp at pseudo-time t."""
+@dataclass(frozen=True)
+class Path:
+    """A load history through `levels` (scales of the load), from 0 at t = 0 to each level in turn.
+
+    The pseudo-time is shared equally: the k-th level (k = 1..n) is reached at t = k / n by a smooth
+    step from the level before, so a path (0.5, 1.0, 0.5) loads to half, to full, and unloads to half.
+    """
+
+    levels: tuple[float, ...]
+
+    def __post_init__(self):
+        levels = tuple(float(v) for v in np.atleast_1d(self.levels))
+        if not levels or not all(np.isfinite(levels)):
+            raise LoadError(f"Path.levels = {self.levels!r}; expected one or more finite numbers")
+        object.__setattr__(self, "levels", levels)
+
+    def times(self) -> np.ndarray:
+        """(n,) pseudo-times at which each level is reached."""
+        return np.arange(1, len(self.levels) + 1) / len(self.levels)
+
+    def __call__(self, t: float) -> float:
+        n = len(self.levels)
+        s = float(np.clip(t, 0.0, 1.0)) * n
+        k = min(int(s), n - 1)
+        a = self.levels[k - 1] if k else 0.0
+        return a + (self.levels[k] - a) * float(smooth_step(s - k))
+
+
+def ramp_value(ramp: "str | Path", t: float) -> float:
+    """Scale of a load with the named ramp (or a `Path`) at pseudo-time t."""
+    if isinstance(ramp, Path):
+        return ramp(t)
     if ramp == "linear":
         return float(t)
     if ramp == "smooth":
@@ -67,8 +98,8 @@ def _vector(name: str, value) -> np.ndarray:
     return v
 
 
-def _ramp(name: str, ramp: str) -> None:
-    if ramp not in RAMPS:
+def _ramp(name: str, ramp) -> None:
+    if not isinstance(ramp, Path) and ramp not in RAMPS:
         raise LoadError(f"{name}.ramp = {ramp!r}; valid values are {RAMPS}")
 
 
@@ -293,6 +324,9 @@ def build_loads(mesh: Mesh, loads: Sequence[Load], thickness: float, nodal_mass:
             _ramp(name, load.ramp)
             if not (np.isfinite(load.force) and load.force >= 0):
                 raise LoadError(f"{name}.force = {load.force} is outside the valid range [0, inf) N")
+            if isinstance(load.ramp, Path) and min(load.ramp.levels) < 0:
+                raise LoadError(f"{name}.ramp.levels = {load.ramp.levels} has a negative level (a wire can only "
+                                f"pull); valid range [0, inf)")
             pa = add_patch(name + ".patch_a", load.patch_a)
             pb = add_patch(name + ".patch_b", load.patch_b)
             if pa == pb:

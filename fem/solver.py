@@ -54,6 +54,9 @@ class Potential(Protocol):
     max_step: the largest collision-free fraction in (0, 1] of a step dx (n, 2);
     update: called after each accepted iterate and each converged step, and
         with the last converged state when a failed step is cut.
+    commit (optional): called with the state of each converged (sub)step, for
+        history that only a converged step may change (a friction's stuck
+        force); iterates of a step see the history of the step before.
     `hessian` returns a PSD matrix, or takes a keyword `project` and returns
     its PSD projection when `project=True`: the solver asks for that in its
     non-descent fallback, together with the projected elastic blocks.
@@ -482,6 +485,8 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
                 xn, _ = state(q, t_cur)
                 for p in potentials:
                     p.update(xn)
+                    if hasattr(p, "commit"):
+                        p.commit(xn)
                 if not relaxed:  # a continued step keeps the step size it was tried at
                     sub = min(2 * sub, dt)
             else:

@@ -24,11 +24,17 @@ for the linearised fits of every candidate and pair, the intervals and "which si
 kept up to date by Broyden updates instead of new finite differences. A parameter whose response is
 not monotone (`Param.scan`) is also scanned across its bounds, and its one-parameter fit starts from
 the best scanned point (bounded Brent between its neighbours) as well as from the linearised one.
+The baseline, the columns and the scans do not depend on each other: `diagnose` and `ladder` evaluate
+them first, in `workers` processes (the model must pickle), and the fits that follow in this one.
 """
 
 from __future__ import annotations
 
+import concurrent.futures
 import itertools
+import multiprocessing
+import os
+import pickle
 from dataclasses import dataclass
 
 import numpy as np
@@ -115,6 +121,19 @@ def error_summary(obs: Observations, pred: np.ndarray) -> dict:
                                  "share": float(share[i])} for i in order[:k]]}
 
 
+def _key(values: dict) -> tuple:
+    return tuple(sorted((k, float(v)) for k, v in values.items()))
+
+
+def _evaluate(model, values: dict):
+    """One prediction in a worker process: the array, or the failure's message (a model's own exception
+    class need not pickle)."""
+    try:
+        return np.asarray(model.predict(values), float)
+    except RuntimeError as exc:
+        return str(exc)
+
+
 @dataclass(frozen=True, eq=False)
 class Fit:
     """One fitted set of effects."""
@@ -148,8 +167,14 @@ class Fit:
 class Calibration:
     """The engine for one model: cached baseline, sensitivities, fits, diagnose and ladder."""
 
-    def __init__(self, model):
+    def __init__(self, model, workers: int | None = None):
+        """workers: processes for the independent evaluations (baseline, columns, scans); None: the CPUs this
+        process may use; 1: all in this process."""
+        if workers is not None and workers < 1:
+            raise ValueError(f"workers = {workers} is outside the valid range [1, inf) (or None: the CPUs)")
         self.model = model
+        self.workers = len(os.sched_getaffinity(0)) if workers is None else workers
+        self._known: dict = {}
         self.obs: Observations = model.observations
         self.effects = {e.name: e for e in model.effects}
         self.params = {f"{e.name}.{p.name}": p for e in model.effects for p in e.params}
@@ -162,8 +187,46 @@ class Calibration:
 
     # -- evaluations -------------------------------------------------------------------------------
     def predict(self, values: dict) -> np.ndarray:
-        self.evaluations += 1
-        return np.asarray(self.model.predict(values), float)
+        known = self._known.pop(_key(values), None)
+        if known is None:
+            self.evaluations += 1
+            return np.asarray(self.model.predict(values), float)
+        if isinstance(known, str):
+            raise RuntimeError(known)
+        return known
+
+    def prefetch(self, points: list[dict]) -> None:
+        """Evaluate the model at `points` in `self.workers` processes; `predict` then takes them from here
+        (once each). With one worker, one point, or a model that does not pickle, nothing is done ahead."""
+        points = list({_key(v): v for v in points}.values())
+        if self.workers < 2 or len(points) < 2:
+            return
+        try:
+            pickle.dumps(self.model)
+        except (pickle.PicklingError, AttributeError, TypeError):  # e.g. a class defined in a function
+            return
+        ctx = multiprocessing.get_context("fork")
+        with concurrent.futures.ProcessPoolExecutor(min(self.workers, len(points)), mp_context=ctx) as pool:
+            for v, out in zip(points, pool.map(_evaluate, [self.model] * len(points), points)):
+                self.evaluations += 1
+                self._known[_key(v)] = out
+
+    def _independent(self) -> list[dict]:
+        """The evaluations that need no other: baseline, each column's step, each scan's points."""
+        pts = [{}] + [{k: self._column_point(k)} for k in self.params if k not in self._cols]
+        for k, p in self.params.items():
+            if p.scan and k not in self._scans:
+                pts += [{k: x} for x in self._scan_points(k)]
+        return pts if self._f0 is None else pts[1:]
+
+    def _column_point(self, key: str) -> float:
+        p = self.params[key]
+        lo, hi = p.bounds
+        return p.off + ((hi - p.off) if p.discrete else (p.step if p.off + p.step <= hi else -p.step))
+
+    def _scan_points(self, key: str) -> list[float]:
+        p = self.params[key]
+        return [float(x) for x in np.linspace(*p.bounds, p.scan) if abs(x - p.off) >= 1e-9 * max(1.0, abs(p.off))]
 
     @property
     def f0(self) -> np.ndarray:
@@ -175,11 +238,10 @@ class Calibration:
     def column(self, key: str) -> np.ndarray:
         """d prediction / d parameter at the baseline, one-sided finite difference with the parameter's step."""
         if key not in self._cols:
-            p = self.params[key]
-            lo, hi = p.bounds
-            h = (hi - p.off) if p.discrete else (p.step if p.off + p.step <= hi else -p.step)
+            x = self._column_point(key)
+            h = x - self.params[key].off
             try:
-                self._cols[key] = (self.predict({key: p.off + h}) - self.f0) / h
+                self._cols[key] = (self.predict({key: x}) - self.f0) / h
             except RuntimeError:  # no solution one step away: no sensitivity known (infinite interval)
                 self.failed.add(key)
                 self._cols[key] = np.zeros_like(self.f0)
@@ -193,12 +255,10 @@ class Calibration:
         if key not in self._scans:
             p = self.params[key]
             xs, fs = [p.off], [self.f0]
-            for x in np.linspace(*p.bounds, p.scan):
-                if abs(x - p.off) < 1e-9 * max(1.0, abs(p.off)):
-                    continue
+            for x in self._scan_points(key):
                 try:
-                    fs.append(self.predict({key: float(x)}))
-                    xs.append(float(x))
+                    fs.append(self.predict({key: x}))
+                    xs.append(x)
                 except RuntimeError:  # no mechanism there (e.g. no shell left): that part of the bounds is out
                     pass
             order = np.argsort(xs)
@@ -418,6 +478,7 @@ class Calibration:
     # -- the loop ----------------------------------------------------------------------------------
     def diagnose(self, pairs: bool = True) -> dict:
         """Fit every candidate (and pairs), rank them, and say which one explains the residual, if any."""
+        self.prefetch(self._independent())
         none = self.none()
         names = list(self.effects)
         lin = {n: self.fit([n], refine=False) for n in names}
@@ -478,6 +539,7 @@ class Calibration:
         only together explain the data, e.g. one that cancels part of the other); a pair is entered as two
         rungs, the stronger one first. A step whose alternative is within TIE_BIC names it.
         """
+        self.prefetch(self._independent())
         steps = [{"added": None, "effects": [], **self._step(self.none())}]
         chosen, current = [], self.none()
         names = list(self.effects)

@@ -161,17 +161,18 @@ def mesh_mechanism(mech: Mechanism, size: float, order: int = DockingParams.elem
     return mesh.with_sets(nodes, {"lattice": np.flatnonzero(in_box), "shell": np.flatnonzero(~in_box)})
 
 
-def _loads(mech: Mechanism, mesh: fem.Mesh, params: DockingParams, forces: np.ndarray) -> list:
+def _loads(mech: Mechanism, mesh: fem.Mesh, params: DockingParams, forces: np.ndarray, ramp="smooth") -> list:
+    """The neck held, and the wires' `forces` (or the same total spread over the sides) through `ramp`."""
     loads = [fem.Fixed(mesh.nodes("neck"))]
     if params.load == "sma":
-        loads += [fem.SMAWire(mesh.nodes(f"wire{i}_left"), mesh.nodes(f"wire{i}_right"), float(f))
+        loads += [fem.SMAWire(mesh.nodes(f"wire{i}_left"), mesh.nodes(f"wire{i}_right"), float(f), ramp=ramp)
                   for i, f in enumerate(forces)]
     else:
         # The same total inward force on each side, spread uniformly over the side (MPa on length x thickness).
         for side, sign in (("left", 1.0), ("right", -1.0)):
             length = shapely.LineString(mech.tab.side(side)).length
             traction = sign * forces.sum() / (length * params.thickness)
-            loads.append(fem.EdgeTraction(mesh.nodes(f"side_{side}"), (traction, 0.0), ramp="smooth"))
+            loads.append(fem.EdgeTraction(mesh.nodes(f"side_{side}"), (traction, 0.0), ramp=ramp))
     return loads
 
 

@@ -67,7 +67,8 @@ class Physics:
 
     position: str
     design: tuple[float, ...]
-    current: float
+    currents: tuple[float, ...]
+    """The actuation: current levels, A, applied one after the other from rest (a path, for friction's history)."""
     mesh_size: float
     order: int = MODEL_ORDER
     """Element order, 1 or 2."""
@@ -84,12 +85,14 @@ class Physics:
     """((x, y) point, (fx, fy) N): a dead force on the node nearest the point, outside every effect (for tests)."""
 
 
-def physics_of(values: dict, position: str, design, current: float, mesh_size: float, extra_force=(),
+def physics_of(values: dict, position: str, design, currents, mesh_size: float, extra_force=(),
                order: int = MODEL_ORDER) -> Physics:
-    """The solve that the effect values (full 'effect.param' keys, missing = off) call for."""
+    """The solve that the effect values (full 'effect.param' keys, missing = off) call for, through the
+    current levels `currents` (A) in turn."""
     v = {k: p.off for k, p in PARAMS.items()}
     v.update(values)
-    return Physics(position=position, design=tuple(float(x) for x in design), current=float(current),
+    return Physics(position=position, design=tuple(float(x) for x in design),
+                   currents=tuple(float(c) for c in np.atleast_1d(currents)),
                    mesh_size=float(mesh_size), order=int(order), beam_offset=v["beam_thickness.offset_mm"],
                    shell_offset=v["shell_thickness.offset_mm"], gain=v["sma_gain.gain"],
                    imbalance=v["wire_imbalance.d"], wire_shift=v["wire_shift.dy_mm"], c20=v["stiffening.c20_mpa"],
@@ -119,32 +122,42 @@ def bar_readings(values: dict, vector: np.ndarray, levels: int) -> np.ndarray:
 
 
 class SubstrateFriction:
-    """Smoothed Coulomb friction of each node's weight against the table: mu m g sqrt(|u|^2 + eps^2).
+    """Coulomb friction of each node's weight against the table, history and all (the `fem.solve` Potential protocol).
 
-    A potential of the total slip from the rest state, which is exact for a monotonic load ramp (every
-    node slides one way); the `fem.solve` Potential protocol.
+    Each node holds a stick spring of stiffness w / eps with a slip limit w = mu m g (penalty-regularised
+    Coulomb, the return mapping of elastoplasticity): its friction force is w z / eps while the spring's
+    stretch z is below the slip length eps, and w z / |z| once it slides. Within a load step
+    z = e + (x - x_c), from the spring's stretch e and the node's position x_c at the last converged step;
+    `commit` moves both on. The energy per node is Huber's function of z, convex and C1: w |z|^2 / (2 eps)
+    in stick, w (|z| - eps / 2) in slip. A node that slid one way and is unloaded sticks until the load
+    has changed by twice its friction, so a level read on the way down differs from the same level on
+    the way up: friction's hysteresis.
     """
 
     def __init__(self, rest: np.ndarray, weight: np.ndarray, mu: float, eps: float = FRICTION_SLIP):
-        self.rest, self.w, self.eps = rest, mu * weight, eps
+        self.w, self.eps = mu * np.asarray(weight, float), eps
+        self.x_c = np.array(rest, float)
+        self.e = np.zeros_like(self.x_c)
 
-    def _s(self, x):
-        u = x - self.rest
-        return u, np.sqrt((u**2).sum(axis=1) + self.eps**2)
+    def _z(self, x):
+        z = self.e + (np.asarray(x).reshape(self.x_c.shape) - self.x_c)
+        r = np.sqrt((z**2).sum(axis=1))
+        return z, r, r <= self.eps
 
     def energy(self, x):
-        u, s = self._s(x)
-        return float(self.w @ (s - self.eps))
+        z, r, stick = self._z(x)
+        return float(self.w @ np.where(stick, r**2 / (2 * self.eps), r - self.eps / 2))
 
     def gradient(self, x):
-        u, s = self._s(x)
-        return ((self.w / s)[:, None] * u).ravel()
+        z, r, stick = self._z(x)
+        return ((self.w / np.where(stick, self.eps, r))[:, None] * z).ravel()
 
     def hessian(self, x):
-        u, s = self._s(x)
-        n = len(x)
-        outer = u[:, :, None] * u[:, None, :] / (s**2)[:, None, None]
-        blocks = (self.w / s)[:, None, None] * (np.eye(2)[None] - outer)
+        z, r, stick = self._z(x)
+        n = len(z)
+        zhat = z / np.where(stick, 1.0, r)[:, None]
+        slip = (np.eye(2)[None] - zhat[:, :, None] * zhat[:, None, :]) / np.where(stick, 1.0, r)[:, None, None]
+        blocks = self.w[:, None, None] * np.where(stick[:, None, None], np.eye(2)[None] / self.eps, slip)
         rows = (2 * np.arange(n)[:, None] + np.arange(2)[None]).repeat(2, axis=1).ravel()
         cols = np.tile(2 * np.arange(n)[:, None] + np.arange(2)[None], (1, 2)).ravel()
         return sp.csr_matrix((blocks.ravel(), (rows, cols)), shape=(2 * n, 2 * n))
@@ -154,6 +167,11 @@ class SubstrateFriction:
 
     def update(self, x):
         pass
+
+    def commit(self, x):
+        z, r, stick = self._z(x)
+        self.e = np.where(stick[:, None], z, self.eps * z / np.maximum(r, np.finfo(float).tiny)[:, None])
+        self.x_c = np.array(np.asarray(x).reshape(self.x_c.shape), float)
 
 
 def _with_vertices(poly: Polygon, points) -> Polygon:
@@ -182,7 +200,12 @@ def _material(ph: Physics):
 
 @lru_cache(maxsize=1024)
 def _solve(ph: Physics):
-    """Mesh and displacement field (n, 2) of one solve, and whether it converged."""
+    """Mesh, displacement fields (levels, n, 2) at the end of each level of the path, whether every level was
+    reached, and the mechanism.
+
+    One solve goes through the levels in their order: SOLVE_STEPS load steps from each level to the next
+    (`fem.Path`), so history-dependent physics (substrate friction) sees the loading and unloading.
+    """
     base = DockingParams()
     spec = base.mechanism.lattice
     heights = base.mechanism.wire_heights
@@ -194,25 +217,28 @@ def _solve(ph: Physics):
             for f in np.linspace(0.0, 1.0, PATCH_VERTICES + 2)]
     mech = replace(mech, region=_with_vertices(mech.region, ends))
     mesh = mesh_mechanism(mech, ph.mesh_size, ph.order)
-    params = replace(base, mechanism=mp, current=ph.current, material=_material(ph), mesh_size=ph.mesh_size,
+    params = replace(base, mechanism=mp, current=max(ph.currents), material=_material(ph), mesh_size=ph.mesh_size,
                      element_order=ph.order,
                      wire_gains=(1 + ph.imbalance, 1 - ph.imbalance))
     sma = replace(params.sma, k=params.sma.k * ph.gain)
-    forces = wire_forces(ph.current, mech.wire_lengths, sma, params.wire_gains)
-    loads = _loads(mech, mesh, params, forces)
+    path = fem.Path(ph.currents)
+    forces = wire_forces(1.0, mech.wire_lengths, sma, params.wire_gains)  # per ampere: the divider is linear
+    loads = _loads(mech, mesh, params, forces, ramp=path)
     if any(ph.gravity):
         loads.append(fem.Gravity((G * ph.gravity[0], G * ph.gravity[1])))
     if ph.extra_force:
         point, force = ph.extra_force
         node = int(np.argmin(np.linalg.norm(mesh.points - np.asarray(point), axis=1)))
-        loads.append(fem.NodalForce(np.array([node]), tuple(force), ramp="smooth"))
+        # Applied with the first level and held.
+        loads.append(fem.NodalForce(np.array([node]), tuple(force), ramp=fem.Path((1.0,) * len(ph.currents))))
     model = fem.ElasticModel(mesh, params.material, thickness=params.thickness)
     # The docking model's barrier (its fixed dhat: one derived from the mesh moves with every geometry change).
     potentials = contact_potentials(mesh, params)
     if ph.friction:
         potentials.append(SubstrateFriction(mesh.points, model.lumped_mass * G, ph.friction))
-    result = fem.solve(model, loads, potentials, fem.SolverOptions(steps=SOLVE_STEPS))
-    return mesh, result.displacement, bool(result.converged), mech
+    result = fem.solve(model, loads, potentials, fem.SolverOptions(steps=SOLVE_STEPS * len(ph.currents)))
+    at_levels = result.displacements[SOLVE_STEPS::SOLVE_STEPS]
+    return mesh, at_levels, bool(result.converged), mech
 
 
 def _dot_samples(radius: float) -> np.ndarray:
@@ -239,21 +265,22 @@ def _dot_mean(mesh, region, u: np.ndarray, points: np.ndarray, radius: float) ->
 
 
 def displacement_at(ph: Physics, points: np.ndarray, radius: float = MARKER_RADIUS) -> np.ndarray:
-    """Displacement (m, 2), mm, of marker dots of `radius` centred at points of the reference mesh: the mean
-    over the dot's material, which its centroid follows. Relative to the rest state under the same dead
-    loads (the reference image is taken with gravity already acting)."""
+    """Displacement (levels, m, 2), mm, of marker dots of `radius` centred at points of the reference mesh at
+    each level: the mean over the dot's material, which its centroid follows. Relative to the rest state
+    under the same dead loads (the reference image is taken with gravity already acting)."""
     try:
         mesh, u, ok, mech = _solve(ph)
     except ParameterError as exc:  # the effect values give no valid mechanism (e.g. no side shell left)
         raise SolveFailed(ph, str(exc)) from None
     if not ok:
         raise SolveFailed(ph)
-    d = _dot_mean(mesh, mech.region, u, points, radius)
-    if any(ph.gravity) or ph.extra_force:
-        rest = replace(ph, current=0.0, extra_force=())
-        if any(rest.gravity):
-            mesh0, u0, _, mech0 = _solve(rest)
-            d = d - _dot_mean(mesh0, mech0.region, u0, points, radius)
+    d = np.stack([_dot_mean(mesh, mech.region, ul, points, radius) for ul in u])
+    if any(ph.gravity):
+        rest = replace(ph, currents=(0.0,), extra_force=())
+        mesh0, u0, ok0, mech0 = _solve(rest)
+        if not ok0:
+            raise SolveFailed(rest)
+        d = d - _dot_mean(mesh0, mech0.region, u0[0], points, radius)[None]
     return d
 
 
@@ -297,6 +324,15 @@ class ModelConfig:
                    element_order=int(model.get("element_order", MODEL_ORDER)))
 
 
+def level_labels(currents) -> list[str]:
+    """'0.2 A' for a level on the way up, '0.2 A after 0.3 A' for one reached by unloading from a higher one."""
+    out = []
+    for k, c in enumerate(currents):
+        top = max(currents[:k], default=0.0)
+        out.append(f"{c:g} A" if c >= top else f"{c:g} A after {top:g} A")
+    return out
+
+
 class DockingMarkerModel:
     """The markers of a measurement predicted by the docking model, for `models.calibration`.
 
@@ -315,7 +351,7 @@ class DockingMarkerModel:
         self.model_error = (config.model_error_mm if config.model_error_mm is not None
                             else float(np.sqrt(np.mean(self.systematic**2))))
         sigma = np.sqrt(np.broadcast_to(data.sigma[None, :, None], (lv, m, 2)) ** 2 + self.model_error**2)
-        levels = [f"{c:g} A" for c in data.currents]
+        levels = level_labels(data.currents)
         values, sig = [data.displacement.ravel()], [sigma.ravel()]
         site = [np.repeat(np.tile(np.array(data.marker_ids), lv), 2)]
         cond = [np.repeat(np.repeat(levels, m), 2)]
@@ -336,17 +372,18 @@ class DockingMarkerModel:
             component=np.tile(["x", "y"], len(values) // 2), auxiliary=np.arange(len(values)) >= lv * m * 2)
         self.noise = float(np.sqrt(np.mean(data.sigma**2)))
 
-    def _physics(self, values, current, mesh_size=None):
+    def _physics(self, values, currents=None, mesh_size=None):
         v = {**self.config.effects, **values}
-        return physics_of(v, self.data.position, self.data.design, current, mesh_size or self.config.mesh_size,
-                          order=self.config.element_order)
+        return physics_of(v, self.data.position, self.data.design,
+                          self.data.currents if currents is None else currents,
+                          mesh_size or self.config.mesh_size, order=self.config.element_order)
 
     def fields(self, values: dict, points=None, currents=None) -> np.ndarray:
-        """(levels, points, 2) displacements as measured (camera included), mm."""
+        """(levels, points, 2) displacements as measured (camera included), mm, through the measurement's
+        levels in order (or through `currents`, from rest)."""
         v = {**self.config.effects, **values}
         points = self.data.reference if points is None else points
-        currents = self.data.currents if currents is None else currents
-        return np.stack([camera(v, displacement_at(self._physics(values, c), points)) for c in currents])
+        return camera(v, displacement_at(self._physics(values, currents), points))
 
     def predict(self, values: dict) -> np.ndarray:
         markers = self.fields(values).ravel()
@@ -358,8 +395,8 @@ class DockingMarkerModel:
 
     def mesh(self, values: dict | None = None, level: int = -1):
         """The reference mesh, displacement field and mechanism of a level (for figures)."""
-        mesh, u, _, mech = _solve(self._physics(values or {}, self.data.currents[level]))
-        return mesh, u, mech
+        mesh, u, _, mech = _solve(self._physics(values or {}))
+        return mesh, u[level], mech
 
     def probes(self) -> list[dict]:
         """Extra measurements that could separate two effects: markers at other places, another current level."""
@@ -389,7 +426,7 @@ class DockingMarkerModel:
         if probe["kind"] == "marker":
             x, y = probe["point"]
             return f"a marker at ({x:.1f}, {y:.1f}) mm (tab frame) at the measured levels"
-        return f"another current level, {probe['current']:.3g} A, at the same markers"
+        return f"another current level, {probe['current']:.3g} A (from rest), at the same markers"
 
     def _discretisation(self) -> np.ndarray:
         """Baseline markers on the model's mesh minus on a mesh CHECK_MESH times finer: (n,), mm.
@@ -399,9 +436,8 @@ class DockingMarkerModel:
         the vector itself into the parameters' intervals as a systematic error.
         """
         fine = self.config.mesh_size * CHECK_MESH
-        d = [displacement_at(self._physics({}, c), self.data.reference)
-             - displacement_at(self._physics({}, c, fine), self.data.reference) for c in self.data.currents]
-        return np.asarray(d).ravel()
+        return (displacement_at(self._physics({}), self.data.reference)
+                - displacement_at(self._physics({}, mesh_size=fine), self.data.reference)).ravel()
 
 
 def synthesize(values: dict, *, position: str = "upper", design=(5, 5, 5, 5, 5, 5, 5, 5),
@@ -417,10 +453,10 @@ def synthesize(values: dict, *, position: str = "upper", design=(5, 5, 5, 5, 5, 
     """
     values = check_values(dict(values))
     rng = np.random.default_rng(seed)
-    ph = physics_of(values, position, design, currents[0], mesh_size, extra_force, order)
+    ph = physics_of(values, position, design, currents, mesh_size, extra_force, order)
     mech = _solve(ph)[3]
     true_ref = mech.markers + rng.normal(0.0, placement_mm, mech.markers.shape)
-    disp = np.stack([camera(values, displacement_at(replace(ph, current=c), true_ref)) for c in currents])
+    disp = camera(values, displacement_at(ph, true_ref))
     ref = true_ref + rng.normal(0.0, noise_mm, true_ref.shape)
     measured = true_ref[None] + disp + rng.normal(0.0, noise_mm, disp.shape)
     ids = [f"{side}{k + 1}" for side in "LR" for k in range(len(mech.markers) // 2)]

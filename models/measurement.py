@@ -10,7 +10,7 @@ Format `puzzlebot-measurement`, version 1 (JSON object; lengths in mm, currents 
         "design": [5, 5, 5, 5, 5, 5, 5, 5],       # [h1, h2, h3, w1..w5], mm
         "nominal": {"lattice_beam_mm": 0.95}      # optional: the parameters the specimen was made to
       },
-      "actuation": {"currents_a": [0.2, 0.35]},   # one or more current levels, A
+      "actuation": {"currents_a": [0.2, 0.35]},   # one or more current levels, A, in the order applied
       "noise_mm": 0.02,                           # optional: default marker uncertainty (1 sigma, per axis)
       "markers": [
         {"id": "L1",
@@ -25,6 +25,12 @@ Format `puzzlebot-measurement`, version 1 (JSON object; lengths in mm, currents 
         "sigma_mm": 0.028},                       # optional, as a marker's
       "notes": "free text"                        # optional
     }
+
+The current levels are applied in their listed order, one after the other
+from rest, each held while its image is taken; a level may come back on the
+way down ([0.2, 0.3, 0.2]), which is how friction shows: a loop's two
+readings at one current differ by its hysteresis. (A CSV table holds each
+current once; a loop needs the JSON format.)
 
 The tab frame is `models.mechanism`'s: origin at the middle of the neck line,
 x along the edge, y toward the free end. Every marker needs an uncertainty,

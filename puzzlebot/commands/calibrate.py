@@ -71,6 +71,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                            ("ladder", _ladder, "the error after each effect added in turn")):
         p = sub.add_parser(name, help=text)
         _data_args(p)
+        if name in ("diagnose", "ladder"):
+            p.add_argument("--workers", type=int, default=None,
+                           help="processes for the independent model evaluations (default: the CPUs)")
         if name == "ladder":
             p.add_argument("--order", default=None, help="effects to add in this order (comma-separated); "
                                                           "default: the best next effect each time")
@@ -254,7 +257,7 @@ def _diagnose(args) -> dict:
     from puzzlebot.io import write_json_atomic
 
     model = _model(args)
-    result = Calibration(model).diagnose()
+    result = Calibration(model, workers=args.workers).diagnose()
     result["model_error_mm"] = _model_error(model)
     result["files"] = [str(write_json_atomic(args.out / "diagnose.json", result))]
     return result
@@ -273,7 +276,7 @@ def _ladder(args) -> dict:
         unknown = [n for n in order if n not in names]
         if unknown:
             raise ValueError(f"--order: effect {unknown[0]!r} is unknown; valid: {', '.join(names)}")
-    result = Calibration(model).ladder(order)
+    result = Calibration(model, workers=args.workers).ladder(order)
     files = [plot_ladder(result, args.out / "ladder.png")]
     files.append(write_json_atomic(args.out / "ladder.json", result))
     result["files"] = [str(f) for f in files]

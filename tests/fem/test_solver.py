@@ -219,3 +219,45 @@ def test_stabilized_continuation_reaches_newtons_equilibrium():
     assert relaxed.stats["stabilized_steps"] == 1
     assert newton.displacement[right, 1].mean() > 10.0  # large deflection: the tip turns by about 60 degrees
     assert np.abs(relaxed.displacement - newton.displacement).max() < 1e-5
+
+
+def test_a_path_ramp_loads_and_unloads_the_wire_through_its_levels():
+    """`Path((0.5, 1, 0.5))`: the wire's tension reaches each level at t = 1/3, 2/3, 1, and an elastic body
+    returns on the way down to the state it had at the same tension on the way up (no history)."""
+    from fem import Path
+
+    path = Path((0.5, 1.0, 0.5))
+    assert path(0.5) == pytest.approx(0.5 + 0.5 * smooth_step(0.5))
+    assert [path(t) for t in path.times()] == pytest.approx([0.5, 1.0, 0.5])
+    length = 10.0
+    mesh = rectangle_mesh(length, 2.0, 20, 4)
+    model = ElasticModel(mesh, NeoHookean(), 1.0)
+    left = mesh.nodes_where(lambda x, y: np.isclose(x, 0))
+    right = mesh.nodes_where(lambda x, y: np.isclose(x, length))
+    force = 0.05
+    res = solve(model, [Fixed(left), SMAWire(left, right, force, ramp=path)],
+                options=SolverOptions(steps=6, rtol=1e-11))
+    assert res.converged, res.reason
+    for k, level in ((2, 0.5), (4, 1.0), (6, 0.5)):
+        internal = model.assemble(mesh.points + res.displacements[k])[1][right].sum(axis=0)
+        assert internal == pytest.approx([-force * level, 0.0], abs=1e-9 * force)
+    assert np.abs(res.displacements[6] - res.displacements[2]).max() < 1e-8
+    assert res.displacements[4][right[0], 0] < res.displacements[2][right[0], 0] - 0.01  # full tension: shorter
+    with pytest.raises(LoadError, match="negative level"):
+        solve(model, [Fixed(left), SMAWire(left, right, force, ramp=Path((0.5, -0.1)))])
+
+
+def test_commit_is_called_once_per_converged_step():
+    class Counting(Wall):
+        commits = 0
+
+        def commit(self, x):
+            self.commits += 1
+
+    mesh = rectangle_mesh(4.0, 1.0, 8, 2)
+    top = mesh.nodes_where(lambda x, y: np.isclose(y, 1.0))
+    wall = Counting(level=-5.0, dhat=0.1, kappa=0.05)  # never touched
+    res = solve(ElasticModel(mesh, NeoHookean()), [Displacement(top, (0.0, -0.2))], potentials=[wall],
+                options=SolverOptions(steps=5))
+    assert res.converged and res.stats["cuts"] == 0
+    assert wall.commits == 5

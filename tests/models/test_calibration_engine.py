@@ -290,3 +290,18 @@ def test_auxiliary_observations_enter_the_fit_but_not_the_error_metrics():
     with pytest.raises(ValueError, match="auxiliary"):
         Observations(values=np.zeros(2), sigma=np.ones(2), site=np.array(["a", "a"]), condition=np.full(2, "1"),
                      component=np.array(["x", "y"]), auxiliary=np.ones(2, bool))
+
+
+def test_workers_evaluate_the_independent_points_elsewhere_and_change_nothing():
+    """The baseline, the columns and the scans run in worker processes: the parent's model is called less,
+    and the diagnosis is the same as with every evaluation in this process."""
+    data = toy_data({"soft.k": 0.1})
+    serial_model, pooled_model = Toy(data.observations.values), Toy(data.observations.values)
+    serial = Calibration(serial_model, workers=1).diagnose()
+    pooled = Calibration(pooled_model, workers=2).diagnose()
+    assert pooled["model_evaluations"] == serial["model_evaluations"] == serial_model.calls
+    assert pooled_model.calls <= serial_model.calls - len(Toy.effects)  # the columns were not made here
+    assert [r["effect"] for r in pooled["ranking"]] == [r["effect"] for r in serial["ranking"]]
+    assert pooled["ranking"][0]["params"] == serial["ranking"][0]["params"]
+    with pytest.raises(ValueError, match="workers"):
+        Calibration(serial_model, workers=0)
