@@ -56,7 +56,10 @@ PATCH_VERTICES = 7  # vertices along each wire patch besides its ends, evenly sp
 # with 7 by 0.005; the response of 0.05 mm: 0.032 and 0.011 mm)
 TARGET_MM = 20.0  # length of the scale bar the "target" probe proposes
 DATA_CURRENTS = (0.2, 0.3)  # A: below the snap-through of the uniform upper design (about 0.33 A)
-SWEEP_CURRENTS = (0.2, 0.25, 0.3)  # A: the benchmark's protocol, three levels below the snap (about 0.33 A)
+LOOP_CURRENTS = (0.1, 0.2, 0.3, 0.2, 0.1)  # A: up and down again below the snap (about 0.33 A): substrate
+# friction shows as the difference of the two readings at 0.1 and at 0.2 A (its hysteresis), which no other
+# effect makes; three distinct levels tell stiffening from a thicker beam
+SWEEP_CURRENTS = LOOP_CURRENTS  # the benchmark's protocol
 QUICK_DATA = {"mesh_size": 0.7, "order": 1}  # `synthesize` arguments of the quick (linear) setting
 MARKER_RADIUS = 0.3  # mm: an ink dot 0.6 mm across; its centroid follows the mean displacement of its material
 

@@ -1,9 +1,11 @@
 """Calibration benchmark: diagnose over the whole registry on a 6-marker, 2-level file, and the hidden-effect sweep.
 
-First a cold diagnose (empty solve cache) of a file with a hidden beam thickness offset: the time the
-issue's target (< 2 minutes on 2 cores) is about. Then, unless --no-sweep, every effect of the
-registry is hidden in turn at a realistic magnitude (`REALISTIC`) in data from the finer data mesh
-with noise, and diagnosed: its rank, fitted against true value, error before and after, noise floor.
+First a cold diagnose (empty solve cache) of a file with a hidden beam thickness offset (two levels,
+0.02 mm noise): the time the issue's target (< 2 minutes on 2 cores) is about. Then, unless
+--no-sweep, every effect of the registry is hidden in turn at a realistic magnitude (`REALISTIC`) in
+data from the finer data mesh, read through a loading and unloading loop (`SWEEP_CURRENTS`) with
+0.01 mm noise, and diagnosed: its rank, fitted against true value, error before and after, noise
+floor. The results so far are rewritten after each case.
 """
 
 from __future__ import annotations
@@ -14,6 +16,8 @@ import time
 
 log = logging.getLogger("puzzlebot")
 
+TIMED_NOISE = 0.02  # mm: the timed diagnose's file (the synthesize default)
+SWEEP_NOISE = 0.01  # mm: the sweep's; at 0.02 substrate friction (mu = 1) is below the noise floor
 HELP = "diagnose over the registry: runtime of one diagnose, and recovery of every hidden effect"
 
 # A realistic magnitude of each effect ('effect.param' -> value) and why.
@@ -35,21 +39,24 @@ REALISTIC = {
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-sweep", action="store_true", help="time one diagnose only")
-    p.add_argument("--noise-mm", type=float, default=0.02)
+    p.add_argument("--workers", type=int, default=None, help="diagnose's processes (default: the CPUs)")
+    p.add_argument("--noise-mm", type=float, default=None,
+                   help="marker reading noise, one sigma, mm (default: 0.02 for the timed diagnose, 0.01 for the "
+                        "sweep: a 0.6 mm dot's centroid in a 25 px/mm image is good to a few um)")
     p.add_argument("--effects", default=None, help="comma-separated subset of the sweep")
     p.add_argument("--currents", default=None,
-                   help="comma-separated current levels of the sweep's files, A (default: SWEEP_CURRENTS, "
-                        "three levels: the third one tells stiffening from a thicker beam)")
+                   help="comma-separated current levels of the sweep's files, A, in the order applied (default: "
+                        "SWEEP_CURRENTS, the loop 0.1, 0.2, 0.3, 0.2, 0.1 A)")
 
 
-def sweep_case(name: str, truth: dict, noise_mm: float, seed: int, currents) -> dict:
+def sweep_case(name: str, truth: dict, noise_mm: float, seed: int, currents, workers=None) -> dict:
     """Hide `truth`, diagnose, and compare: the numbers of one row of the sweep."""
     from models.calibration import Calibration
     from models.docking_calibration import DockingMarkerModel, synthesize
 
     data = synthesize(truth, noise_mm=noise_mm, seed=seed, currents=currents)
     t0 = time.perf_counter()
-    cal = Calibration(DockingMarkerModel(data))
+    cal = Calibration(DockingMarkerModel(data), workers=workers)
     diag = cal.diagnose()
     seconds = time.perf_counter() - t0
     names = [r["effect"] for r in diag["ranking"]]
@@ -75,12 +82,14 @@ def run(args: argparse.Namespace) -> dict:
     from models.docking_calibration import DockingMarkerModel, synthesize
     from puzzlebot.io import write_json_atomic
 
-    data = synthesize(REALISTIC["beam_thickness"], noise_mm=args.noise_mm, seed=1)
+    data = synthesize(REALISTIC["beam_thickness"], noise_mm=args.noise_mm or TIMED_NOISE, seed=1)
     docking_calibration._solve.cache_clear()
     t0 = time.perf_counter()
-    diag = Calibration(DockingMarkerModel(data)).diagnose()
+    cal = Calibration(DockingMarkerModel(data), workers=args.workers)
+    diag = cal.diagnose()
     cold = time.perf_counter() - t0
-    result = {"diagnose_cold_seconds": cold, "target_seconds": 120.0, "markers": len(data.marker_ids),
+    result = {"diagnose_cold_seconds": cold, "workers": cal.workers, "target_seconds": 120.0,
+              "markers": len(data.marker_ids),
               "levels": len(data.currents), "effects": len(diag["ranking"]),
               "model_evaluations": diag["model_evaluations"], "verdict": diag["verdict"]}
     if not args.no_sweep:
@@ -88,10 +97,15 @@ def run(args: argparse.Namespace) -> dict:
         currents = (tuple(float(c) for c in args.currents.split(",")) if args.currents
                     else docking_calibration.SWEEP_CURRENTS)
         result["sweep_currents"] = list(currents)
-        cases = [sweep_case(n, REALISTIC[n], args.noise_mm, seed=10 + i, currents=currents)
-                 for i, n in enumerate(names)]
-        none = synthesize({}, noise_mm=args.noise_mm, seed=99, currents=currents)
-        d0 = Calibration(DockingMarkerModel(none)).diagnose()
+        noise = args.noise_mm or SWEEP_NOISE
+        result["sweep_noise_mm"] = noise
+        cases = []
+        for i, n in enumerate(names):
+            cases.append(sweep_case(n, REALISTIC[n], noise, seed=10 + i, currents=currents, workers=args.workers))
+            # The sweep takes an hour: what is done so far is on disk.
+            write_json_atomic(args.out / "bench_calibration.json", {**result, "cases": cases, "partial": True})
+        none = synthesize({}, noise_mm=noise, seed=99, currents=currents)
+        d0 = Calibration(DockingMarkerModel(none), workers=args.workers).diagnose()
         result["cases"] = cases
         result["no_effect"] = {"verdict": d0["verdict"], "claimed": d0["claimed"], "status": d0["status"]}
         result["ranked_first"] = sum(c["rank"] == 1 for c in cases)

@@ -63,3 +63,9 @@ def test_the_docking_specimen_shows_friction_hysteresis_and_none_without_it():
     free, table = loop(0.0), loop(1.0)
     assert np.abs(free[2] - free[0]).max() < 1e-4
     assert np.linalg.norm(table[2] - table[0], axis=1).max() > 0.01
+
+
+def test_levels_reached_by_unloading_are_labelled_as_such():
+    from models.docking_calibration import level_labels
+
+    assert level_labels((0.2, 0.3, 0.25, 0.3)) == ["0.2 A", "0.3 A", "0.25 A after 0.3 A", "0.3 A"]
