@@ -25,7 +25,8 @@ kept up to date by Broyden updates instead of new finite differences. A paramete
 not monotone (`Param.scan`) is also scanned across its bounds, and its one-parameter fit starts from
 the best scanned point (bounded Brent between its neighbours) as well as from the linearised one.
 The baseline, the columns and the scans do not depend on each other: `diagnose` and `ladder` evaluate
-them first, in `workers` processes (the model must pickle), and the fits that follow in this one.
+them first, in `workers` processes (the model must pickle), and then refine the leading candidates'
+fits in parallel too (`fit_many`).
 """
 
 from __future__ import annotations
@@ -125,6 +126,13 @@ def _key(values: dict) -> tuple:
     return tuple(sorted((k, float(v)) for k, v in values.items()))
 
 
+def _fit_in_worker(cal: "Calibration", names: tuple):
+    """One refined fit in a worker process: (fit, the model evaluations it took, what failed)."""
+    before = cal.evaluations
+    fit = cal.fit(names)
+    return fit, cal.evaluations - before, cal.failed
+
+
 def _evaluate(model, values: dict):
     """One prediction in a worker process: the array, or the failure's message (a model's own exception
     class need not pickle)."""
@@ -199,17 +207,38 @@ class Calibration:
         """Evaluate the model at `points` in `self.workers` processes; `predict` then takes them from here
         (once each). With one worker, one point, or a model that does not pickle, nothing is done ahead."""
         points = list({_key(v): v for v in points}.values())
-        if self.workers < 2 or len(points) < 2:
+        if not self._parallel(len(points)):
             return
-        try:
-            pickle.dumps(self.model)
-        except (pickle.PicklingError, AttributeError, TypeError):  # e.g. a class defined in a function
-            return
-        ctx = multiprocessing.get_context("fork")
-        with concurrent.futures.ProcessPoolExecutor(min(self.workers, len(points)), mp_context=ctx) as pool:
+        with self._pool(len(points)) as pool:
             for v, out in zip(points, pool.map(_evaluate, [self.model] * len(points), points)):
                 self.evaluations += 1
                 self._known[_key(v)] = out
+
+    def fit_many(self, groups) -> list["Fit"]:
+        """`fit` of each group of effect names (refined on the model), in `self.workers` processes when
+        there are several: the fits of different candidates share nothing but the cached columns."""
+        groups = [tuple(g) for g in groups]
+        if not self._parallel(len(groups)):
+            return [self.fit(g) for g in groups]
+        with self._pool(len(groups)) as pool:
+            done = list(pool.map(_fit_in_worker, [self] * len(groups), groups))
+        for _, evaluations, failed in done:
+            self.evaluations += evaluations
+            self.failed |= failed
+        return [f for f, _, _ in done]
+
+    def _parallel(self, jobs: int) -> bool:
+        if self.workers < 2 or jobs < 2:
+            return False
+        try:
+            pickle.dumps(self.model)
+        except (pickle.PicklingError, AttributeError, TypeError):  # e.g. a class defined in a function
+            return False
+        return True
+
+    def _pool(self, jobs: int):
+        return concurrent.futures.ProcessPoolExecutor(min(self.workers, jobs),
+                                                      mp_context=multiprocessing.get_context("fork"))
 
     def _independent(self) -> list[dict]:
         """The evaluations that need no other: baseline, each column's step, each scan's points."""
@@ -484,7 +513,8 @@ class Calibration:
         lin = {n: self.fit([n], refine=False) for n in names}
         order = sorted(names, key=lambda n: lin[n].bic)
         lead = [n for n in order[:REFINE] if lin[n].bic <= lin[order[0]].bic + LEAD_BIC]
-        fits = {n: (self.fit([n]) if n in lead else lin[n]) for n in names}
+        refined = dict(zip(lead, self.fit_many([[n] for n in lead])))
+        fits = {n: refined.get(n, lin[n]) for n in names}
         singles = sorted(fits.values(), key=lambda f: f.bic)
         tests = len(names)
         pair_fits = []
@@ -556,8 +586,9 @@ class Calibration:
             lin2 = sorted((self.fit(chosen + list(p), refine=False) for p in itertools.combinations(rest, 2)),
                           key=lambda f: f.bic)
             tests = len(rest) + len(lin2)
-            ones = [self.fit(f.effects) for f in sorted(lin1.values(), key=lambda f: f.bic)[:2]]
-            twos = [self.fit(f.effects) for f in lin2[:2]]
+            best1 = sorted(lin1.values(), key=lambda f: f.bic)[:2]
+            refined = self.fit_many([f.effects for f in best1] + [f.effects for f in lin2[:2]])
+            ones, twos = refined[:len(best1)], refined[len(best1):]
             one = min(ones, key=lambda f: f.bic)
             nxt = one
             if twos:

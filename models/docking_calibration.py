@@ -16,8 +16,12 @@ vertices of the outline before meshing, so a patch covers exactly its length
 whatever the mesh, the mesh at the patch moves with it, and a shifted wire
 moves its load continuously instead of by whole elements.
 
+A measurement's current levels are one load path, in their order (`fem.Path`):
+the substrate friction has history, so a level read on the way down differs
+from the same level on the way up.
+
 Solves are cached per process (`_solve`), keyed by everything that defines
-them; the displacement field is kept, so new marker places cost an
+them; the displacement fields are kept, so new marker places cost an
 interpolation only.
 """
 
@@ -47,8 +51,8 @@ MODEL_MESH = 1.0  # mm: the calibration model's default element size (quadratic:
 MODEL_ORDER = 2  # quadratic triangles: linear ones lock in the lattice's beam bending, and moved the markers
 # a third less under gravity at 0.8 mm (0.022 against 0.070 mm) while their own error did not fall with h
 # (0.013-0.014 mm between 0.8 / 0.6, 0.5 / 0.375 and 0.4 / 0.3 mm); quadratic: 0.004 mm at 1.0 / 0.75
-SOLVE_STEPS = 4  # load steps of a calibration solve: below the buckling the end state is the same to
-# 1e-4 mm as with the docking model's 10, at half the cost
+SOLVE_STEPS = 4  # load steps from each level of a calibration solve's path to the next: below the buckling
+# the end state is the same to 1e-4 mm as with the docking model's 10, at half the cost
 DATA_MESH = 0.8  # mm: synthetic data come from this finer mesh by default
 CHECK_MESH = 0.75  # the model's discretisation error is estimated against a mesh this much finer
 PATCH_VERTICES = 7  # vertices along each wire patch besides its ends, evenly spaced: the mesh at a patch then

@@ -293,8 +293,8 @@ def test_auxiliary_observations_enter_the_fit_but_not_the_error_metrics():
 
 
 def test_workers_evaluate_the_independent_points_elsewhere_and_change_nothing():
-    """The baseline, the columns and the scans run in worker processes: the parent's model is called less,
-    and the diagnosis is the same as with every evaluation in this process."""
+    """The baseline, the columns, the scans and the leading candidates' fits run in worker processes: the
+    parent's model is called less, and the diagnosis is the same as with every evaluation in this process."""
     data = toy_data({"soft.k": 0.1})
     serial_model, pooled_model = Toy(data.observations.values), Toy(data.observations.values)
     serial = Calibration(serial_model, workers=1).diagnose()
@@ -303,5 +303,8 @@ def test_workers_evaluate_the_independent_points_elsewhere_and_change_nothing():
     assert pooled_model.calls <= serial_model.calls - len(Toy.effects)  # the columns were not made here
     assert [r["effect"] for r in pooled["ranking"]] == [r["effect"] for r in serial["ranking"]]
     assert pooled["ranking"][0]["params"] == serial["ranking"][0]["params"]
+    lad1, lad2 = Calibration(Toy(data.observations.values), workers=1).ladder(), \
+        Calibration(Toy(data.observations.values), workers=2).ladder()
+    assert lad2["effects"] == lad1["effects"] and lad2["model_evaluations"] == lad1["model_evaluations"]
     with pytest.raises(ValueError, match="workers"):
         Calibration(serial_model, workers=0)
