@@ -22,6 +22,14 @@ def solved(position, load="sma"):
     return simulate(Design.uniform(), position, replace(COARSE, load=load))
 
 
+@functools.cache
+def solved_default(position, load="sma"):
+    """The uniform design at the default resolution (shared by the tests that need it)."""
+    from dataclasses import replace
+
+    return simulate(Design.uniform(), position, replace(DockingParams(), load=load))
+
+
 @pytest.mark.parametrize("position", POSITIONS)
 def test_the_lattice_sits_inside_the_tab_with_a_shell_all_round(position):
     mech = build_mechanism(Design.uniform(), position)
@@ -109,11 +117,7 @@ def test_localized_sma_force_narrows_the_tab_far_more_than_the_same_force_spread
     spread over the sides changes it by 0.24 and 1.7 mm, and outward (the free-end corners flare while the
     sides bow in): ratios 28 and 4.6.
     """
-    from dataclasses import replace
-
-    p = DockingParams()
-    sma = simulate(Design.uniform(), position, p)
-    spread = simulate(Design.uniform(), position, replace(p, load="distributed"))
+    sma, spread = solved_default(position), solved_default(position, "distributed")
     assert sma.result.converged and spread.result.converged
     undeformed = np.ptp(sma.mechanism.tab.outline[:, 0])
     narrowing_sma, change_spread = undeformed - sma.max_width, abs(undeformed - spread.max_width)
@@ -153,7 +157,7 @@ def test_upper_objective_changes_less_than_2_percent_when_the_element_size_is_ha
     from dataclasses import replace
 
     p = DockingParams()
-    default = simulate(Design.uniform(), "upper", p)
+    default = solved_default("upper")
     fine = simulate(Design.uniform(), "upper", replace(p, mesh_size=p.mesh_size / 2))
     assert default.result.converged and fine.result.converged
     assert 2 * fine.mesh.n_nodes > 2.5 * 2 * default.mesh.n_nodes  # the refinement is real
