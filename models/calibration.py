@@ -176,13 +176,14 @@ class Calibration:
     """The engine for one model: cached baseline, sensitivities, fits, diagnose and ladder."""
 
     def __init__(self, model, workers: int | None = None):
-        """workers: processes for the independent evaluations (baseline, columns, scans); None: the CPUs this
-        process may use; 1: all in this process."""
+        """workers: processes for the independent evaluations (baseline, columns, scans) and the leading
+        candidates' fits; None: the CPUs this process may use; 1: all in this process."""
         if workers is not None and workers < 1:
             raise ValueError(f"workers = {workers} is outside the valid range [1, inf) (or None: the CPUs)")
         self.model = model
         self.workers = len(os.sched_getaffinity(0)) if workers is None else workers
         self._known: dict = {}
+        self._picklable: bool | None = None  # whether the model can go to a worker (checked once)
         self.obs: Observations = model.observations
         self.effects = {e.name: e for e in model.effects}
         self.params = {f"{e.name}.{p.name}": p for e in model.effects for p in e.params}
@@ -230,11 +231,13 @@ class Calibration:
     def _parallel(self, jobs: int) -> bool:
         if self.workers < 2 or jobs < 2:
             return False
-        try:
-            pickle.dumps(self.model)
-        except (pickle.PicklingError, AttributeError, TypeError):  # e.g. a class defined in a function
-            return False
-        return True
+        if self._picklable is None:
+            try:
+                pickle.dumps(self.model)
+                self._picklable = True
+            except (pickle.PicklingError, AttributeError, TypeError):  # e.g. a class defined in a function
+                self._picklable = False
+        return self._picklable
 
     def _pool(self, jobs: int):
         return concurrent.futures.ProcessPoolExecutor(min(self.workers, jobs),

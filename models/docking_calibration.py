@@ -60,10 +60,9 @@ PATCH_VERTICES = 7  # vertices along each wire patch besides its ends, evenly sp
 # with 7 by 0.005; the response of 0.05 mm: 0.032 and 0.011 mm)
 TARGET_MM = 20.0  # length of the scale bar the "target" probe proposes
 DATA_CURRENTS = (0.2, 0.3)  # A: below the snap-through of the uniform upper design (about 0.33 A)
-LOOP_CURRENTS = (0.1, 0.2, 0.3, 0.2, 0.1)  # A: up and down again below the snap (about 0.33 A): substrate
-# friction shows as the difference of the two readings at 0.1 and at 0.2 A (its hysteresis), which no other
-# effect makes; three distinct levels tell stiffening from a thicker beam
-SWEEP_CURRENTS = LOOP_CURRENTS  # the benchmark's protocol
+SWEEP_CURRENTS = (0.1, 0.2, 0.3, 0.2, 0.1)  # A: the benchmark's protocol, up and down again below the snap
+# (about 0.33 A): substrate friction shows as the difference of the two readings at 0.1 and at 0.2 A (its
+# hysteresis), which no other effect makes; three distinct levels tell stiffening from a thicker beam
 QUICK_DATA = {"mesh_size": 0.7, "order": 1}  # `synthesize` arguments of the quick (linear) setting
 MARKER_RADIUS = 0.3  # mm: an ink dot 0.6 mm across; its centroid follows the mean displacement of its material
 
@@ -224,8 +223,7 @@ def _solve(ph: Physics):
             for f in np.linspace(0.0, 1.0, PATCH_VERTICES + 2)]
     mech = replace(mech, region=_with_vertices(mech.region, ends))
     mesh = mesh_mechanism(mech, ph.mesh_size, ph.order)
-    params = replace(base, mechanism=mp, current=max(ph.currents), material=_material(ph), mesh_size=ph.mesh_size,
-                     element_order=ph.order,
+    params = replace(base, mechanism=mp, material=_material(ph), mesh_size=ph.mesh_size, element_order=ph.order,
                      wire_gains=(1 + ph.imbalance, 1 - ph.imbalance))
     sma = replace(params.sma, k=params.sma.k * ph.gain)
     path = fem.Path(ph.currents)

@@ -82,7 +82,7 @@ def run(args: argparse.Namespace) -> dict:
     from models.docking_calibration import DockingMarkerModel, synthesize
     from puzzlebot.io import write_json_atomic
 
-    data = synthesize(REALISTIC["beam_thickness"], noise_mm=args.noise_mm or TIMED_NOISE, seed=1)
+    data = synthesize(REALISTIC["beam_thickness"], noise_mm=TIMED_NOISE if args.noise_mm is None else args.noise_mm, seed=1)
     docking_calibration._solve.cache_clear()
     t0 = time.perf_counter()
     cal = Calibration(DockingMarkerModel(data), workers=args.workers)
@@ -97,7 +97,7 @@ def run(args: argparse.Namespace) -> dict:
         currents = (tuple(float(c) for c in args.currents.split(",")) if args.currents
                     else docking_calibration.SWEEP_CURRENTS)
         result["sweep_currents"] = list(currents)
-        noise = args.noise_mm or SWEEP_NOISE
+        noise = SWEEP_NOISE if args.noise_mm is None else args.noise_mm
         result["sweep_noise_mm"] = noise
         cases = []
         for i, n in enumerate(names):

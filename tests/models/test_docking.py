@@ -16,18 +16,11 @@ COARSE = coarse()  # linear triangles at 0.8 mm: fast enough for the suite; the 
 
 
 @functools.cache
-def solved(position, load="sma"):
+def solved(position, load="sma", params=COARSE):
+    """The uniform design, solved once per position, load and parameters for the tests that share it."""
     from dataclasses import replace
 
-    return simulate(Design.uniform(), position, replace(COARSE, load=load))
-
-
-@functools.cache
-def solved_default(position, load="sma"):
-    """The uniform design at the default resolution (shared by the tests that need it)."""
-    from dataclasses import replace
-
-    return simulate(Design.uniform(), position, replace(DockingParams(), load=load))
+    return simulate(Design.uniform(), position, replace(params, load=load))
 
 
 @pytest.mark.parametrize("position", POSITIONS)
@@ -117,7 +110,7 @@ def test_localized_sma_force_narrows_the_tab_far_more_than_the_same_force_spread
     spread over the sides changes it by 0.24 and 1.7 mm, and outward (the free-end corners flare while the
     sides bow in): ratios 28 and 4.6.
     """
-    sma, spread = solved_default(position), solved_default(position, "distributed")
+    sma, spread = solved(position, params=DockingParams()), solved(position, "distributed", DockingParams())
     assert sma.result.converged and spread.result.converged
     undeformed = np.ptp(sma.mechanism.tab.outline[:, 0])
     narrowing_sma, change_spread = undeformed - sma.max_width, abs(undeformed - spread.max_width)
@@ -157,7 +150,7 @@ def test_upper_objective_changes_less_than_2_percent_when_the_element_size_is_ha
     from dataclasses import replace
 
     p = DockingParams()
-    default = solved_default("upper")
+    default = solved("upper", params=p)
     fine = simulate(Design.uniform(), "upper", replace(p, mesh_size=p.mesh_size / 2))
     assert default.result.converged and fine.result.converged
     assert 2 * fine.mesh.n_nodes > 2.5 * 2 * default.mesh.n_nodes  # the refinement is real
