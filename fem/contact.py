@@ -49,8 +49,8 @@ class BarrierContact:
     """IPC barrier between all boundary vertices and non-incident boundary edges.
 
     Implements the solver's potential interface: ``energy``, ``gradient``,
-    ``hessian`` (exact, or PSD-projected with ``project=True``), ``max_step``
-    and ``update``. Candidate pairs
+    ``hessian`` (exact, or PSD-projected with ``project=True``), ``max_step``,
+    ``update`` and ``commit``. Candidate pairs
     are rebuilt at every new configuration, so line-search trial states never
     miss a pair. With ``friction > 0`` the energy also holds lagged smoothed
     Coulomb friction (see :class:`Friction`).
@@ -278,13 +278,27 @@ class BarrierContact:
         return float(max(t, np.finfo(np.float64).tiny))
 
     def update(self, x: np.ndarray) -> None:
-        """Refresh lagged state at an accepted iterate: friction normal forces and tangents.
+        """An accepted iterate: nothing to refresh, the friction stays lagged at the last converged state.
+
+        Refreshing the friction's normal forces and tangents at every iterate would move the energy
+        under Newton; where contacts change quickly (a lattice snapping shut) Newton then chases it
+        and stops at its iteration limit. Like IPC's lagged friction, :meth:`commit` refreshes it.
+        """
+        self._check(x)
+
+    def commit(self, x: np.ndarray) -> bool:
+        """A converged (sub)step at ``x``: lag the friction's normal forces and tangents there.
 
         Nodes that stay in contact keep their slip origin; the others move it to ``x``.
+        Returns whether the lagged friction acts on any pair (before or now), so that its refresh
+        may have moved the equilibrium.
         """
         x = self._check(x)
-        if self.friction is not None:
-            self.friction.update(x)
+        if self.friction is None:
+            return False
+        before = len(self.friction._pairs)
+        self.friction.update(x)
+        return bool(before or len(self.friction._pairs))
 
     def begin_step(self, x: np.ndarray) -> None:
         """Optional: start a load step at the converged state ``x``; all friction slip is measured from here.
@@ -349,7 +363,8 @@ class Friction:
 
     ``D(x) = sum_k mu lambda_k f0(|T_k . (x - x_ref)|)``: ``lambda_k`` is the
     pair's normal force and ``T_k`` its slip map (unit tangent weighted by the
-    closest-point coefficients), both frozen at the last :meth:`update`.
+    closest-point coefficients), both frozen at the last :meth:`update` (which
+    the solver calls through ``BarrierContact.commit`` at each converged step).
     ``x_ref`` holds each node's slip origin: where it was when it last came
     into contact (or at the last :meth:`begin_step`), so a vertex sliding from
     one edge onto the next keeps its slip. ``f0`` is IPC's C1 mollifier

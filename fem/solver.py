@@ -56,7 +56,10 @@ class Potential(Protocol):
         with the last converged state when a failed step is cut.
     commit (optional): called with the state of each converged (sub)step, for
         history that only a converged step may change (a friction's stuck
-        force); iterates of a step see the history of the step before.
+        force); iterates of a step see the history of the step before. It
+        returns True when it refreshed lagged state that may move the
+        equilibrium (IPC's lagged friction); the solver then checks the
+        residual and solves the same load again (`lag_iterations`).
     `hessian` returns a PSD matrix, or takes a keyword `project` and returns
     its PSD projection when `project=True`: the solver asks for that in its
     non-descent fallback, together with the projected elastic blocks.
@@ -91,6 +94,11 @@ class SolverOptions:
     stabilize_iterations: most iterations of one continuation.
     line_search_min: smallest step fraction tried before giving up.
     collision_safety: fraction of the collision-free step taken when it is < 1.
+    lag_iterations: most re-solves of a converged (sub)step after a potential
+        refreshed its lagged state there (see Potential.commit).
+    lag_rtol: the refreshed lag is settled when it leaves a residual below
+        lag_rtol times the force scale (the lag converges linearly, so rtol
+        would take many re-solves for digits no one reads).
     """
 
     steps: int = 10
@@ -106,6 +114,8 @@ class SolverOptions:
     stabilize_iterations: int = 300
     line_search_min: float = 1e-8
     collision_safety: float = 0.9
+    lag_iterations: int = 4
+    lag_rtol: float = 1e-4
 
     def __post_init__(self):
         checks = [
@@ -119,6 +129,8 @@ class SolverOptions:
              "('auto', 'always', 'never')"),
             ("line_search_min", self.line_search_min, 0 < self.line_search_min < 1, "(0, 1)"),
             ("collision_safety", self.collision_safety, 0 < self.collision_safety <= 1, "(0, 1]"),
+            ("lag_iterations", self.lag_iterations, self.lag_iterations >= 0, "[0, inf)"),
+            ("lag_rtol", self.lag_rtol, 0 < self.lag_rtol < 1, "(0, 1)"),
         ]
         for name, value, ok, rng in checks:
             if not ok:
@@ -223,7 +235,7 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
     # Residuals below this (N) are round-off for this mesh and material.
     atol = 1e3 * np.finfo(np.float64).eps * model.shear_modulus * model.thickness * size
     stats = {"assembly_seconds": 0.0, "linear_solve_seconds": 0.0, "line_search_seconds": 0.0,
-             "cuts": 0, "projected_steps": 0, "stabilized_steps": 0, "linear_solver": options.linear_solver}
+             "cuts": 0, "projected_steps": 0, "stabilized_steps": 0, "unsettled_lags": 0, "linear_solver": options.linear_solver}
 
     def state(q, t):
         u = red.displacement(q, t)
@@ -306,13 +318,13 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
                 return guess, spent
         return (q, spent) if admissible(q, t_prev, q, t) else (None, spent)
 
-    def residual(g, t):
+    def residual(g, t, rtol=None):
         # The unknowns' residual, its norm, and whether it is converged (then kept for the reactions).
         gr = red.restrict(g)
         gnorm = _norm(gr)
         # Force scale: the loads, or the internal forces including reactions.
         ref = max(_norm(g + ls.external_force(t)), _norm(ls.external_force(t)), atol)
-        done = gnorm <= max(options.rtol * ref, atol)
+        done = gnorm <= max((options.rtol if rtol is None else rtol) * ref, atol)
         if done:
             converged_gradient[0] = g
         return gr, gnorm, done
@@ -433,6 +445,33 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
             rho = rho / 3.0 if alpha == cap else rho * 3.0
         return q, spent + options.stabilize_iterations, "iteration limit"
 
+    def settle(q, t, inertia):
+        # A converged (sub)step commits the potentials' history. One that reports lagged state
+        # (IPC's friction: normal forces and tangents frozen at the last converged state) may have
+        # moved the equilibrium: Newton solves the same load again under the new lag, until the
+        # residual is below lag_rtol, lag_iterations times at most (the lag converges linearly, by
+        # a factor of 4-5 per round on a block dragged with friction). A re-solve that fails keeps
+        # the state before it. Returns (q, iterations); the reactions come from the last lag.
+        spent = 0
+        for round_ in range(options.lag_iterations + 1):
+            x, u = state(q, t)
+            if not any([bool(p.commit(x)) for p in potentials if hasattr(p, "commit")]):
+                return q, spent
+            g = full_gradient(x, u, t, inertia, False)[1]
+            settled = residual(g, t, options.lag_rtol)[2]
+            converged_gradient[0] = g
+            if settled:
+                return q, spent
+            if round_ == options.lag_iterations:
+                break
+            q_lag, it, why = newton(q.copy(), t, inertia, t, None)
+            spent += it
+            if why is not None:
+                break
+            q = q_lag
+        stats["unsettled_lags"] += 1
+        return q, spent
+
     q = np.zeros(red.n_unknowns)
     times, disps, energies, strain, reactions, iters = [0.0], [], [], [], [], []
 
@@ -470,7 +509,7 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
             spent += it
             relaxed = False
             if why is not None and stabilizing:
-                # Roll the potentials' lagged state back, then reach the load by continuation.
+                # Back to the last converged state, then reach the load by continuation.
                 for p in potentials:
                     p.update(x_prev)
                 q_new, it, why = relax(q.copy(), t_next, t_cur, history)
@@ -481,16 +520,15 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
                     velocity = (state(q_new, t_next)[0] - x_prev) / inertia[1]
                 # After a continuation the secant through the snap would point the wrong way.
                 history = None if relaxed else (q, t_cur)
+                q_new, it = settle(q_new, t_next, inertia)
+                spent += it
                 q, t_cur = q_new, t_next
-                xn, _ = state(q, t_cur)
                 for p in potentials:
-                    p.update(xn)
-                    if hasattr(p, "commit"):
-                        p.commit(xn)
+                    p.update(state(q, t_cur)[0])
                 if not relaxed:  # a continued step keeps the step size it was tried at
                     sub = min(2 * sub, dt)
             else:
-                # Roll the potentials' lagged state (e.g. friction) back to the last converged state.
+                # Back to the last converged state (history changes only in `commit`).
                 for p in potentials:
                     p.update(x_prev)
                 if cuts < options.max_cuts:

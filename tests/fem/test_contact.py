@@ -327,7 +327,7 @@ def _press_and_push(normal, tangential, mu, eps):
     force[moving, 0] = tangential / 3
     for _lag in range(3):
         x, _ = _newton_rigid(c, x, force, moving, 1e-12)
-        c.update(x)
+        c.commit(x)
     return x, x[2] - x_start[2], c
 
 

@@ -105,6 +105,24 @@ def test_lattice_collapsing_under_compression_stays_intersection_free():
           f"{res.newton_iterations} {list(res.iterations)}, min gap {contact.min_distance(x):.2e} mm")
 
 
+def test_lattice_sheared_shut_with_the_papers_friction_converges():
+    # Slots closing under compression and shear with mu = 1.0 (the paper's self-contact friction):
+    # with the friction's normal forces refreshed at every Newton iterate, the energy moved under
+    # Newton and the solve stopped at its iteration limit; lagged at converged states, it converges.
+    mesh = _lattice()
+    p = mesh.points
+    bottom = np.flatnonzero(p[:, 1] < 1e-9)
+    top = np.flatnonzero(p[:, 1] > 3.0 - 1e-9)
+    dhat = 0.05
+    contact = BarrierContact.from_mesh(mesh, dhat=dhat, kappa=barrier_stiffness(MU, dhat, scale=0.1), friction=1.0)
+    res = solve(ElasticModel(mesh, MATERIAL), [Fixed(bottom), Displacement(top, (0.3, -0.9))],
+                potentials=[contact], options=SolverOptions(steps=6, max_iterations=80))
+    assert res.converged, res.reason
+    _assert_intersection_free(mesh, res)
+    assert len(contact.friction._pairs) > 0, "the closed slots must be held by friction"
+    print(f"sheared lattice mu=1: Newton {res.newton_iterations}, unsettled lags {res.stats['unsettled_lags']}")
+
+
 def _dragged_blocks(mu):
     """A soft block pressed onto a stiff one by its top edge, then dragged sideways until it slides."""
     lower, upper = box(0.0, 0.0, 4.0, 1.0), box(1.0, 1.1, 3.0, 2.1)
