@@ -57,8 +57,8 @@ class DockingParams:
     contact_scale: float = 0.1
     """Barrier stiffness as a multiple of mu x thickness / dhat^2 (0.1 needed the fewest Newton
     iterations on collapsing lattices; the barrier is a numerical device, so its stiffness is not physics)."""
-    friction: float = 0.0
-    """Self-contact friction coefficient (the paper's Abaqus model used 1.0)."""
+    friction: float = 1.0
+    """Self-contact friction coefficient, the paper's (Table II); 0 = frictionless."""
     steps: int = 10
     """Load steps of the smooth-step ramp."""
     stabilize: bool = True

@@ -143,7 +143,7 @@ def pullout(params: PulloutParams = PulloutParams()) -> Pullout:
     contact = BarrierContact.from_mesh(mesh, dhat=dhat, kappa=kappa, friction=params.friction)
     total = params.pull * g["lock_height"] * g["axis"]
     loads = [fem.Fixed(fixed), fem.Displacement(clamp, (float(total[0]), float(total[1])))]
-    # Lagged friction makes Newton converge linearly: near the peak a step takes up to 60 iterations.
+    # Near the peak, where the tab slides out, a step may need more Newton iterations than the default 40.
     res = fem.solve(model, loads, [contact], fem.SolverOptions(steps=params.steps, max_iterations=80))
     # The clamp's reaction on the male side, along the pull: what holds the tab back.
     force = res.reactions[:, clamp, :].sum(axis=1) @ g["axis"]
