@@ -1,40 +1,48 @@
 """Model against measurement on the docking FEM: hidden effects in synthetic data are found, nothing is invented.
 
-The data come from `synthesize` on a finer mesh than the model's (DATA_MESH < MODEL_MESH), with marker
-noise and placement error; the truth is passed only inside the test that hid it. The suite runs a
-representative subset of the registry (one geometric, two load, one camera effect); the benchmark
-`puzzlebot bench calibration` sweeps all of it on three-level files (the shell offset, whose response
-turns within its bounds, is visible only there; its scan is tested on an analytic model in
-test_calibration_engine.py).
+The data come from `synthesize` on a finer mesh than the model's (data at 0.7 mm, model at 0.8 mm), with
+marker noise and placement error; the truth is passed only inside the test that hid it. Every file is read
+through the benchmark's loading and unloading loop (`SWEEP_CURRENTS`, 0.1-0.3-0.1 A) at its 0.01 mm noise,
+and every effect of the registry is hidden at the benchmark's realistic magnitude (`REALISTIC`), on the
+quick (linear) model here, except the two that linear triangles cannot resolve at that magnitude: gravity
+(its bending locks: 0.011 mm against the default model's 0.027 mm at the markers) and the shell offset
+(its remeshing noise is larger than its signal). Those two are in test_calibration_docking_default_model.py.
+
+The diagnoses run in this process (workers=1; pytest-xdist uses the cores): every file has the same
+specimen and levels, so the baseline, the sensitivities and the scans are solved once, for all of them.
 """
 
 import functools
 import json
 
-import numpy as np
 import pytest
 
 from models.calibration import Calibration
-from models.docking_calibration import (DATA_MESH, MODEL_MESH, QUICK_DATA, DockingMarkerModel, ModelConfig,
-                                       synthesize)
+from models.docking_calibration import (DATA_MESH, MODEL_MESH, QUICK_DATA, SWEEP_CURRENTS, DockingMarkerModel,
+                                       ModelConfig, synthesize)
 from models.effects import BY_NAME
+from puzzlebot.benchmarks.calibration import REALISTIC, SWEEP_NOISE
 from puzzlebot.cli import main
 
-NOISE = 0.02
+from calibration_checks import assert_found  # tests/models/calibration_checks.py
+
+NOISE = SWEEP_NOISE
 # Linear triangles, 3-5 times cheaper than the default quadratic ones: the data at 0.7 mm, the model at 0.8.
 FAST = ModelConfig.quick()
 FAST_DATA = QUICK_DATA
 FAST_TOML = "[model]\nmesh_size = 0.8\nelement_order = 1\n"
+DEFAULT_MODEL_ONLY = ("gravity", "shell_thickness")
 
 
 @functools.cache
 def _data(truth: tuple, seed: int, extra_force=(), bar=True):
-    return synthesize(dict(truth), noise_mm=NOISE, seed=seed, extra_force=extra_force, scale_bar=bar, **FAST_DATA)
+    return synthesize(dict(truth), noise_mm=NOISE, seed=seed, currents=SWEEP_CURRENTS, extra_force=extra_force,
+                      scale_bar=bar, **FAST_DATA)
 
 
 @functools.cache
 def _diagnose(truth: tuple, seed: int, extra_force=(), bar=True):
-    cal = Calibration(DockingMarkerModel(_data(truth, seed, extra_force, bar), FAST))
+    cal = Calibration(DockingMarkerModel(_data(truth, seed, extra_force, bar), FAST), workers=1)
     return cal.diagnose()
 
 
@@ -50,25 +58,10 @@ def test_the_data_come_from_another_mesh_and_do_not_name_their_effects(tmp_path)
     assert set(obj["scale_bar"]) == {"length_mm", "angle_deg", "reference", "measured", "sigma_mm"}
 
 
-@pytest.mark.parametrize("truth", [
-    (("beam_thickness.offset_mm", 0.1),),             # the paper's thicker beams
-    (("wire_imbalance.d", 0.2),),                      # inconsistent wire lengths
-    (("sma_gain.gain", 0.85),),                        # told from the camera's scale by the scale bar
-    (("camera_rotation.angle_deg", 5.0),),             # the camera, not physics
-], ids=lambda t: t[0][0].split(".")[0])
-def test_a_hidden_effect_is_ranked_first_fitted_and_brings_the_error_to_the_noise_floor(truth):
-    diag = _diagnose(truth, 1)
-    name = truth[0][0].split(".")[0]
-    best = diag["ranking"][0]
-    assert best["effect"] == name, [r["effect"] for r in diag["ranking"][:3]]
-    assert diag["verdict"] == name or any(name in pair for pair in diag["indistinguishable"])
-    for key, v in truth:
-        got = best["params"][key]
-        assert abs(got["value"] - v) <= 0.1 * abs(v) or got["ci95"][0] <= v <= got["ci95"][1], got
-    assert diag["baseline"]["mean_error_mm"] > 1.3 * diag["baseline"]["noise_floor_mm"]
-    # the floor is an expectation; one noise draw lands within +-15 % of it
-    assert best["error_after_mm"] <= 1.15 * diag["baseline"]["noise_floor_mm"]
-    assert best["kind"] == [BY_NAME[name].kind]
+@pytest.mark.parametrize("name", [n for n in REALISTIC if n not in DEFAULT_MODEL_ONLY])
+def test_a_hidden_effect_is_ranked_first_fitted_and_brings_the_error_to_the_noise_floor(name):
+    truth = REALISTIC[name]
+    assert_found(_diagnose(tuple(truth.items()), 1), name, truth)
 
 
 def test_no_hidden_effect_no_claim():
@@ -87,7 +80,7 @@ def test_a_load_no_effect_touches_is_reported_as_unexplained():
 def test_the_ladder_finds_two_hidden_effects(tmp_path):
     truth = (("beam_thickness.offset_mm", 0.1), ("camera_offset.dx_mm", 0.08), ("camera_offset.dy_mm", -0.06))
     model = DockingMarkerModel(_data(truth, 4), FAST)
-    lad = Calibration(model).ladder()
+    lad = Calibration(model, workers=1).ladder()
     assert {"beam_thickness", "camera_offset"} <= set(lad["effects"])
     errs = [s["mean_error_mm"] for s in lad["steps"]]
     # the floor is an expectation: the same +-15 % rule for one noise draw as in the single-effect test
@@ -109,7 +102,7 @@ def test_switching_the_effect_on_in_the_toml_config_makes_compare_fall(tmp_path)
         assert (tmp_path / name / "compare.png").exists()
     assert out["with"]["mean_error_mm"] < 0.7 * out["plain"]["mean_error_mm"]
     assert out["with"]["effects_on"] == {"beam_thickness.offset_mm": 0.1}
-    assert len(out["plain"]["markers"]) == 12
+    assert len(out["plain"]["markers"]) == 6 * len(SWEEP_CURRENTS)  # per marker and level
     assert {"mean_error_mm", "rms_error_mm", "max_error_mm", "markers"} <= set(out["plain"])
 
 
