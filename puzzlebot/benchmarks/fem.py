@@ -206,6 +206,8 @@ def run(args: argparse.Namespace) -> dict:
 
     cases.append(_contact_lattice_case(args.repeats))
     cases.append(_docking_case("docking_upper", "upper", max(1, args.repeats // 2)))
+    # What the paper's self-contact friction (the default, mu = 1) costs.
+    cases.append(_docking_case("docking_upper_frictionless", "upper", max(1, args.repeats // 2), friction=0.0))
     # The previous default, linear triangles at 0.4 mm: faster, but stiff in the beams' bending.
     cases.append(_docking_case("docking_upper_linear_0.4", "upper", max(1, args.repeats // 2), element_order=1,
                                mesh_size=0.4))
