@@ -137,14 +137,16 @@ def test_a_lattice_that_does_not_fit_the_tab_is_rejected():
 
 
 def test_upper_objective_changes_less_than_2_percent_when_the_element_size_is_halved():
-    """Issue 4's convergence check at the default resolution (quadratic triangles, 0.8 mm): the uniform upper
-    design gave 14.35 mm^2 at 0.8 mm and 14.13 at 0.4 (1.5 %) when this test was written, and it is smooth in the
-    element size (14.37 / 14.37 / 14.36 at 0.78 / 0.80 / 0.82 mm, 14.29 at 0.6). The lower position does not
-    meet it: 21.7 / 23.2 / 23.6 / 19.9 mm^2 at 0.8 / 0.6 / 0.5 / 0.4 mm, and 22.3 / 23.2 / 22.3 at 0.59 /
-    0.60 / 0.61, 21.7 / 23.6 / 22.4 at 0.49 / 0.50 / 0.51: its crushed, contact-bound end state has several
-    stable equilibria (positive definite tangents at t = 1, energies 87.9-88.5 N mm), and a change of the mesh
-    far below its discretisation error picks another. Neither finer load steps (40) nor a geometric
-    imperfection along the first buckling mode (0.03 or 0.1 mm) removed the scatter; see the issue.
+    """Issue 4's convergence check at the default resolution (quadratic triangles, 0.8 mm, the paper's
+    self-contact friction 1.0): the uniform upper design gives 13.89 mm^2 at 0.8 mm and 14.12 at 0.4 (1.6 %);
+    frictionless it gave 14.35 / 14.13 (1.5 %), smooth in the element size (14.37 / 14.37 / 14.36 at 0.78 /
+    0.80 / 0.82 mm). The lower position does not meet it, with or without friction. With friction: 19.43 /
+    20.46 / 20.56 / 21.47 mm^2 at 0.8 / 0.6 / 0.5 / 0.4 mm, 20.21 at both 0.78 and 0.82, 18.94 / 18.33 /
+    19.62 at 0.42 / 0.38 / 0.3: no trend with h. Up to t = 0.6 the meshes agree to 0.07 mm at the markers;
+    after the snap-through each mesh picks its own crushed state (two cells of the second column close only
+    on the 0.4 mm mesh). Frictionless the scatter was the same (21.7 / 23.2 / 23.6 / 19.9). Finer load
+    steps (20, 40), another barrier distance (0.025, 0.1 mm), refinement at the beam joints, a first
+    buckling mode imperfection and implicit dynamics did not remove it; see the issue.
     Linear triangles met it nowhere affordable: their markers moved 10 % between 0.3 and 0.2 mm.
     """
     from dataclasses import replace
