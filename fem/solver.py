@@ -235,7 +235,8 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
     # Residuals below this (N) are round-off for this mesh and material.
     atol = 1e3 * np.finfo(np.float64).eps * model.shear_modulus * model.thickness * size
     stats = {"assembly_seconds": 0.0, "linear_solve_seconds": 0.0, "line_search_seconds": 0.0,
-             "cuts": 0, "projected_steps": 0, "stabilized_steps": 0, "unsettled_lags": 0, "linear_solver": options.linear_solver}
+             "cuts": 0, "projected_steps": 0, "stabilized_steps": 0, "unsettled_lags": 0,
+             "linear_solver": options.linear_solver}
 
     def state(q, t):
         u = red.displacement(q, t)
@@ -516,12 +517,12 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
                 spent += it
                 relaxed = why is None
             if why is None:
+                q_new, it = settle(q_new, t_next, inertia)
+                spent += it
                 if inertia is not None:
                     velocity = (state(q_new, t_next)[0] - x_prev) / inertia[1]
                 # After a continuation the secant through the snap would point the wrong way.
                 history = None if relaxed else (q, t_cur)
-                q_new, it = settle(q_new, t_next, inertia)
-                spent += it
                 q, t_cur = q_new, t_next
                 for p in potentials:
                     p.update(state(q, t_cur)[0])

@@ -127,7 +127,8 @@ def _docking_case(name: str, position: str, repeats: int, **changes) -> dict:
             "linear_solve_share": r.stats["linear_solve_seconds"] / times[-1],
             "assembly_share": r.stats["assembly_seconds"] / times[-1], "dofs": 2 * sim.mesh.n_nodes,
             "converged": r.converged, "objective": sim.objective, "mesh_size": params.mesh_size,
-            "element_order": params.element_order, "stabilized_steps": r.stats["stabilized_steps"]}
+            "element_order": params.element_order, "stabilized_steps": r.stats["stabilized_steps"],
+            "unsettled_lags": r.stats["unsettled_lags"]}
 
 
 def run(args: argparse.Namespace) -> dict:
