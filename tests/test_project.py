@@ -70,3 +70,24 @@ def test_every_package_directory_is_listed_for_the_wheel():
              for top in ("fem", "models", "optimizer", "sim_env", "puzzlebot")
              for p in (ROOT / top).rglob("__init__.py")}
     assert found == listed
+
+
+def test_the_full_demo_calls_calibrate_with_every_option_its_cli_has(tmp_path, monkeypatch):
+    # The full demo's diagnose once failed on a Namespace built by hand that lacked the newer --workers;
+    # --quick (what the suite runs end to end) does not diagnose. The calls are recorded, not run.
+    import argparse
+
+    from puzzlebot.cli import build_parser
+    from puzzlebot.commands import calibrate, demo
+
+    calls = []
+    for action in ("synthesize", "compare", "diagnose"):
+        monkeypatch.setattr(calibrate, f"_{action}",
+                            lambda ns, action=action: calls.append((action, ns)) or {"files": []})
+    demo._calibrate(argparse.Namespace(quick=False), tmp_path, {})
+    assert [a for a, _ in calls] == ["synthesize", "compare", "diagnose"]
+    required = {"synthesize": ["--out", "x.json"], "compare": ["--data", "x.json"], "diagnose": ["--data", "x.json"]}
+    for action, ns in calls:
+        cli = build_parser().parse_args(["calibrate", action, *required[action]])
+        missing = set(vars(cli)) - set(vars(ns)) - {"command", "verbose", "_run"}  # the top-level parser's
+        assert not missing, (action, missing)

@@ -82,6 +82,16 @@ def _optimize(args: argparse.Namespace, out: Path, done: dict) -> dict:
     return {"positions": best, "clearances": pair_clearances(sims["upper"], sims["lower"]), "files": []}
 
 
+def _calibrate_args(*argv: str) -> argparse.Namespace:
+    """What `puzzlebot calibrate ARGV` would parse: the CLI's own defaults, so that an option added there is
+    never missing here."""
+    from puzzlebot.commands import calibrate
+
+    parser = argparse.ArgumentParser(prog="puzzlebot calibrate")
+    calibrate.add_arguments(parser)
+    return parser.parse_args(list(argv))
+
+
 def _calibrate(args: argparse.Namespace, out: Path, done: dict) -> dict:
     """A generated specimen with the paper's defect (beams 0.1 mm thicker), compared with the nominal model."""
     from models.docking_calibration import QUICK_DATA, ModelConfig
@@ -94,15 +104,15 @@ def _calibrate(args: argparse.Namespace, out: Path, done: dict) -> dict:
         quick = ModelConfig.quick()
         config = out / "model_quick.toml"
         config.write_text(f"[model]\nmesh_size = {quick.mesh_size}\nelement_order = {quick.element_order}\n")
-    calibrate._synthesize(argparse.Namespace(kind="docking", effect=["beam_thickness=0.1"], noise_mm=0.02,
-                                             placement_mm=0.05, seed=1, position="upper",
-                                             design="5,5,5:5,5,5,5,5", currents="0.2,0.3",
-                                             mesh_size=QUICK_DATA["mesh_size"] if args.quick else None,
-                                             element_order=QUICK_DATA["order"] if args.quick else None, out=data))
-    ns = argparse.Namespace(data=str(data), config=config and str(config), out=out)
-    result = {"compare": calibrate._compare(ns)}
+    quick_mesh = (["--mesh-size", str(QUICK_DATA["mesh_size"]), "--element-order", str(QUICK_DATA["order"])]
+                  if args.quick else [])
+    calibrate._synthesize(_calibrate_args("synthesize", "--effect", "beam_thickness=0.1", "--noise-mm", "0.02",
+                                          "--seed", "1", "--currents", "0.2,0.3", *quick_mesh, "--out", str(data)))
+    config_arg = ["--config", str(config)] if config else []
+    result = {"compare": calibrate._compare(_calibrate_args("compare", "--data", str(data), *config_arg,
+                                                            "--out", str(out)))}
     if not args.quick:
-        result["diagnose"] = calibrate._diagnose(argparse.Namespace(data=str(data), config=None, out=out))
+        result["diagnose"] = calibrate._diagnose(_calibrate_args("diagnose", "--data", str(data), "--out", str(out)))
     result["files"] = result["compare"]["files"]
     return result
 
