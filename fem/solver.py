@@ -456,6 +456,7 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
         spent = 0
         for round_ in range(options.lag_iterations + 1):
             x, u = state(q, t)
+            # A list, not a generator: every potential commits, whatever the first one says.
             if not any([bool(p.commit(x)) for p in potentials if hasattr(p, "commit")]):
                 return q, spent
             g = full_gradient(x, u, t, inertia, False)[1]

@@ -82,7 +82,8 @@ def run(args: argparse.Namespace) -> dict:
     from models.docking_calibration import DockingMarkerModel, synthesize
     from puzzlebot.io import write_json_atomic
 
-    data = synthesize(REALISTIC["beam_thickness"], noise_mm=TIMED_NOISE if args.noise_mm is None else args.noise_mm, seed=1)
+    timed_noise = TIMED_NOISE if args.noise_mm is None else args.noise_mm
+    data = synthesize(REALISTIC["beam_thickness"], noise_mm=timed_noise, seed=1)
     docking_calibration._solve.cache_clear()
     t0 = time.perf_counter()
     cal = Calibration(DockingMarkerModel(data), workers=args.workers)

@@ -16,7 +16,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--current", type=float, default=0.5, help="SMA supply current, A (default 0.5)")
     p.add_argument("--mesh-size", type=float, default=None, help="element size, mm (default: the model's)")
     p.add_argument("--thickness", type=float, default=None, help="out-of-plane thickness, mm (default: the model's)")
-    p.add_argument("--friction", type=float, default=None, help="self-contact friction coefficient (default 1.0, the paper's)")
+    p.add_argument("--friction", type=float, default=None,
+                   help="self-contact friction coefficient (default 1.0, the paper's)")
     p.add_argument("--load", choices=("sma", "distributed"), default="sma",
                    help="SMA wires (default) or the same force spread along the tab's sides")
     add_output_arguments(p, default_out="runs/simulate")

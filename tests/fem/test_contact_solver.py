@@ -81,24 +81,29 @@ def _lattice(h=0.12):
     return mesh_polygon(outline.difference(shapely.union_all(slots + holes)), h)
 
 
-def test_lattice_collapsing_under_compression_stays_intersection_free():
+def _pressed_lattice(top_shift, friction=0.0):
+    """The lattice on a fixed base, its top moved by `top_shift` (mm) with self-contact:
+    (mesh, contact, result, loads)."""
     mesh = _lattice()
     p = mesh.points
-    bottom = np.flatnonzero(p[:, 1] < 1e-9)
-    top = np.flatnonzero(p[:, 1] > 3.0 - 1e-9)
-    dhat = 0.05
-    contact = BarrierContact.from_mesh(mesh, dhat=dhat, kappa=barrier_stiffness(MU, dhat, scale=0.1))
-    res = solve(ElasticModel(mesh, MATERIAL), [Fixed(bottom), Displacement(top, (0.0, -0.9))],
-                potentials=[contact], options=SolverOptions(steps=6, max_iterations=80))
+    loads = [Fixed(np.flatnonzero(p[:, 1] < 1e-9)), Displacement(np.flatnonzero(p[:, 1] > 3.0 - 1e-9), top_shift)]
+    contact = BarrierContact.from_mesh(mesh, dhat=0.05, kappa=barrier_stiffness(MU, 0.05, scale=0.1),
+                                       friction=friction)
+    res = solve(ElasticModel(mesh, MATERIAL), loads, potentials=[contact],
+                options=SolverOptions(steps=6, max_iterations=80))
+    return mesh, contact, res, loads
+
+
+def test_lattice_collapsing_under_compression_stays_intersection_free():
+    mesh, contact, res, loads = _pressed_lattice((0.0, -0.9))
     assert res.converged, res.reason
     _assert_intersection_free(mesh, res)
     x = res.positions
     # The slots (0.25 mm high, 0.5 mm in total) closed: faces are within the barrier band.
-    assert contact.min_distance(x) < dhat / 2
+    assert contact.min_distance(x) < contact.dhat / 2
     assert contact.energy(x) > 0
     # Without the barrier the same compression pushes the slot faces through each other.
-    free = solve(ElasticModel(mesh, MATERIAL), [Fixed(bottom), Displacement(top, (0.0, -0.9))],
-                 options=SolverOptions(steps=6, max_iterations=80))
+    free = solve(ElasticModel(mesh, MATERIAL), loads, options=SolverOptions(steps=6, max_iterations=80))
     if free.converged:
         assert _crossings(mesh, free.positions), "the case must need contact to stay intersection-free"
     print(f"lattice: {mesh.n_nodes} nodes, {len(mesh.boundary_edges)} boundary edges, Newton "
@@ -109,14 +114,7 @@ def test_lattice_sheared_shut_with_the_papers_friction_converges():
     # Slots closing under compression and shear with mu = 1.0 (the paper's self-contact friction):
     # with the friction's normal forces refreshed at every Newton iterate, the energy moved under
     # Newton and the solve stopped at its iteration limit; lagged at converged states, it converges.
-    mesh = _lattice()
-    p = mesh.points
-    bottom = np.flatnonzero(p[:, 1] < 1e-9)
-    top = np.flatnonzero(p[:, 1] > 3.0 - 1e-9)
-    dhat = 0.05
-    contact = BarrierContact.from_mesh(mesh, dhat=dhat, kappa=barrier_stiffness(MU, dhat, scale=0.1), friction=1.0)
-    res = solve(ElasticModel(mesh, MATERIAL), [Fixed(bottom), Displacement(top, (0.3, -0.9))],
-                potentials=[contact], options=SolverOptions(steps=6, max_iterations=80))
+    mesh, contact, res, _ = _pressed_lattice((0.3, -0.9), friction=1.0)
     assert res.converged, res.reason
     _assert_intersection_free(mesh, res)
     assert len(contact.friction._pairs) > 0, "the closed slots must be held by friction"
