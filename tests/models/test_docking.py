@@ -105,10 +105,11 @@ def test_uniform_design_solves_and_narrows_the_tab(position):
 def test_localized_sma_force_narrows_the_tab_far_more_than_the_same_force_spread(position):
     """Paper section I/III: the structure buckles under localized forces and barely deforms under distributed ones.
 
-    Measured as the change of the tab's largest width (what undocking needs), at the default resolution when
-    this test was written: the SMA narrows it by 6.7 mm (upper) and 8.1 mm (lower); the same total force
-    spread over the sides changes it by 0.24 and 1.7 mm, and outward (the free-end corners flare while the
-    sides bow in): ratios 28 and 4.6.
+    Measured as the change of the tab's largest width (what undocking needs), at the default resolution with
+    the paper's self-contact friction (2026-12-17): the SMA narrows it by 6.54 mm (upper) and 8.04 mm (lower);
+    the same total force spread over the sides changes it by 0.54 and 1.82 mm, and outward (the free-end
+    corners flare while the sides bow in): ratios 12.0 and 4.4 (frictionless: 6.7 / 0.24 and 8.1 / 1.7 mm,
+    ratios 28 and 4.6).
     """
     sma, spread = solved(position, params=DockingParams()), solved(position, "distributed", DockingParams())
     assert sma.result.converged and spread.result.converged
