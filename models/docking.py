@@ -239,6 +239,10 @@ def summary(sim: Simulation) -> dict:
         "status": "ok" if r.converged else f"failed: {r.reason} at t = {r.failed_time}",
         "final_load_fraction": float(r.times[-1]),
         "newton_iterations": r.newton_iterations,
+        # Load steps reached by continuation: the lattice snapped through there. Past one the objective
+        # still converges with the mesh; through a cascade of them (the uniform lower design at 0.5 A) each
+        # mesh lands in its own crushed state, +-4 % apart (tests/models/test_docking.py).
+        "snap_throughs": int(r.stats.get("stabilized_steps", 0)),
         "dofs": 2 * sim.mesh.n_nodes,
         "seconds": sim.seconds["total"],
         "timings": sim.seconds,
