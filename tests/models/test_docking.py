@@ -171,8 +171,11 @@ def test_lower_objective_changes_less_than_2_percent_through_its_first_snap():
     cascade of instabilities that no quasi-static path through it makes unique. The upper position shows
     the same next to a threshold: at 0.4 A it snaps in the last load step but one (at 99 % of the load), on
     both meshes, and the 0.4 mm mesh travels further (139 against 49 Newton iterations in that step):
-    16.56 / 12.44 mm^2; at 0.45 A the lower gives 13.02 / 9.50. An objective converges with the mesh away
-    from the currents where an instability sets in, and not next to them. Here: 0.4 A.
+    16.56 / 12.44 mm^2; at 0.45 A the lower gives 13.02 / 9.50. Which crushed state a snap lands in is
+    chosen by the continuation, not by the mesh alone: on the one 0.8 mm mesh, upper at 0.4 A, its first
+    damping at 1x / 13x / 52x / 208x today's gives 12.44 / 16.03 / 12.44 / 16.03 mm^2 (two states, no
+    trend), and on the 0.4 mm mesh with 13x 16.81. An objective converges with the mesh away from the
+    currents where an instability sets in, and not next to them or through a cascade. Here: 0.4 A.
     """
     from dataclasses import replace
 
