@@ -241,7 +241,7 @@ def summary(sim: Simulation) -> dict:
         "newton_iterations": r.newton_iterations,
         # Load steps reached by continuation: the lattice snapped through there. Past one the objective
         # still converges with the mesh; through a cascade of them (the uniform lower design at 0.5 A) each
-        # mesh lands in its own crushed state, +-4 % apart (tests/models/test_docking.py).
+        # mesh lands in its own crushed state, +-4 % apart (docs/docking.md).
         "snap_throughs": int(r.stats.get("stabilized_steps", 0)),
         "dofs": 2 * sim.mesh.n_nodes,
         "seconds": sim.seconds["total"],

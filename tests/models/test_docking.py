@@ -7,7 +7,7 @@ import pytest
 import shapely
 
 from models.docking import (DockingParams, _interpolate, coarse, evaluate, mesh_mechanism, objective, pair_clearances,
-                            simulate, summary)
+                            simulate)
 from models.lattice import Design, DesignError
 from models.mechanism import POSITIONS, MechanismParams, TopologyParams, build_mechanism, male_tab
 from models.errors import ParameterError
@@ -134,56 +134,3 @@ def test_a_lattice_that_does_not_fit_the_tab_is_rejected():
     small = MechanismParams(topology=TopologyParams(edge=150.0))
     with pytest.raises(ParameterError, match="lattice"):
         build_mechanism(Design.uniform(), "upper", small)
-
-
-
-def test_upper_objective_changes_less_than_2_percent_when_the_element_size_is_halved():
-    """Issue 4's convergence check at the default resolution (quadratic triangles, 0.8 mm, the paper's
-    self-contact friction 1.0): the uniform upper design gives 13.89 mm^2 at 0.8 mm and 14.12 at 0.4 (1.6 %);
-    frictionless it gave 14.35 / 14.13 (1.5 %), smooth in the element size (14.37 / 14.37 / 14.36 at 0.78 /
-    0.80 / 0.82 mm). Linear triangles met it nowhere affordable: their markers moved 10 % between 0.3 and
-    0.2 mm. The lower position at the same 0.5 A does not meet it: see the next test.
-    """
-    from dataclasses import replace
-
-    p = DockingParams()
-    default = solved("upper", params=p)
-    fine = simulate(Design.uniform(), "upper", replace(p, mesh_size=p.mesh_size / 2))
-    assert default.result.converged and fine.result.converged
-    assert 2 * fine.mesh.n_nodes > 2.5 * 2 * default.mesh.n_nodes  # the refinement is real
-    assert abs(default.objective - fine.objective) < 0.02 * fine.objective, (default.objective, fine.objective)
-
-
-def test_lower_objective_changes_less_than_2_percent_through_its_first_snap():
-    """The lower position, uniform design, default resolution against half the element size.
-
-    Its objective against the supply current, 0.8 / 0.4 mm (2026-12-17): 40.98 / 40.40 mm^2 at 0.3 A
-    (1.4 %, no snap); 35.55 / 34.57 at 0.35 A (2.8 %: next to the limit point the structure is soft and
-    amplifies the discretisation error); 8.85 / 8.94 at 0.4 A (1.0 %), past the first snap-through, which
-    every mesh takes alike (8.851 / 8.851 / 8.860 at 0.78 / 0.80 / 0.82 mm). From 0.45 A on the lattice
-    collapses further, cell on cell, and each mesh lands in its own crushed state: at 0.5 A 19.43 / 21.47
-    at 0.8 / 0.4 mm, 20.21 at both 0.78 and 0.82, 18.94 / 18.33 / 19.62 at 0.42 / 0.38 / 0.3, no trend
-    with h; the design 5 - 6e-15 mm (the optimiser's X0) gives 20.22 for 19.43, its mesh being another
-    mesh. Finer load steps, other barrier distances, refinement at the joints, a buckling-mode
-    imperfection, implicit dynamics, a capped continuation step and exact wire patches did not remove it;
-    nor did following the path with the wires' closure held by a stiff spring instead of their force
-    (displacement control): the load factor plateaus at 0.78 and the path snaps back there too, a
-    cascade of instabilities that no quasi-static path through it makes unique. The upper position shows
-    the same next to a threshold: at 0.4 A it snaps in the last load step but one (at 99 % of the load), on
-    both meshes, and the 0.4 mm mesh travels further (139 against 49 Newton iterations in that step):
-    16.56 / 12.44 mm^2; at 0.45 A the lower gives 13.02 / 9.50. Which crushed state a snap lands in is
-    chosen by the continuation, not by the mesh alone: on the one 0.8 mm mesh, upper at 0.4 A, its first
-    damping at 1x / 13x / 52x / 208x today's gives 12.44 / 16.03 / 12.44 / 16.03 mm^2 (two states, no
-    trend), and on the 0.4 mm mesh with 13x 16.81. An objective converges with the mesh away from the
-    currents where an instability sets in, and not next to them or through a cascade. Here: 0.4 A.
-    """
-    from dataclasses import replace
-
-    p = replace(DockingParams(), current=0.4)
-    default = simulate(Design.uniform(), "lower", p)
-    fine = simulate(Design.uniform(), "lower", replace(p, mesh_size=p.mesh_size / 2))
-    assert default.result.converged and fine.result.converged
-    # past a snap-through (Newton could not take a load step, continuation did), and the JSON says so
-    assert summary(default)["snap_throughs"] >= 1 and summary(fine)["snap_throughs"] >= 1
-    assert 2 * fine.mesh.n_nodes > 2.5 * 2 * default.mesh.n_nodes
-    assert abs(default.objective - fine.objective) < 0.02 * fine.objective, (default.objective, fine.objective)

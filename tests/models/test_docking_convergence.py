@@ -1,0 +1,42 @@
+"""Mesh convergence of the docking objective (issue 4): default resolution against half the element size.
+
+Apart from the other docking tests so that the test runner can give these minutes of FEM a worker of
+their own.
+"""
+
+from dataclasses import replace
+
+from models.docking import DockingParams, simulate, summary
+from models.lattice import Design
+
+
+def test_upper_objective_changes_less_than_2_percent_when_the_element_size_is_halved():
+    """Issue 4's convergence check at the default resolution (quadratic triangles, 0.8 mm, the paper's
+    self-contact friction 1.0): the uniform upper design gives 13.89 mm^2 at 0.8 mm and 14.12 at 0.4 (1.6 %);
+    frictionless it gave 14.35 / 14.13 (1.5 %), smooth in the element size (14.37 / 14.37 / 14.36 at 0.78 /
+    0.80 / 0.82 mm). Linear triangles met it nowhere affordable: their markers moved 10 % between 0.3 and
+    0.2 mm. The lower position at the same 0.5 A does not meet it: see the next test and docs/docking.md.
+    """
+    p = DockingParams()
+    default = simulate(Design.uniform(), "upper", p)
+    fine = simulate(Design.uniform(), "upper", replace(p, mesh_size=p.mesh_size / 2))
+    assert default.result.converged and fine.result.converged
+    assert 2 * fine.mesh.n_nodes > 2.5 * 2 * default.mesh.n_nodes  # the refinement is real
+    assert abs(default.objective - fine.objective) < 0.02 * fine.objective, (default.objective, fine.objective)
+
+
+def test_lower_objective_changes_less_than_2_percent_through_its_first_snap():
+    """The lower position at 0.4 A, past its first snap-through: 8.85 / 8.94 mm^2 at 0.8 / 0.4 mm (1.0 %).
+
+    At the default 0.5 A its lattice collapses cell on cell and each mesh lands in its own crushed state
+    (19.43 / 21.47 at 0.8 / 0.4 mm, 20.21 at 0.78 and 0.82): neither other continuations, displacement
+    control nor resolved dynamics make that state unique. Tables and experiments: docs/docking.md.
+    """
+    p = replace(DockingParams(), current=0.4)
+    default = simulate(Design.uniform(), "lower", p)
+    fine = simulate(Design.uniform(), "lower", replace(p, mesh_size=p.mesh_size / 2))
+    assert default.result.converged and fine.result.converged
+    # past a snap-through (Newton could not take a load step, continuation did), and the JSON says so
+    assert summary(default)["snap_throughs"] >= 1 and summary(fine)["snap_throughs"] >= 1
+    assert 2 * fine.mesh.n_nodes > 2.5 * 2 * default.mesh.n_nodes
+    assert abs(default.objective - fine.objective) < 0.02 * fine.objective, (default.objective, fine.objective)
