@@ -20,7 +20,7 @@ import fem
 from fem.contact import BarrierContact, barrier_stiffness
 from models.errors import ParameterError
 from models.lattice import Design, DesignError, check_design
-from models.mechanism import POSITIONS, Mechanism, MechanismParams, build_mechanism
+from models.mechanism import Mechanism, MechanismParams, build_mechanism
 from models.sma import SMAParams, wire_forces
 
 _NODE_TOL = 1e-6  # mm: a node this close to a line lies on it
