@@ -26,6 +26,8 @@ from puzzlebot.cli import main
 
 from calibration_checks import assert_found  # tests/models/calibration_checks.py
 
+pytestmark = pytest.mark.heavy
+
 NOISE = SWEEP_NOISE
 # Linear triangles, 3-5 times cheaper than the default quadratic ones: the data at 0.7 mm, the model at 0.8.
 FAST = ModelConfig.quick()

@@ -17,6 +17,8 @@ from puzzlebot.benchmarks.calibration import REALISTIC, SWEEP_NOISE
 
 from calibration_checks import assert_found  # tests/models/calibration_checks.py
 
+pytestmark = pytest.mark.heavy
+
 
 @functools.cache
 def _diagnose(name: str) -> dict:

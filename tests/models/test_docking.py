@@ -12,6 +12,8 @@ from models.lattice import Design, DesignError
 from models.mechanism import POSITIONS, MechanismParams, TopologyParams, build_mechanism, male_tab
 from models.errors import ParameterError
 
+pytestmark = pytest.mark.heavy
+
 COARSE = coarse()  # linear triangles at 0.8 mm: fast enough for the suite; the default is tested below
 
 

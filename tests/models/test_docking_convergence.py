@@ -6,8 +6,12 @@ their own.
 
 from dataclasses import replace
 
+import pytest
+
 from models.docking import DockingParams, simulate, summary
 from models.lattice import Design
+
+pytestmark = pytest.mark.heavy
 
 
 def test_upper_objective_changes_less_than_2_percent_when_the_element_size_is_halved():
