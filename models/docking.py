@@ -242,7 +242,7 @@ def summary(sim: Simulation) -> dict:
         # Load steps reached by continuation: the lattice snapped through there. Past one the objective
         # still converges with the mesh; through a cascade of them (the uniform lower design at 0.5 A) each
         # mesh lands in its own crushed state, +-4 % apart (docs/docking.md).
-        "snap_throughs": int(r.stats.get("stabilized_steps", 0)),
+        "snap_throughs": int(r.stats["stabilized_steps"]),
         "dofs": 2 * sim.mesh.n_nodes,
         "seconds": sim.seconds["total"],
         "timings": sim.seconds,

@@ -14,6 +14,15 @@ from models.lattice import Design
 pytestmark = pytest.mark.heavy
 
 
+def _default_and_halved(position, params):
+    """The uniform design solved at `params` and at half its element size, both converged, the refinement real."""
+    default = simulate(Design.uniform(), position, params)
+    fine = simulate(Design.uniform(), position, replace(params, mesh_size=params.mesh_size / 2))
+    assert default.result.converged and fine.result.converged
+    assert 2 * fine.mesh.n_nodes > 2.5 * 2 * default.mesh.n_nodes  # the refinement is real
+    return default, fine
+
+
 def test_upper_objective_changes_less_than_2_percent_when_the_element_size_is_halved():
     """Issue 4's convergence check at the default resolution (quadratic triangles, 0.8 mm, the paper's
     self-contact friction 1.0): the uniform upper design gives 13.89 mm^2 at 0.8 mm and 14.12 at 0.4 (1.6 %);
@@ -21,11 +30,7 @@ def test_upper_objective_changes_less_than_2_percent_when_the_element_size_is_ha
     0.80 / 0.82 mm). Linear triangles met it nowhere affordable: their markers moved 10 % between 0.3 and
     0.2 mm. The lower position at the same 0.5 A does not meet it: see the next test and docs/docking.md.
     """
-    p = DockingParams()
-    default = simulate(Design.uniform(), "upper", p)
-    fine = simulate(Design.uniform(), "upper", replace(p, mesh_size=p.mesh_size / 2))
-    assert default.result.converged and fine.result.converged
-    assert 2 * fine.mesh.n_nodes > 2.5 * 2 * default.mesh.n_nodes  # the refinement is real
+    default, fine = _default_and_halved("upper", DockingParams())
     assert abs(default.objective - fine.objective) < 0.02 * fine.objective, (default.objective, fine.objective)
 
 
@@ -36,11 +41,7 @@ def test_lower_objective_changes_less_than_2_percent_through_its_first_snap():
     (19.43 / 21.47 at 0.8 / 0.4 mm, 20.21 at 0.78 and 0.82): neither other continuations, displacement
     control nor resolved dynamics make that state unique. Tables and experiments: docs/docking.md.
     """
-    p = replace(DockingParams(), current=0.4)
-    default = simulate(Design.uniform(), "lower", p)
-    fine = simulate(Design.uniform(), "lower", replace(p, mesh_size=p.mesh_size / 2))
-    assert default.result.converged and fine.result.converged
+    default, fine = _default_and_halved("lower", replace(DockingParams(), current=0.4))
     # past a snap-through (Newton could not take a load step, continuation did), and the JSON says so
     assert summary(default)["snap_throughs"] >= 1 and summary(fine)["snap_throughs"] >= 1
-    assert 2 * fine.mesh.n_nodes > 2.5 * 2 * default.mesh.n_nodes
     assert abs(default.objective - fine.objective) < 0.02 * fine.objective, (default.objective, fine.objective)
