@@ -12,10 +12,11 @@ Units throughout: mm, N, MPa, s, tonne. A solve in four calls:
 
 Extra energy terms (the contact barrier) go in `solve(..., potentials=[...])`.
 Quadratic (6-node) triangles: `mesh.quadratic()`; everything else is unchanged.
+A solve from a given state, e.g. a solution of another mesh: `solve(..., initial=(t0, transfer(mesh0, u0, mesh.points)))`.
 """
 
 from fem.assembly import ElasticModel
-from fem.elements import interpolate
+from fem.elements import interpolate, transfer
 from fem.io import plot_deformed, write_result, write_vtu
 from fem.loads import (BodyForce, Displacement, EdgeTraction, Fixed, Gravity, LoadError, NodalForce, Path,
                        RigidPatch, SMAWire, smooth_step)
@@ -25,8 +26,9 @@ from fem.result import REASONS, Result
 from fem.solver import Potential, SolverOptions, solve
 
 __all__ = [
-    "BodyForce", "Displacement", "EdgeTraction", "ElasticModel", "Fixed", "Gravity", "LoadError", "MaterialError",
-    "Mesh", "MeshError", "interpolate", "MooneyRivlin", "NeoHookean", "NodalForce", "Path", "Potential", "REASONS", "Result", "RigidPatch",
-    "SMAWire", "SolverOptions", "Yeoh", "map_mesh", "mesh_polygon", "rectangle_mesh", "signed_areas", "smooth_step",
-    "plot_deformed", "solve", "write_result", "write_vtu",
+    "BodyForce", "Displacement", "EdgeTraction", "ElasticModel", "Fixed", "Gravity", "LoadError",
+    "MaterialError", "Mesh", "MeshError", "MooneyRivlin", "NeoHookean", "NodalForce", "Path", "Potential",
+    "REASONS", "Result", "RigidPatch", "SMAWire", "SolverOptions", "Yeoh", "interpolate", "map_mesh",
+    "mesh_polygon", "plot_deformed", "rectangle_mesh", "signed_areas", "smooth_step", "solve", "transfer",
+    "write_result", "write_vtu",
 ]

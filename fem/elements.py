@@ -72,27 +72,75 @@ def shape_gradients(mesh: Mesh) -> tuple[np.ndarray, np.ndarray]:
     return np.einsum("qai,mid->mqad", d, grad_lam), area[:, None] * weights[None, :]
 
 
-def locate(mesh: Mesh, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def locate(mesh: Mesh, points: np.ndarray, tolerance: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Element (p,) and barycentric coordinates (p, 3) of each point in the reference mesh.
 
-    Raises MeshError naming the points that lie outside the mesh.
+    A point outside the mesh by at most `tolerance` (mm; e.g. a node of another mesh of the same
+    region, on a boundary the two discretise differently) is taken at the nearest point of the mesh.
+    Raises MeshError naming the points that lie further outside.
     """
     from matplotlib.tri import Triangulation
 
     points = np.atleast_2d(np.asarray(points, dtype=np.float64))
     tri = Triangulation(mesh.points[:, 0], mesh.points[:, 1], mesh.corners)
     k = tri.get_trifinder()(points[:, 0], points[:, 1])
+    lam = _barycentric(mesh, k, points)
+    outside = np.flatnonzero(k < 0)
+    if outside.size and tolerance > 0:
+        k_near, lam_near, gap = _nearest(mesh, points[outside])
+        snap = gap <= tolerance
+        k[outside[snap]], lam[outside[snap]] = k_near[snap], lam_near[snap]
     if np.any(k < 0):
-        raise MeshError(f"points {points[k < 0].tolist()} lie outside the mesh; valid: points inside it")
+        raise MeshError(f"points {points[k < 0].tolist()} lie outside the mesh (by more than {tolerance} mm); "
+                        "valid: points inside it")
+    return k, lam
+
+
+def _barycentric(mesh: Mesh, k: np.ndarray, points: np.ndarray) -> np.ndarray:
     p = mesh.points[mesh.corners[k]]
     m = np.stack([p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]], axis=2)
     lam = np.linalg.solve(m, (points - p[:, 0])[..., None])[..., 0]
-    return k, np.column_stack([1 - lam.sum(axis=1), lam])
+    return np.column_stack([1 - lam.sum(axis=1), lam])
 
 
-def interpolate(mesh: Mesh, field: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """A nodal field (n, ...) at points (p, 2) of the reference mesh, with the elements' own shape functions."""
+def _nearest(mesh: Mesh, points: np.ndarray, candidates: int = 8):
+    """For each point, the element with the nearest point among the `candidates` elements of nearest centroid:
+    (element, barycentric coordinates of that nearest point, distance to it)."""
+    from scipy.spatial import cKDTree
+
+    corners = mesh.points[mesh.corners]
+    near = cKDTree(corners.mean(axis=1)).query(points, k=min(candidates, len(corners)))[1].reshape(len(points), -1)
+    best_k, best_lam, best_d = np.full(len(points), -1), np.zeros((len(points), 3)), np.full(len(points), np.inf)
+    for j in range(near.shape[1]):
+        k = near[:, j]
+        lam = np.clip(_barycentric(mesh, k, points), 0.0, None)
+        # A point of the triangle: the nearest one to within the distance outside (an upper bound of it).
+        lam /= lam.sum(axis=1, keepdims=True)
+        d = np.linalg.norm(np.einsum("pi,pid->pd", lam, corners[k]) - points, axis=1)
+        better = d < best_d
+        best_k[better], best_lam[better], best_d[better] = k[better], lam[better], d[better]
+    return best_k, best_lam, best_d
+
+
+def interpolate(mesh: Mesh, field: np.ndarray, points: np.ndarray, tolerance: float = 0.0) -> np.ndarray:
+    """A nodal field (n, ...) at points (p, 2) of the reference mesh, with the elements' own shape functions.
+
+    tolerance: how far outside the mesh a point may lie (mm), taken at the mesh's nearest point (`locate`).
+    """
     field = np.asarray(field)
-    k, lam = locate(mesh, points)
+    k, lam = locate(mesh, points, tolerance)
     n = values(mesh.order, lam)  # (p, k)
     return np.einsum("pa,pa...->p...", n, field[mesh.triangles[k]])
+
+
+def transfer(mesh: Mesh, field: np.ndarray, points: np.ndarray, tolerance: float = 0.0) -> np.ndarray:
+    """A nodal field (n, ...) of `mesh` at the nodes `points` (p, 2) of another mesh of the same region.
+
+    For a state to start from on that mesh (`fem.solve(initial=...)`): linear over each element's corner
+    triangle, the mid-side values unused. A boundary node of the other mesh then lands on a corner chord
+    of this one's deformed boundary, the polyline its contact saw (`Mesh.boundary_sides`), so a state
+    without overlaps maps to one without. `interpolate` is the accurate choice for anything else.
+    """
+    field = np.asarray(field)
+    k, lam = locate(mesh, points, tolerance)
+    return np.einsum("pa,pa...->p...", lam, field[mesh.corners[k]])

@@ -27,7 +27,8 @@ class Result:
     """Displacements of the converged load steps and the solver's account of them.
 
     mesh: the undeformed mesh.
-    times: (k + 1,) pseudo-times t in [0, 1] of the stored states, starting at 0.
+    times: (k + 1,) pseudo-times t in [0, 1] of the stored states, starting at 0; for a solve from an
+        initial state at t0 (`solve(initial=...)`), at t0 with that state, then t0 again with its equilibrium.
     displacements: (k + 1, n, 2) node displacements, mm, one per stored state.
     energies: (k + 1,) total potential, N mm (strain energy minus work of dead loads plus the extra potentials).
     strain_energies: (k + 1,) strain energy alone, N mm.

@@ -208,11 +208,18 @@ class _Reducer:
 
 
 def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Potential] = (),
-          options: SolverOptions = SolverOptions()) -> Result:
+          options: SolverOptions = SolverOptions(), initial: tuple[float, np.ndarray] | None = None) -> Result:
     """Solve the quasi-static load ramp t = 0 -> 1 in `options.steps` steps.
 
     model: mesh, materials and thickness. loads: constraints and loads (`fem.loads`).
     potentials: extra energy terms of the `Potential` protocol (e.g. contact).
+    initial: (t0, u0), a state to start from instead of the rest state at t = 0: the displacement
+        u0 (n, 2) mm at the load t0 in [0, 1], e.g. a solution mapped from another mesh
+        (`fem.transfer`), as Abaqus' *MAP SOLUTION. The solve first finds the equilibrium at t0
+        nearest it (`start_from`: u0 may overlap a contact or invert an element of this mesh), then
+        ramps t0 -> 1 in `options.steps` steps (none when t0 = 1). The Result then starts with the
+        given state and that equilibrium, both at t0. Constrained DOFs take their prescribed values
+        at t0, and a rigid patch the mean of u0 over it.
     Returns a `Result` holding the converged steps; a load the structure cannot
     carry gives `converged = False` with the reason, never an exception.
     Raises `LoadError` (a ValueError) for loads that do not fit the mesh.
@@ -474,52 +481,126 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
         stats["unsettled_lags"] += 1
         return q, spent
 
-    q = np.zeros(red.n_unknowns)
-    times, disps, energies, strain, reactions, iters = [0.0], [], [], [], [], []
+    times, disps, energies, strain, reactions, iters = [], [], [], [], [], []
 
-    def record(q, t):
-        # Reactions from the gradient of the converged iterate (with the inertia term, if any).
+    def record(q, t, balanced=True):
+        # Reactions from the gradient of the converged iterate (with the inertia term, if any); none
+        # for a state out of balance (a mapped initial one).
         x, u = state(q, t)
         pi, e_el = potential(q, t, None)
-        g = converged_gradient[0].copy() if t > 0 else full_gradient(x, u, t, None, False)[1]
+        if not balanced:
+            g = np.zeros(x.size)
+        elif converged_gradient[0] is not None:
+            g = converged_gradient[0].copy()
+        else:
+            g = full_gradient(x, u, t, None, False)[1]
         g[red.dof_map >= 0] = 0.0
+        times.append(t)
         disps.append(u)
         energies.append(pi)
         strain.append(e_el)
         reactions.append(g.reshape(-1, 2))
 
+    def attempt(q, t_cur, t_next, history, velocity):
+        # One (sub)step from the converged state q at t_cur to the load t_next (the same load: the
+        # initial state's equilibrium). Returns (q, iterations, reason or None, whether continued,
+        # the inertia term or None).
+        x_prev, _ = state(q, t_cur)
+        inertia = None
+        if options.time_step is not None and t_next > t_cur:
+            h = options.time_step * (t_next - t_cur) / dt
+            inertia = (x_prev + h * velocity, h)
+        stabilizing = options.stabilize and inertia is None
+        q_new, spent, why = newton(q.copy(), t_next, inertia, t_cur, history,
+                                   options.stabilize_after if stabilizing else None)
+        relaxed = False
+        if why is not None and stabilizing:
+            # Back to the last converged state, then reach the load by continuation.
+            for p in potentials:
+                p.update(x_prev)
+            q_new, it, why = relax(q.copy(), t_next, t_cur, history)
+            spent += it
+            relaxed = why is None
+        if why is None:
+            q_new, it = settle(q_new, t_next, inertia)
+            spent += it
+        return q_new, spent, why, relaxed, inertia
+
+    def start_from(q_map, t):
+        # The equilibrium at the load t nearest the state q_map. A state mapped from another mesh may
+        # overlap a contact or invert an element: it is then a target, not a start. From an
+        # admissible state (q_map itself, when it is) Newton minimises the potential plus a tether
+        # k |x - x_map|^2 / 2 per lumped mass (the inertia term with x~ = x_map), whose stiffness
+        # starts at 100x the tangent's mean diagonal and falls tenfold per solve to 1e-3 of it; the
+        # last solve has none. Collision-free line searches keep every iterate admissible, and the stiff tether
+        # keeps the path next to q_map. Returns (q, iterations, reason or None).
+        x_map = state(q_map, t)[0]
+        rest = np.zeros_like(q_map)
+        # The first admissible of: q_map, the rest state under the loads' prescribed motion at t, and the
+        # tangent predictor of that motion. Admissible: no element inverted, and nothing collides on the
+        # straight path from the undeformed body (the barrier's distance is unsigned, so a finite energy
+        # alone does not rule out an overlap).
+        q = None
+        for candidate in (lambda: q_map, lambda: rest, lambda: tangent(rest, 0.0, t)):
+            c = candidate()
+            if c is not None and admissible(rest, 0.0, c, t):
+                q = c
+                break
+        if q is None:
+            raise LoadError(f"initial state at t = {t}: no admissible start near it (it inverts an element or "
+                            "overlaps a contact, and so do the rest state and the tangent predictor at that load); "
+                            "valid: a state with positive element areas and no overlap")
+        x = state(q, t)[0]
+        for p in potentials:
+            p.update(x)
+            if hasattr(p, "begin_step"):
+                p.begin_step(x)
+        record(q_map, t, balanced=False)
+        k = full_gradient(x, state(q, t)[1], t, None, False)[2]
+        ratio = float(np.mean(np.abs(k.diagonal()))) / float(np.mean(red.restrict(mass)))
+        spent = 0
+        for stiffness in 10.0 ** np.arange(2, -4, -1):
+            # A tethered solve is a means, not an end: one that stops short (a stiff tether pulling
+            # into a contact converges slowly) hands its last iterate, admissible as all are, on.
+            q, it, _ = newton(q.copy(), t, (x_map, 1.0 / np.sqrt(stiffness * ratio)), t, None)
+            spent += it
+            x = state(q, t)[0]
+            for p in potentials:
+                p.update(x)
+            log.debug("start: tether %.0e, %d iterations, %.3g mm from the given state", stiffness, it,
+                      np.abs(x - x_map).max())
+        q_new, it, why, _, _ = attempt(q, t, t, None, np.zeros_like(x0))
+        log.debug("start: free, %d iterations, %.3g mm from the given state", it,
+                  np.abs(state(q_new, t)[0] - x_map).max())
+        return q_new, spent + it, why
+
     converged_gradient = [None]
-    record(q, 0.0)
     velocity = np.zeros_like(x0)
     history = None
-    dt = 1.0 / options.steps
-    t_cur, sub = 0.0, dt
     reason, failed_time = None, None
-    for k in range(1, options.steps + 1):
-        t_target = k * dt
+    if initial is None:
+        t_cur, q = 0.0, np.zeros(red.n_unknowns)
+        record(q, t_cur)
+    else:
+        t_cur, q_map = _initial_unknowns(initial, red, mesh.n_nodes)
+        q, spent, why = start_from(q_map, t_cur)
+        if why is None:
+            iters.append(spent)
+            record(q, t_cur)
+        else:
+            reason, failed_time = why, t_cur
+    t_start = t_cur
+    dt = (1.0 - t_start) / options.steps
+    sub = dt
+    for k in range(1, options.steps + 1 if t_start < 1.0 and reason is None else 1):
+        t_target = t_start + k * dt if k < options.steps else 1.0
         spent, cuts = 0, 0
         while t_cur < t_target - 1e-14 and reason is None:
             t_next = min(t_cur + sub, t_target)
             x_prev, _ = state(q, t_cur)
-            inertia = None
-            if options.time_step is not None:
-                h = options.time_step * (t_next - t_cur) / dt
-                inertia = (x_prev + h * velocity, h)
-            stabilizing = options.stabilize and inertia is None
-            q_new, it, why = newton(q.copy(), t_next, inertia, t_cur, history,
-                                    options.stabilize_after if stabilizing else None)
+            q_new, it, why, relaxed, inertia = attempt(q, t_cur, t_next, history, velocity)
             spent += it
-            relaxed = False
-            if why is not None and stabilizing:
-                # Back to the last converged state, then reach the load by continuation.
-                for p in potentials:
-                    p.update(x_prev)
-                q_new, it, why = relax(q.copy(), t_next, t_cur, history)
-                spent += it
-                relaxed = why is None
             if why is None:
-                q_new, it = settle(q_new, t_next, inertia)
-                spent += it
                 if inertia is not None:
                     velocity = (state(q_new, t_next)[0] - x_prev) / inertia[1]
                 # After a continuation the secant through the snap would point the wrong way.
@@ -542,11 +623,25 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
         if reason is not None:
             break
         t_cur = t_target
-        times.append(t_target)
         iters.append(spent)
         record(q, t_target)
     return Result(mesh, np.array(times), np.array(disps), np.array(energies), np.array(strain),
                   np.array(reactions), np.array(iters, dtype=np.int64), reason is None, reason, failed_time, stats)
+
+
+def _initial_unknowns(initial, red, n_nodes: int) -> tuple[float, np.ndarray]:
+    """The load fraction and the unknowns q of an initial state (t0, u0): u0's mean over each unknown's DOFs."""
+    t0, u0 = initial
+    t0 = float(t0)
+    if not 0.0 <= t0 <= 1.0:
+        raise LoadError(f"initial state: t = {t0}; valid: [0, 1]")
+    u0 = np.asarray(u0, dtype=np.float64)
+    if u0.shape != (n_nodes, 2) or not np.all(np.isfinite(u0)):
+        raise LoadError(f"initial state: displacement of shape {u0.shape}; valid: finite, ({n_nodes}, 2)")
+    free = red.dof_map >= 0
+    du = u0.ravel() - red.prescribed_at(t0)
+    count = np.bincount(red.dof_map[free], minlength=red.n_unknowns)
+    return t0, np.bincount(red.dof_map[free], weights=du[free], minlength=red.n_unknowns) / count
 
 
 def _direction(k: sp.csr_matrix, gr: np.ndarray, factor: _Factorization, stats: dict):
