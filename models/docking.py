@@ -24,6 +24,7 @@ from models.mechanism import Mechanism, MechanismParams, build_mechanism
 from models.sma import SMAParams, wire_forces
 
 _NODE_TOL = 1e-6  # mm: a node this close to a line lies on it
+_MAP_TOL = 1e-6  # mm: a node of one mesh this close outside another lies on its boundary
 
 
 @dataclass(frozen=True)
@@ -195,8 +196,18 @@ def contact_potentials(mesh: fem.Mesh, params: DockingParams) -> list:
     return [BarrierContact.from_mesh(mesh, dhat=dhat, kappa=kappa, friction=params.friction)]
 
 
-def simulate(design: Design, position: str, params: DockingParams = DockingParams()) -> Simulation:
-    """Solve one docking position. Bad input raises (DesignError, ParameterError); a failed solve does not."""
+def simulate(design: Design, position: str, params: DockingParams = DockingParams(),
+             start: Simulation | None = None) -> Simulation:
+    """Solve one docking position. Bad input raises (DesignError, ParameterError); a failed solve does not.
+
+    start: a solved simulation of the same design and position, e.g. on another mesh. Its last state
+    is mapped onto this mesh (`fem.transfer`) and brought to the equilibrium next to it at its load, by a
+    tether released in steps (`fem.solve(initial=...)`, as Abaqus' *MAP SOLUTION), and the ramp goes on
+    from there to full load. Friction's slip history is not carried over: contacts start stuck where
+    the mapped state puts them. Where the lattice has snapped through a cascade the equilibrium next to
+    the mapped state may lie far from it: from the uniform lower design's state at 0.5 A on the default
+    0.8 mm mesh, meshes of 0.78 and 0.82 mm move by up to 1 mm and land 10-12 % higher (docs/docking.md).
+    """
     t0 = time.perf_counter()
     check_design(design, params.mechanism.lattice)
     mech = build_mechanism(design, position, params.mechanism)
@@ -205,9 +216,16 @@ def simulate(design: Design, position: str, params: DockingParams = DockingParam
     forces = wire_forces(params.current, mech.wire_lengths, params.sma, params.wire_gains)
     model = fem.ElasticModel(mesh, params.material, thickness=params.thickness)
     potentials = contact_potentials(mesh, params)
+    initial = None
+    if start is not None:
+        if (str(start.mechanism.design), start.mechanism.tab.position) != (str(design), position):
+            raise ParameterError("start", f"{start.mechanism.tab.position} {start.mechanism.design}",
+                                 f"a simulation of {position} {design}")
+        initial = (float(start.result.times[-1]),
+                   fem.transfer(start.mesh, start.result.displacement, mesh.points, _MAP_TOL))
     t1 = time.perf_counter()
     result = fem.solve(model, _loads(mech, mesh, params, forces), potentials,
-                       fem.SolverOptions(steps=params.steps, stabilize=params.stabilize))
+                       fem.SolverOptions(steps=params.steps, stabilize=params.stabilize), initial)
     t_solve = time.perf_counter() - t1
     u = result.displacement
     left, right = (int(np.argmin(np.linalg.norm(mesh.points - c, axis=1))) for c in mech.tab.tip)

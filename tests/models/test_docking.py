@@ -136,3 +136,24 @@ def test_a_lattice_that_does_not_fit_the_tab_is_rejected():
     small = MechanismParams(topology=TopologyParams(edge=150.0))
     with pytest.raises(ParameterError, match="lattice"):
         build_mechanism(Design.uniform(), "upper", small)
+
+
+def test_a_solve_started_from_a_solution_keeps_it_and_one_from_another_mesh_finds_the_equilibrium_there():
+    from dataclasses import replace
+
+    # Frictionless (friction's slip history is not carried over), and at 0.3 A, short of any snap-through.
+    frictionless = replace(COARSE, friction=0.0, current=0.3)
+    sim = simulate(Design.uniform(), "upper", frictionless)
+    again = simulate(Design.uniform(), "upper", frictionless, start=sim)
+    assert again.result.converged and np.array_equal(again.result.times, [1.0, 1.0])
+    # An equilibrium is its own nearest one: the restart stays there.
+    np.testing.assert_allclose(again.result.displacement, sim.result.displacement, atol=1e-6)
+    # From the 0.8 mm mesh onto a 0.6 mm one, against that mesh's own ramp: with no snap-through on the
+    # way, one equilibrium.
+    finer = replace(frictionless, mesh_size=0.6)
+    ramp, mapped = simulate(Design.uniform(), "upper", finer), simulate(Design.uniform(), "upper", finer, start=sim)
+    assert ramp.result.converged and mapped.result.converged and ramp.result.stats["stabilized_steps"] == 0
+    assert mapped.objective == pytest.approx(ramp.objective, rel=1e-4)
+    assert abs(mapped.objective - sim.objective) > 1e-3 * sim.objective  # the finer mesh's, not the start's
+    with pytest.raises(ParameterError, match="start"):
+        simulate(Design.uniform(), "lower", frictionless, start=sim)
