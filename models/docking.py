@@ -267,6 +267,39 @@ def summary(sim: Simulation) -> dict:
     }
 
 
+def mesh_spread(design: Design, position: str, params: DockingParams = DockingParams(),
+                factors: tuple[float, ...] = (0.975, 1.0, 1.025), solved: Simulation | None = None) -> dict:
+    """How much of an objective the mesh decides: the design solved at `factors` x the element size.
+
+    Away from an instability the objective is smooth in the element size (uniform lower design at 0.3 A:
+    40.976 / 40.980 / 40.993 mm^2 at 0.78 / 0.80 / 0.82 mm, spread 0.04 %). Where the lattice has snapped
+    through, each mesh may land in its own crushed state (uniform upper at 0.5 A: 13.70 / 13.89 / 13.76,
+    1.4 %; lower: 20.21 / 19.43 / 20.21, 4.0 %), and two designs whose objectives differ by less than the
+    spread are not ranked by the model (docs/docking.md).
+    solved: the simulation at `params` if there is one already (it is not solved again).
+    Returns the element sizes, their objectives (None for a failed solve) and the relative spread,
+    (max - min) / the objective at `params` (None unless every solve converged).
+    """
+    if not factors or any(not f > 0 for f in factors) or 1.0 not in factors:
+        raise ParameterError("factors", factors, "positive element-size factors that include 1.0")
+    if solved is not None and (str(solved.mechanism.design), solved.mechanism.tab.position) != (
+            str(design), position):
+        raise ParameterError("solved", f"{solved.mechanism.tab.position} {solved.mechanism.design}",
+                             f"a simulation of {position} {design} at `params`")
+    sizes = [f * params.mesh_size for f in factors]
+    objectives = []
+    for f, size in zip(factors, sizes):
+        if f == 1.0 and solved is not None:
+            sim = solved
+        else:
+            sim = simulate(design, position, replace(params, mesh_size=size))
+        objectives.append(sim.objective if sim.result.converged else None)
+    ok = all(o is not None for o in objectives)
+    at_default = objectives[factors.index(1.0)]
+    return {"mesh_sizes_mm": sizes, "objectives": objectives,
+            "relative_spread": (max(objectives) - min(objectives)) / at_default if ok else None}
+
+
 def evaluate(x, position: str, params: DockingParams | None = None) -> dict:
     """Objective of a design vector [h1, h2, h3, w1..w5] (mm) at a position, for the optimizer.
 

@@ -20,6 +20,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="self-contact friction coefficient (default 1.0, the paper's)")
     p.add_argument("--load", choices=("sma", "distributed"), default="sma",
                    help="SMA wires (default) or the same force spread along the tab's sides")
+    p.add_argument("--mesh-spread", action="store_true",
+                   help="also solve at 0.975 and 1.025 x the element size and report the objective's relative "
+                        "spread: how much of it the mesh decides (large where the lattice snapped through)")
     add_output_arguments(p, default_out="runs/simulate")
 
 
@@ -37,14 +40,19 @@ def params_from_args(args: argparse.Namespace):
 
 def run(args: argparse.Namespace) -> dict:
     from fem.io import write_vtu
-    from models.docking import simulate, summary
+    from models.docking import mesh_spread, simulate, summary
     from models.figures import plot_mechanism
     from models.lattice import Design
     from puzzlebot.io import write_json_atomic
 
-    sim = simulate(Design.parse(args.design), args.position, params_from_args(args))
+    design, params = Design.parse(args.design), params_from_args(args)
+    sim = simulate(design, args.position, params)
     out = args.out
     result = summary(sim)
+    if args.mesh_spread:
+        spread = mesh_spread(design, args.position, params, solved=sim)
+        result.update({"mesh_spread": spread["relative_spread"], "mesh_spread_sizes_mm": spread["mesh_sizes_mm"],
+                       "mesh_spread_objectives": spread["objectives"]})
     files = [plot_mechanism(sim, out / f"mechanism_{args.position}.png"),
              write_vtu(out / f"mechanism_{args.position}.vtu", sim.mesh, sim.result.displacement)]
     result["files"] = [str(f) for f in files]

@@ -157,3 +157,31 @@ def test_a_solve_started_from_a_solution_keeps_it_and_one_from_another_mesh_find
     assert abs(mapped.objective - sim.objective) > 1e-3 * sim.objective  # the finer mesh's, not the start's
     with pytest.raises(ParameterError, match="start"):
         simulate(Design.uniform(), "lower", frictionless, start=sim)
+
+
+def test_simulate_cli_contract_and_its_mesh_spread(tmp_path, capsys):
+    import json
+
+    from puzzlebot.cli import main
+
+    out = tmp_path / "sim"
+    assert main(["simulate", "--position", "upper", "--design", "5,5,5:5,5,5,5,5", "--current", "0.5",
+                 "--out", str(out), "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert {"objective", "clearance_mm", "max_tab_width_mm", "converged", "seconds", "dofs"} <= set(res)
+    assert res["converged"] and res["objective"] > 0 and res["dofs"] > 10_000  # the default resolution
+    assert (out / "mechanism_upper.png").stat().st_size > 0 and (out / "mechanism_upper.vtu").stat().st_size > 0
+    # Short of any snap-through the objective is smooth in the element size: 40.976 / 40.980 / 40.993 mm^2
+    # at 0.78 / 0.80 / 0.82 mm for the lower position at 0.3 A (0.04 %; 4 % at 0.5 A, through a cascade).
+    assert main(["simulate", "--position", "lower", "--current", "0.3", "--mesh-spread", "--out", str(out),
+                 "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["mesh_spread_sizes_mm"] == pytest.approx([0.78, 0.8, 0.82])
+    assert res["mesh_spread_objectives"][1] == pytest.approx(res["objective"])
+    assert 0 < res["mesh_spread"] < 0.005, res["mesh_spread_objectives"]
+    assert main(["simulate", "--position", "lower", "--mesh-size", "-1", "--out", str(out)]) == 2
+    assert "mesh_size" in capsys.readouterr().err
+    from models.docking import mesh_spread
+
+    with pytest.raises(ParameterError, match=r"factors = \(0.9, 1.1\).*include 1.0"):
+        mesh_spread(Design.uniform(), "upper", COARSE, factors=(0.9, 1.1))
