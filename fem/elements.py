@@ -114,7 +114,7 @@ def _nearest(mesh: Mesh, points: np.ndarray, candidates: int = 8):
     for j in range(near.shape[1]):
         k = near[:, j]
         lam = np.clip(_barycentric(mesh, k, points), 0.0, None)
-        # A point of the triangle: the nearest one to within the distance outside (an upper bound of it).
+        # Clipped into the triangle: a point of it next to the nearest one, whose distance bounds the true one.
         lam /= lam.sum(axis=1, keepdims=True)
         d = np.linalg.norm(np.einsum("pi,pid->pd", lam, corners[k]) - points, axis=1)
         better = d < best_d

@@ -196,6 +196,13 @@ def contact_potentials(mesh: fem.Mesh, params: DockingParams) -> list:
     return [BarrierContact.from_mesh(mesh, dhat=dhat, kappa=kappa, friction=params.friction)]
 
 
+def _check_same_case(name: str, sim: Simulation, design: Design, position: str) -> None:
+    """Raise ParameterError naming `name` unless `sim` solved `design` at `position`."""
+    if (str(sim.mechanism.design), sim.mechanism.tab.position) != (str(design), position):
+        raise ParameterError(name, f"{sim.mechanism.tab.position} {sim.mechanism.design}",
+                             f"a simulation of {position} {design}")
+
+
 def simulate(design: Design, position: str, params: DockingParams = DockingParams(),
              start: Simulation | None = None) -> Simulation:
     """Solve one docking position. Bad input raises (DesignError, ParameterError); a failed solve does not.
@@ -218,9 +225,7 @@ def simulate(design: Design, position: str, params: DockingParams = DockingParam
     potentials = contact_potentials(mesh, params)
     initial = None
     if start is not None:
-        if (str(start.mechanism.design), start.mechanism.tab.position) != (str(design), position):
-            raise ParameterError("start", f"{start.mechanism.tab.position} {start.mechanism.design}",
-                                 f"a simulation of {position} {design}")
+        _check_same_case("start", start, design, position)
         initial = (float(start.result.times[-1]),
                    fem.transfer(start.mesh, start.result.displacement, mesh.points, _MAP_TOL))
     t1 = time.perf_counter()
@@ -282,10 +287,8 @@ def mesh_spread(design: Design, position: str, params: DockingParams = DockingPa
     """
     if not factors or any(not f > 0 for f in factors) or 1.0 not in factors:
         raise ParameterError("factors", factors, "positive element-size factors that include 1.0")
-    if solved is not None and (str(solved.mechanism.design), solved.mechanism.tab.position) != (
-            str(design), position):
-        raise ParameterError("solved", f"{solved.mechanism.tab.position} {solved.mechanism.design}",
-                             f"a simulation of {position} {design} at `params`")
+    if solved is not None:
+        _check_same_case("solved", solved, design, position)
     sizes = [f * params.mesh_size for f in factors]
     objectives = []
     for f, size in zip(factors, sizes):
