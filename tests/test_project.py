@@ -59,6 +59,10 @@ def test_demo_quick_reports_every_stage(tmp_path):
         assert {"quantity", "paper", "this_run"} <= set(row) and row["this_run"] is not None, row
     for row in summary["paper_table"][-2:]:
         assert all(name in row["this_run"] for name in ("outer_1", "inner_2", "inner_3", "outer_4"))
+    # The best designs come with how much of their objective the mesh decides.
+    best = next(s for s in summary["stages"] if s["name"] == "optimize")["result"]["positions"]
+    assert all(0 <= best[p]["mesh_spread"] < 1 for p in ("upper", "lower")), best
+    assert "mesh spread of the best: upper" in summary["paper_table"][3]["this_run"]
     assert json.loads((tmp_path / "summary.json").read_text())["paper_table"] == summary["paper_table"]
     report = (tmp_path / "report.md").read_text()
     figures = [line.split("(")[1].rstrip(")") for line in report.splitlines() if line.startswith("![")]

@@ -57,7 +57,7 @@ def _optimize(args: argparse.Namespace, out: Path, done: dict) -> dict:
     """The paper's random search on both positions (a reduced budget; the paper's is 4 x 64)."""
     import functools
 
-    from models.docking import DockingParams, coarse, evaluate, pair_clearances, simulate
+    from models.docking import DockingParams, coarse, evaluate, mesh_spread, pair_clearances, simulate
     from models.lattice import Design
     from optimizer import ProcessExecutor, RandomSearchConfig, minimize, paper_constraints
 
@@ -76,7 +76,11 @@ def _optimize(args: argparse.Namespace, out: Path, done: dict) -> dict:
                            seed=0, executor=executor, log_path=out / f"{position}.jsonl")
             best[position] = {"best_x": res.best_x, "best_value": res.best_value,
                               "best_by_generation": res.best_by_generation, "evaluations": res.evaluations}
-            sims[position] = simulate(Design.from_vector(res.best_x), position, params)
+            design = Design.from_vector(res.best_x)
+            sims[position] = simulate(design, position, params)
+            # How much of the best objective the mesh decides: designs closer than this are not ranked.
+            best[position]["mesh_spread"] = mesh_spread(design, position, params,
+                                                        solved=sims[position])["relative_spread"]
     finally:
         executor.close()
     return {"positions": best, "clearances": pair_clearances(sims["upper"], sims["lower"]), "files": []}
@@ -166,12 +170,15 @@ def paper_table(done: dict) -> list[dict]:
     gait = done.get("gait", {}).get("scenarios", {})
     opt = done.get("optimize", {}).get("positions", {})
     best = {p: [round(v, 3) for v in r["best_by_generation"]] for p, r in opt.items()}
+    spread = {p: r.get("mesh_spread") for p, r in opt.items()}
+    spread_text = ", mesh spread of the best: " + ", ".join(
+        f"{p} {'n/a' if v is None else f'{100 * v:.1f} %'}" for p, v in spread.items()) if spread else ""
     rows = [
         ("model vs specimen, mean marker displacement error (6 markers), mm", 0.2949, cal.get("mean_error_mm")),
         ("minimum docking clearance, upper male into lower female, mm", 1.3, dock.get("upper_into_lower_mm")),
         ("minimum docking clearance, lower male into upper female, mm", 4.9, dock.get("lower_into_upper_mm")),
         ("best objective by generation (Eq. 4, mm^2), upper / lower", "Fig. 6 (curves, no table)",
-         f"upper {best['upper']}, lower {best['lower']}" if best else None),
+         f"upper {best['upper']}, lower {best['lower']}{spread_text}" if best else None),
         ("two modules, both actuated, 120 rotation-gait cycles", "outer positions slipped about halfway; inner held",
          _gait_row(gait.get("collective"))),
         ("two modules, one actuated", "one outer position broke after 32 cycles on average; the other 3 held",
@@ -191,7 +198,9 @@ def write_report(out: Path, stages: list[dict], table: list[dict]) -> Path:
     lines += ["", "The clearances are those of the best designs of the optimisation stage (of the uniform",
               "design X0 if it did not run); the paper's are for its optimised designs. The marker error",
               "is the nominal model against a generated specimen whose beams are 0.1 mm thicker.",
-              "Each best-by-generation entry is the best of that generation's new candidates.",
+              "Each best-by-generation entry is the best of that generation's new candidates. The mesh",
+              "spread of a best design is its objective's (max - min) / value at 0.975 / 1 / 1.025 x the",
+              "element size: designs closer than that are not ranked by the model (`docs/docking.md`).",
               "The gait rows: two docked cube modules in MuJoCo, the uniform design's tab stiffness",
               "(lattice FEM), the default rotation gait (4 s period, 0.5 A); `--quick` runs "
               f"{QUICK_CYCLES} cycles. A disconnection is a slip beyond 90 % of the lock height",
