@@ -237,6 +237,7 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
     # when the elastic blocks are projected (the non-descent fallback).
     projectable_potentials = [("project" in inspect.signature(p.hessian).parameters) for p in potentials]
     mass = np.repeat(model.lumped_mass, 2)
+    mass_free = red.restrict(mass)
     x0 = mesh.points
     size = np.sqrt(np.abs(model.area).sum())
     # Residuals below this (N) are round-off for this mesh and material.
@@ -418,7 +419,6 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
         q, spent = start(q, t, t_prev, history)
         if q is None:
             return None, spent, "contact"
-        mass_free = red.restrict(mass)
         rho = None
         for it in range(1, options.stabilize_iterations + 1):
             x, u = state(q, t)
@@ -428,7 +428,7 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
                 stats["stabilized_steps"] += 1
                 return q, spent + it - 1, None
             if rho is None:
-                rho = options.stabilize_damping * float(np.mean(np.abs(k.diagonal()))) / float(np.mean(mass_free))
+                rho = stiffness_per_mass(k, options.stabilize_damping)
             while True:
                 dq, slope = _direction(k + sp.diags(rho * mass_free, format="csr"), gr, factor, stats)
                 # A direction that is not a descent, or that moves a node by more than a tenth of the
@@ -452,6 +452,11 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
             # capped), more after one the energy had to cut.
             rho = rho / 3.0 if alpha == cap else rho * 3.0
         return q, spent + options.stabilize_iterations, "iteration limit"
+
+    def stiffness_per_mass(k, fraction=1.0):
+        # `fraction` of the tangent's mean diagonal per mean lumped mass of the unknowns, 1/s^2: the
+        # scale of a mass-proportional damping (relax) or tether (start_from) against the stiffness.
+        return fraction * float(np.mean(np.abs(k.diagonal()))) / float(np.mean(mass_free))
 
     def settle(q, t, inertia):
         # A converged (sub)step commits the potentials' history. One that reports lagged state
@@ -532,8 +537,8 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
         # admissible state (q_map itself, when it is) Newton minimises the potential plus a tether
         # k |x - x_map|^2 / 2 per lumped mass (the inertia term with x~ = x_map), whose stiffness
         # starts at 100x the tangent's mean diagonal and falls tenfold per solve to 1e-3 of it; the
-        # last solve has none. Collision-free line searches keep every iterate admissible, and the stiff tether
-        # keeps the path next to q_map. Returns (q, iterations, reason or None).
+        # last solve has none. Collision-free line searches keep every iterate admissible, and the
+        # stiff tether keeps the path next to q_map. Returns (q, iterations, reason or None).
         x_map = state(q_map, t)[0]
         rest = np.zeros_like(q_map)
         # The first admissible of: q_map, the rest state under the loads' prescribed motion at t, and the
@@ -550,14 +555,13 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
             raise LoadError(f"initial state at t = {t}: no admissible start near it (it inverts an element or "
                             "overlaps a contact, and so do the rest state and the tangent predictor at that load); "
                             "valid: a state with positive element areas and no overlap")
-        x = state(q, t)[0]
+        x, u = state(q, t)
         for p in potentials:
             p.update(x)
             if hasattr(p, "begin_step"):
                 p.begin_step(x)
         record(q_map, t, balanced=False)
-        k = full_gradient(x, state(q, t)[1], t, None, False)[2]
-        ratio = float(np.mean(np.abs(k.diagonal()))) / float(np.mean(red.restrict(mass)))
+        ratio = stiffness_per_mass(full_gradient(x, u, t, None, False)[2])
         spent = 0
         for stiffness in 10.0 ** np.arange(2, -4, -1):
             # A tethered solve is a means, not an end: one that stops short (a stiff tether pulling
@@ -638,10 +642,8 @@ def _initial_unknowns(initial, red, n_nodes: int) -> tuple[float, np.ndarray]:
     u0 = np.asarray(u0, dtype=np.float64)
     if u0.shape != (n_nodes, 2) or not np.all(np.isfinite(u0)):
         raise LoadError(f"initial state: displacement of shape {u0.shape}; valid: finite, ({n_nodes}, 2)")
-    free = red.dof_map >= 0
     du = u0.ravel() - red.prescribed_at(t0)
-    count = np.bincount(red.dof_map[free], minlength=red.n_unknowns)
-    return t0, np.bincount(red.dof_map[free], weights=du[free], minlength=red.n_unknowns) / count
+    return t0, red.restrict(du) / red.restrict(np.ones_like(du))
 
 
 def _direction(k: sp.csr_matrix, gr: np.ndarray, factor: _Factorization, stats: dict):

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import shapely
 
-from models.docking import (DockingParams, _interpolate, coarse, evaluate, mesh_mechanism, objective, pair_clearances,
-                            simulate)
+from models.docking import (DockingParams, _interpolate, coarse, evaluate, mesh_mechanism, mesh_spread, objective,
+                            pair_clearances, simulate)
 from models.lattice import Design, DesignError
 from models.mechanism import POSITIONS, MechanismParams, TopologyParams, build_mechanism, male_tab
 from models.errors import ParameterError
@@ -181,7 +181,5 @@ def test_simulate_cli_contract_and_its_mesh_spread(tmp_path, capsys):
     assert 0 < res["mesh_spread"] < 0.005, res["mesh_spread_objectives"]
     assert main(["simulate", "--position", "lower", "--mesh-size", "-1", "--out", str(out)]) == 2
     assert "mesh_size" in capsys.readouterr().err
-    from models.docking import mesh_spread
-
     with pytest.raises(ParameterError, match=r"factors = \(0.9, 1.1\).*include 1.0"):
         mesh_spread(Design.uniform(), "upper", COARSE, factors=(0.9, 1.1))
