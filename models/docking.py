@@ -287,20 +287,45 @@ def mesh_spread(design: Design, position: str, params: DockingParams = DockingPa
     """
     if not factors or any(not f > 0 for f in factors) or 1.0 not in factors:
         raise ParameterError("factors", factors, "positive element-size factors that include 1.0")
+    sizes = [f * params.mesh_size for f in factors]
+    objectives, spread = _spread(design, position, [replace(params, mesh_size=s) for s in sizes],
+                                 factors.index(1.0), solved)
+    return {"mesh_sizes_mm": sizes, "objectives": objectives, "relative_spread": spread}
+
+
+def current_spread(design: Design, position: str, params: DockingParams = DockingParams(),
+                   changes: tuple[float, ...] = (-1e-6, 0.0, 1e-6), solved: Simulation | None = None) -> dict:
+    """How much of an objective the solver's path decides: the design solved at the current x (1 + `changes`).
+
+    A millionth of the current moves a smooth objective by about a millionth (uniform lower design at
+    0.3 A). Past a snap-through it can move it by percents (lower at 0.5 A: 20.06 / 19.43 / 19.44 mm^2 at
+    -1e-6 / 0 / +1e-6, 3.2 %): the change flips one of the solver's discrete choices (whether Newton
+    takes a load step or the continuation does), and the collapse lands in another crushed state. Such
+    an objective is one sample of a spread that no finer mesh removes (docs/docking.md).
+    solved: the simulation at `params` if there is one already (it is not solved again).
+    Returns the currents, their objectives (None for a failed solve) and the relative spread,
+    (max - min) / the objective at `params` (None unless every solve converged).
+    """
+    if not changes or 0.0 not in changes or any(not -0.5 < c < 0.5 for c in changes):
+        raise ParameterError("changes", changes, "relative current changes in (-0.5, 0.5) that include 0.0")
+    currents = [params.current * (1.0 + c) for c in changes]
+    objectives, spread = _spread(design, position, [replace(params, current=c) for c in currents],
+                                 changes.index(0.0), solved)
+    return {"currents_a": currents, "objectives": objectives, "relative_spread": spread}
+
+
+def _spread(design: Design, position: str, variants: list, default: int, solved: Simulation | None):
+    """Objectives of the design under each of `variants` (params; `solved` stands in for the one at
+    index `default`), and their (max - min) / the default's objective (None unless all converged)."""
     if solved is not None:
         _check_same_case("solved", solved, design, position)
-    sizes = [f * params.mesh_size for f in factors]
     objectives = []
-    for f, size in zip(factors, sizes):
-        if f == 1.0 and solved is not None:
-            sim = solved
-        else:
-            sim = simulate(design, position, replace(params, mesh_size=size))
+    for i, params in enumerate(variants):
+        sim = solved if i == default and solved is not None else simulate(design, position, params)
         objectives.append(sim.objective if sim.result.converged else None)
-    ok = all(o is not None for o in objectives)
-    at_default = objectives[factors.index(1.0)]
-    return {"mesh_sizes_mm": sizes, "objectives": objectives,
-            "relative_spread": (max(objectives) - min(objectives)) / at_default if ok else None}
+    if any(o is None for o in objectives):
+        return objectives, None
+    return objectives, (max(objectives) - min(objectives)) / objectives[default]
 
 
 def evaluate(x, position: str, params: DockingParams | None = None) -> dict:

@@ -23,6 +23,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--mesh-spread", action="store_true",
                    help="also solve at 0.975 and 1.025 x the element size and report the objective's relative "
                         "spread: how much of it the mesh decides (large where the lattice snapped through)")
+    p.add_argument("--current-spread", action="store_true",
+                   help="also solve at 1 -/+ 1e-6 x the current and report the objective's relative spread: "
+                        "how much of it the solver's path decides (large where the lattice snapped through)")
     add_output_arguments(p, default_out="runs/simulate")
 
 
@@ -40,7 +43,7 @@ def params_from_args(args: argparse.Namespace):
 
 def run(args: argparse.Namespace) -> dict:
     from fem.io import write_vtu
-    from models.docking import mesh_spread, simulate, summary
+    from models.docking import current_spread, mesh_spread, simulate, summary
     from models.figures import plot_mechanism
     from models.lattice import Design
     from puzzlebot.io import write_json_atomic
@@ -53,6 +56,10 @@ def run(args: argparse.Namespace) -> dict:
         spread = mesh_spread(design, args.position, params, solved=sim)
         result.update({"mesh_spread": spread["relative_spread"], "mesh_spread_sizes_mm": spread["mesh_sizes_mm"],
                        "mesh_spread_objectives": spread["objectives"]})
+    if args.current_spread:
+        spread = current_spread(design, args.position, params, solved=sim)
+        result.update({"current_spread": spread["relative_spread"], "current_spread_currents_a": spread["currents_a"],
+                       "current_spread_objectives": spread["objectives"]})
     files = [plot_mechanism(sim, out / f"mechanism_{args.position}.png"),
              write_vtu(out / f"mechanism_{args.position}.vtu", sim.mesh, sim.result.displacement)]
     result["files"] = [str(f) for f in files]

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import shapely
 
-from models.docking import (DockingParams, _interpolate, coarse, evaluate, mesh_mechanism, mesh_spread, objective,
-                            pair_clearances, simulate)
+from models.docking import (DockingParams, _interpolate, coarse, current_spread, evaluate, mesh_mechanism, mesh_spread,
+                            objective, pair_clearances, simulate)
 from models.lattice import Design, DesignError
 from models.mechanism import POSITIONS, MechanismParams, TopologyParams, build_mechanism, male_tab
 from models.errors import ParameterError
@@ -159,7 +159,7 @@ def test_a_solve_started_from_a_solution_keeps_it_and_one_from_another_mesh_find
         simulate(Design.uniform(), "lower", frictionless, start=sim)
 
 
-def test_simulate_cli_contract_and_its_mesh_spread(tmp_path, capsys):
+def test_simulate_cli_contract_and_its_spreads(tmp_path, capsys):
     import json
 
     from puzzlebot.cli import main
@@ -172,14 +172,20 @@ def test_simulate_cli_contract_and_its_mesh_spread(tmp_path, capsys):
     assert res["converged"] and res["objective"] > 0 and res["dofs"] > 10_000  # the default resolution
     assert (out / "mechanism_upper.png").stat().st_size > 0 and (out / "mechanism_upper.vtu").stat().st_size > 0
     # Short of any snap-through the objective is smooth in the element size: 40.976 / 40.980 / 40.993 mm^2
-    # at 0.78 / 0.80 / 0.82 mm for the lower position at 0.3 A (0.04 %; 4 % at 0.5 A, through a cascade).
-    assert main(["simulate", "--position", "lower", "--current", "0.3", "--mesh-spread", "--out", str(out),
-                 "--json"]) == 0
+    # at 0.78 / 0.80 / 0.82 mm for the lower position at 0.3 A (0.04 %; 4 % at 0.5 A, through a cascade),
+    # and in the current: a millionth of it moves the objective by about a millionth (percents at 0.5 A).
+    assert main(["simulate", "--position", "lower", "--current", "0.3", "--mesh-spread", "--current-spread",
+                 "--out", str(out), "--json"]) == 0
     res = json.loads(capsys.readouterr().out)
     assert res["mesh_spread_sizes_mm"] == pytest.approx([0.78, 0.8, 0.82])
     assert res["mesh_spread_objectives"][1] == pytest.approx(res["objective"])
     assert 0 < res["mesh_spread"] < 0.005, res["mesh_spread_objectives"]
+    assert res["current_spread_currents_a"] == pytest.approx([0.3 * (1 - 1e-6), 0.3, 0.3 * (1 + 1e-6)], rel=1e-12)
+    assert res["current_spread_objectives"][1] == res["objective"]
+    assert 0 < res["current_spread"] < 1e-5, res["current_spread_objectives"]
     assert main(["simulate", "--position", "lower", "--mesh-size", "-1", "--out", str(out)]) == 2
     assert "mesh_size" in capsys.readouterr().err
     with pytest.raises(ParameterError, match=r"factors = \(0.9, 1.1\).*include 1.0"):
         mesh_spread(Design.uniform(), "upper", COARSE, factors=(0.9, 1.1))
+    with pytest.raises(ParameterError, match=r"changes = \(0.5,\).*\(-0.5, 0.5\) that include 0.0"):
+        current_spread(Design.uniform(), "upper", COARSE, changes=(0.5,))

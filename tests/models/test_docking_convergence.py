@@ -8,7 +8,7 @@ from dataclasses import replace
 
 import pytest
 
-from models.docking import DockingParams, simulate, summary
+from models.docking import DockingParams, current_spread, simulate, summary
 from models.lattice import Design
 
 pytestmark = pytest.mark.heavy
@@ -45,3 +45,17 @@ def test_lower_objective_changes_less_than_2_percent_through_its_first_snap():
     # past a snap-through (Newton could not take a load step, continuation did), and the JSON says so
     assert summary(default)["snap_throughs"] >= 1 and summary(fine)["snap_throughs"] >= 1
     assert abs(default.objective - fine.objective) < 0.02 * fine.objective, (default.objective, fine.objective)
+
+
+def test_past_the_lower_cascade_a_millionth_of_the_current_moves_the_objective_by_percents():
+    """Why the 2 % check cannot be made of the lower position at the default 0.5 A.
+
+    The uniform lower design gives 20.06 / 19.43 / 19.44 mm^2 at 0.5 x (1 - 1e-6 / 1 / 1 + 1e-6) A on one
+    0.8 mm mesh (3.2 %), and over relative changes from 1e-7 to 1e-3 two clusters, 19.43-19.46 and
+    20.01-20.22 (docs/docking.md): the change flips whether Newton or the continuation takes a load step
+    of the collapse, and it lands in another crushed state. At 0.3 A (no snap) the same change moves the
+    objective by about a millionth (the simulate CLI test). A discretisation error below 2 % cannot be
+    told from that scatter, whatever the mesh.
+    """
+    spread = current_spread(Design.uniform(), "lower", DockingParams(), changes=(-1e-6, 0.0, 1e-6))
+    assert spread["relative_spread"] > 0.02, spread
