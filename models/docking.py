@@ -301,7 +301,8 @@ def current_spread(design: Design, position: str, params: DockingParams = Dockin
     0.3 A). Past a snap-through it can move it by percents (lower at 0.5 A: 20.06 / 19.43 / 19.44 mm^2 at
     -1e-6 / 0 / +1e-6, 3.2 %): the change flips one of the solver's discrete choices (whether Newton
     takes a load step or the continuation does), and the collapse lands in another crushed state. Such
-    an objective is one sample of a spread that no finer mesh removes (docs/docking.md).
+    an objective is one sample of a spread that no finer mesh removes; what converges with the mesh there
+    is its mean over many samples, from 0.6 mm on (docs/docking.md).
     solved: the simulation at `params` if there is one already (it is not solved again).
     Returns the currents, their objectives (None for a failed solve) and the relative spread,
     (max - min) / the objective at `params` (None unless every solve converged).

@@ -55,7 +55,8 @@ def test_past_the_lower_cascade_a_millionth_of_the_current_moves_the_objective_b
     20.01-20.22 (docs/docking.md): the change flips whether Newton or the continuation takes a load step
     of the collapse, and it lands in another crushed state. At 0.3 A (no snap) the same change moves the
     objective by about a millionth (the simulate CLI test). A discretisation error below 2 % cannot be
-    told from that scatter, whatever the mesh.
+    told from that scatter by a pair of solves, whatever the mesh; means of a hundred solves tell it
+    (0.8 mm is 3.8 % below 0.4 mm there, docs/docking.md), at about 2 hours of CPU, not a test.
     """
     spread = current_spread(Design.uniform(), "lower", DockingParams(), changes=(-1e-6, 0.0, 1e-6))
     assert spread["relative_spread"] > 0.02, spread
