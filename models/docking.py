@@ -315,30 +315,98 @@ def current_spread(design: Design, position: str, params: DockingParams = Dockin
     return {"currents_a": currents, "objectives": objectives, "relative_spread": spread}
 
 
-def _spread(design: Design, position: str, variants: list, default: int, solved: Simulation | None):
-    """Objectives of the design under each of `variants` (params; `solved` stands in for the one at
-    index `default`), and their (max - min) / the default's objective (None unless all converged)."""
+def _solve_variants(design: Design, position: str, variants: list, default: int,
+                    solved: Simulation | None) -> list[Simulation]:
+    """The design solved under each of `variants` (params); `solved` stands in for the one at index `default`."""
     if solved is not None:
         _check_same_case("solved", solved, design, position)
-    objectives = []
-    for i, params in enumerate(variants):
-        sim = solved if i == default and solved is not None else simulate(design, position, params)
-        objectives.append(sim.objective if sim.result.converged else None)
+    return [solved if i == default and solved is not None else simulate(design, position, params)
+            for i, params in enumerate(variants)]
+
+
+def _spread(design: Design, position: str, variants: list, default: int, solved: Simulation | None):
+    """Objectives of the design under each of `variants` (see `_solve_variants`), and their
+    (max - min) / the default's objective (None unless all converged)."""
+    objectives = [sim.objective if sim.result.converged else None
+                  for sim in _solve_variants(design, position, variants, default, solved)]
     if any(o is None for o in objectives):
         return objectives, None
     return objectives, (max(objectives) - min(objectives)) / objectives[default]
 
 
-def evaluate(x, position: str, params: DockingParams | None = None) -> dict:
+CURRENT_TOLERANCE = 1e-3
+"""Relative half-width of the supply current's uncertainty that `sampled` draws from: 0.1 %, a bench
+supply's setting and ripple. Past a snap-through 1e-7 of the current already flips the solver's path
+(docs/docking.md), so the samples land in the crushed states the path can reach."""
+
+
+def current_changes(samples: int, tolerance: float = CURRENT_TOLERANCE, seed: int = 0) -> np.ndarray:
+    """Relative current changes of a sampled objective: 0 (the nominal current), then `samples` - 1 draws
+    from U(-tolerance, tolerance) with `seed`. They do not depend on the design, so that every design of
+    an optimisation is solved at the same currents."""
+    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 1:
+        raise ParameterError("samples", samples, "an integer in [1, inf)")
+    if not 0 < tolerance < 0.5:
+        raise ParameterError("tolerance", tolerance, "(0, 0.5), relative to the current")
+    rng = np.random.default_rng(seed)
+    return np.concatenate([[0.0], rng.uniform(-tolerance, tolerance, int(samples) - 1)])
+
+
+def sampled(design: Design, position: str, params: DockingParams = DockingParams(), samples: int = 8,
+            tolerance: float = CURRENT_TOLERANCE, seed: int = 0, solved: Simulation | None = None) -> dict:
+    """The design's numbers as means over a supply current known to +-`tolerance`, `samples` solves.
+
+    Where the lattice snaps through a cascade, one solve is one draw from the crushed states its path can
+    reach (uniform lower design at 0.5 A on the 0.8 mm mesh: 19.46 or 20.20 mm^2, s.d. 0.38), and only the
+    mean over draws converges with the mesh (to 0.5 +- 0.8 % between 0.6 and 0.4 mm; the 0.8 mm mesh's mean
+    is 3.4 % low for that design and 5.8 % high for a neighbour, so ranking designs there wants 0.6 mm and
+    the mean, docs/docking.md). Short of any snap the mean is the nominal objective to within the
+    current's small effect. The currents are `params.current` x (1 + `current_changes(samples, tolerance,
+    seed)`); the first is the nominal one, for which `solved` stands in if given.
+    Returns `summary` of the nominal solve with 'objective', 'clearance_mm' and 'max_tab_width_mm'
+    replaced by their means and 'seconds' by the sum over the samples, plus 'objective_sem' (the standard
+    error of the mean; None for one sample), 'nominal_objective', 'objective_samples' and 'currents_a'.
+    A sample that fails fails the whole evaluation (status and objective None): the mean of the others
+    would lean toward the currents that converge.
+    """
+    changes = current_changes(samples, tolerance, seed)
+    currents = [float(params.current * (1.0 + d)) for d in changes]
+    sims = _solve_variants(design, position, [replace(params, current=c) for c in currents], 0, solved)
+    out = summary(sims[0])
+    objectives = [sim.objective if sim.result.converged else None for sim in sims]
+    out.update({"samples": len(sims), "currents_a": currents, "objective_samples": objectives,
+                "nominal_objective": objectives[0], "seconds": float(sum(sim.seconds["total"] for sim in sims))})
+    failed = [(c, sim) for c, sim in zip(currents, sims) if not sim.result.converged]
+    if failed:
+        c, sim = failed[0]
+        out.update({"objective": None, "objective_sem": None, "converged": False,
+                    "status": f"failed: {len(failed)} of {len(sims)} samples, first at {c:.9g} A: "
+                              f"{sim.result.reason} at t = {sim.result.failed_time}"})
+        return out
+    values = np.array(objectives)
+    out.update({"objective": float(values.mean()),
+                "objective_sem": float(values.std(ddof=1) / np.sqrt(len(values))) if len(values) > 1 else None,
+                "clearance_mm": float(np.mean([sim.clearance for sim in sims])),
+                "max_tab_width_mm": float(np.mean([sim.max_width for sim in sims]))})
+    return out
+
+
+def evaluate(x, position: str, params: DockingParams | None = None, samples: int = 1, seed: int = 0) -> dict:
     """Objective of a design vector [h1, h2, h3, w1..w5] (mm) at a position, for the optimizer.
 
+    samples: 1 solves at the nominal current; more returns `sampled`'s means (over the current known to
+    0.1 %, the same `seed`ed currents for every design): for ranking designs where the lattice snaps
+    through (docs/docking.md).
     Returns a dict with 'objective' (None when the solve failed), 'status'
     ('ok', 'failed: <reason>' or 'invalid: <constraint>'), 'clearance_mm' and timings.
     Never raises for an infeasible design or a failed solve.
     """
     params = params or DockingParams()
+    current_changes(samples)  # a bad sample count is the caller's error, not the design's
     try:
         design = Design.from_vector(x, params.mechanism.lattice)
+        if samples > 1:
+            return sampled(design, position, params, samples, seed=seed)
         return summary(simulate(design, position, params))
     except DesignError as exc:
         return {"objective": None, "status": f"invalid: {exc}", "converged": False}

@@ -80,7 +80,7 @@ DOCKING_MISSING = "the docking objective needs models.docking, which is not avai
 
 
 def make_objective(name: str, position: str = "upper", constraints: Constraints | None = None,
-                   sleep: float = 0.0):
+                   sleep: float = 0.0, docking_options: dict | None = None):
     """The objective callable registered under `name`.
 
     `position` ("upper" or "lower") selects the docking position; the synthetic
@@ -88,7 +88,8 @@ def make_objective(name: str, position: str = "upper", constraints: Constraints 
     `constraints` exclude it, its projection pulled 20 % toward X0. `docking` imports `models.docking` only
     here, and expects a module-level
     `models.docking.evaluate(x: np.ndarray, position: str) -> float | dict`
-    (a dict with `"objective"` and `"status"`).
+    (a dict with `"objective"` and `"status"`); `docking_options` are passed to it as keywords (the
+    model's `params`, `samples`).
     """
     if name not in OBJECTIVES:
         raise ValueError(f"objective = {name!r} is not one of {OBJECTIVES}")
@@ -100,7 +101,7 @@ def make_objective(name: str, position: str = "upper", constraints: Constraints 
             docking = importlib.import_module("models.docking")
         except ImportError as exc:
             raise ValueError(DOCKING_MISSING) from exc
-        return functools.partial(docking.evaluate, position=position)
+        return functools.partial(docking.evaluate, position=position, **(docking_options or {}))
     x_opt = np.array(PAPER_OPTIMUM)
     if not constraints.contains(x_opt):
         # Other bounds: the projection of the default optimum, pulled 20 % toward X0 to be inside.

@@ -47,6 +47,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                                 ("w-lower", "column widths' lower bound", "3.5"),
                                 ("w-upper", "column widths' upper bound", "11, what the sum implies")):
         parser.add_argument(f"--{name}", type=float, default=None, help=f"{what} in mm (default: {default})")
+    parser.add_argument("--current", type=float, default=None,
+                        help="docking: SMA supply current, A (default: the model's, 0.5)")
+    parser.add_argument("--mesh-size", type=float, default=None,
+                        help="docking: element size, mm (default: the model's, 0.8)")
+    parser.add_argument("--samples", type=int, default=1,
+                        help="docking: each design's objective as the mean over this many currents within "
+                             "+-0.1 %% of --current, the same for every design (default 1: the nominal "
+                             "current). Where the lattice snaps through, single solves rank mesh artefacts; "
+                             "see docs/docking.md")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
     parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
                         help="local worker processes; 1 evaluates in this process (default: %(default)s)")
@@ -75,11 +84,12 @@ def run(args: argparse.Namespace) -> dict:
     bounds = {k: v for k, v in (("h_lower", args.h_lower), ("h_upper", args.h_upper),
                                 ("w_lower", args.w_lower), ("w_upper", args.w_upper)) if v is not None}
     constraints = paper_constraints(**bounds)
+    docking_options, run_info = _docking_options(args)
     objective = make_objective(args.objective, position=args.position, constraints=constraints,
-                               sleep=args.sleep)
+                               sleep=args.sleep, docking_options=docking_options)
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
-    run_info = {"objective": args.objective, "position": args.position, "sleep": args.sleep}
+    run_info = {"objective": args.objective, "position": args.position, "sleep": args.sleep, **run_info}
     executor = make_executor(args.workers, args.scheduler)
     try:
         with tqdm(total=config.evaluations, desc="optimize", unit="eval", file=sys.stderr) as bar:
@@ -98,10 +108,34 @@ def run(args: argparse.Namespace) -> dict:
         "executor": f"dask {args.scheduler}" if args.scheduler else f"{args.workers} local workers",
         "files": [out / LOG_NAME, out / "result.json", png],
     }
+    if "docking" in run_info:
+        result["docking"] = run_info["docking"]
     write_json_atomic(out / "result.json", result)
     log.info("best_x = %s mm", [round(float(v), 4) for v in res.best_x])
     log.info("best_by_generation = %s", [float(f"{v:.6g}") for v in res.best_by_generation])
     return result
+
+
+def _docking_options(args: argparse.Namespace) -> tuple[dict, dict]:
+    """The docking model's keyword arguments (`models.docking.evaluate`) from --current, --mesh-size and
+    --samples, and the run-log header entries that identify them (only the options given, so that a log
+    of a run with the model's defaults resumes as before)."""
+    given = {k: v for k, v in (("current", args.current), ("mesh_size", args.mesh_size)) if v is not None}
+    if args.samples != 1:
+        given["samples"] = args.samples
+    if not given:
+        return {}, {}
+    if args.objective != "docking":
+        flags = ", ".join("--" + k.replace("_", "-") for k in given)
+        raise ValueError(f"{flags}: objective = {args.objective!r} takes no model options; valid: "
+                         "objective = 'docking'")
+    from dataclasses import replace
+
+    from models.docking import DockingParams, current_changes
+
+    current_changes(args.samples)  # a bad count fails before any evaluation
+    params = replace(DockingParams(), **{k: v for k, v in given.items() if k != "samples"})
+    return {"params": params, "samples": args.samples}, {"docking": given}
 
 
 def _plot(res, path, title):

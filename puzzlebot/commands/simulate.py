@@ -26,6 +26,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--current-spread", action="store_true",
                    help="also solve at 1 -/+ 1e-6 x the current and report the objective's relative spread: "
                         "how much of it the solver's path decides (large where the lattice snapped through)")
+    p.add_argument("--samples", type=int, default=1,
+                   help="also solve at SAMPLES - 1 currents drawn within +-0.1 %% of --current and report the "
+                        "objective's mean and standard error: the number that converges with the mesh where the "
+                        "lattice snapped through (default 1: the nominal current only)")
     add_output_arguments(p, default_out="runs/simulate")
 
 
@@ -43,12 +47,13 @@ def params_from_args(args: argparse.Namespace):
 
 def run(args: argparse.Namespace) -> dict:
     from fem.io import write_vtu
-    from models.docking import current_spread, mesh_spread, simulate, summary
+    from models.docking import current_changes, current_spread, mesh_spread, sampled, simulate, summary
     from models.figures import plot_mechanism
     from models.lattice import Design
     from puzzlebot.io import write_json_atomic
 
     design, params = Design.parse(args.design), params_from_args(args)
+    current_changes(args.samples)  # a bad count fails before any solve
     sim = simulate(design, args.position, params)
     out = args.out
     result = summary(sim)
@@ -60,6 +65,10 @@ def run(args: argparse.Namespace) -> dict:
         spread = current_spread(design, args.position, params, solved=sim)
         result.update({"current_spread": spread["relative_spread"], "current_spread_currents_a": spread["currents_a"],
                        "current_spread_objectives": spread["objectives"]})
+    if args.samples > 1:
+        mean = sampled(design, args.position, params, args.samples, solved=sim)
+        result.update({"sampled_objective": mean["objective"], "sampled_objective_sem": mean["objective_sem"],
+                       "sampled_objectives": mean["objective_samples"], "sampled_currents_a": mean["currents_a"]})
     files = [plot_mechanism(sim, out / f"mechanism_{args.position}.png"),
              write_vtu(out / f"mechanism_{args.position}.vtu", sim.mesh, sim.result.displacement)]
     result["files"] = [str(f) for f in files]

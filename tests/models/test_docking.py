@@ -1,13 +1,14 @@
 """The docking mechanism's forward model (issue 4): geometry, Eq. 4, Eq. 6, the localized-load claim."""
 
 import functools
+from dataclasses import replace
 
 import numpy as np
 import pytest
 import shapely
 
-from models.docking import (DockingParams, _interpolate, coarse, current_spread, evaluate, mesh_mechanism, mesh_spread,
-                            objective, pair_clearances, simulate)
+from models.docking import (DockingParams, _interpolate, coarse, current_changes, current_spread, evaluate,
+                            mesh_mechanism, mesh_spread, objective, pair_clearances, sampled, simulate)
 from models.lattice import Design, DesignError
 from models.mechanism import POSITIONS, MechanismParams, TopologyParams, build_mechanism, male_tab
 from models.errors import ParameterError
@@ -20,8 +21,6 @@ COARSE = coarse()  # linear triangles at 0.8 mm: fast enough for the suite; the 
 @functools.cache
 def solved(position, load="sma", params=COARSE):
     """The uniform design, solved once per position, load and parameters for the tests that share it."""
-    from dataclasses import replace
-
     return simulate(Design.uniform(), position, replace(params, load=load))
 
 
@@ -139,8 +138,6 @@ def test_a_lattice_that_does_not_fit_the_tab_is_rejected():
 
 
 def test_a_solve_started_from_a_solution_keeps_it_and_one_from_another_mesh_finds_the_equilibrium_there():
-    from dataclasses import replace
-
     # Frictionless (friction's slip history is not carried over), and at 0.3 A, short of any snap-through.
     frictionless = replace(COARSE, friction=0.0, current=0.3)
     sim = simulate(Design.uniform(), "upper", frictionless)
@@ -175,7 +172,7 @@ def test_simulate_cli_contract_and_its_spreads(tmp_path, capsys):
     # at 0.78 / 0.80 / 0.82 mm for the lower position at 0.3 A (0.04 %; 4 % at 0.5 A, through a cascade),
     # and in the current: a millionth of it moves the objective by about a millionth (percents at 0.5 A).
     assert main(["simulate", "--position", "lower", "--current", "0.3", "--mesh-spread", "--current-spread",
-                 "--out", str(out), "--json"]) == 0
+                 "--samples", "3", "--out", str(out), "--json"]) == 0
     res = json.loads(capsys.readouterr().out)
     assert res["mesh_spread_sizes_mm"] == pytest.approx([0.78, 0.8, 0.82])
     assert res["mesh_spread_objectives"][1] == pytest.approx(res["objective"])
@@ -183,9 +180,74 @@ def test_simulate_cli_contract_and_its_spreads(tmp_path, capsys):
     assert res["current_spread_currents_a"] == pytest.approx([0.3 * (1 - 1e-6), 0.3, 0.3 * (1 + 1e-6)], rel=1e-12)
     assert res["current_spread_objectives"][1] == res["objective"]
     assert 0 < res["current_spread"] < 1e-5, res["current_spread_objectives"]
+    # Sampled within 0.1 % of the current: there the mean is the nominal objective to within 0.1 %.
+    assert res["sampled_objectives"][0] == res["objective"] and len(res["sampled_currents_a"]) == 3
+    assert res["sampled_objective"] == pytest.approx(res["objective"], rel=1e-3)
+    assert 0 < res["sampled_objective_sem"] < 1e-3 * res["objective"]
+    assert main(["simulate", "--position", "lower", "--samples", "0", "--out", str(out)]) == 2
+    assert "samples = 0 is invalid; valid range: an integer in [1, inf)" in capsys.readouterr().err
     assert main(["simulate", "--position", "lower", "--mesh-size", "-1", "--out", str(out)]) == 2
     assert "mesh_size" in capsys.readouterr().err
     with pytest.raises(ParameterError, match=r"factors = \(0.9, 1.1\).*include 1.0"):
         mesh_spread(Design.uniform(), "upper", COARSE, factors=(0.9, 1.1))
     with pytest.raises(ParameterError, match=r"changes = \(0.5,\).*\(-0.5, 0.5\) that include 0.0"):
         current_spread(Design.uniform(), "upper", COARSE, changes=(0.5,))
+
+
+def test_a_sampled_objective_solves_at_the_currents_it_reports_and_averages_them():
+    """Short of any snap (lower, 0.3 A) the objective is smooth in the current, so the samples at
+    0.3 x (1 + d), |d| <= 1e-3, lie on one line in d: a sample solved at another current than the one
+    reported would leave it. Measured: slope -25.7 mm^2 per unit d, residuals 1e-6 mm^2 against a spread
+    of 0.03 mm^2."""
+    params = replace(COARSE, current=0.3)
+    nominal = simulate(Design.uniform(), "lower", params)
+    out = sampled(Design.uniform(), "lower", params, samples=4, seed=3)
+    d = np.array(out["currents_a"]) / 0.3 - 1.0
+    assert d[0] == 0.0 and np.all(np.abs(d) <= 1e-3) and len(set(d)) == 4
+    values = np.array(out["objective_samples"])
+    assert values[0] == pytest.approx(nominal.objective, rel=1e-9) == out["nominal_objective"]
+    line = np.polyval(np.polyfit(d, values, 1), d)
+    assert np.abs(values - line).max() < 1e-3 * np.ptp(values), (d, values)
+    assert out["objective"] == pytest.approx(values.mean()) and out["status"] == "ok"
+    assert 0 < out["objective_sem"] < 1e-3 * out["objective"]
+    # The same currents for every design and call; another seed draws others.
+    np.testing.assert_allclose(current_changes(4, seed=3), d, rtol=0, atol=1e-14)
+    assert not np.array_equal(current_changes(4, seed=4), current_changes(4, seed=3))
+    # What the optimizer calls: the same means from the design vector.
+    via = evaluate(Design.uniform().vector, "lower", params, samples=4, seed=3)
+    assert via["objective"] == pytest.approx(out["objective"], rel=1e-9)
+    assert via["clearance_mm"] == pytest.approx(out["clearance_mm"], rel=1e-9)
+
+
+def test_a_sampled_objective_fails_when_any_sample_fails(monkeypatch):
+    import dataclasses
+
+    import models.docking as docking
+
+    real = docking.simulate
+
+    def fail_off_nominal(design, position, params, start=None):
+        sim = real(design, position, params, start)
+        if params.current == 0.3:
+            return sim
+        return dataclasses.replace(sim, result=dataclasses.replace(sim.result, converged=False,
+                                                                   reason="line search", failed_time=0.7))
+
+    monkeypatch.setattr(docking, "simulate", fail_off_nominal)
+    out = evaluate(Design.uniform().vector, "lower", replace(COARSE, current=0.3), samples=3)
+    assert out["objective"] is None and out["converged"] is False
+    assert out["status"].startswith("failed: 2 of 3 samples") and "line search at t = 0.7" in out["status"]
+    assert out["nominal_objective"] > 0  # the nominal solve is kept and reported
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"samples": 0}, r"samples = 0 .*integer in \[1, inf\)"),
+    ({"samples": 2.5}, r"samples = 2.5 .*integer"),
+    ({"samples": 2, "tolerance": 0.5}, r"tolerance = 0.5 .*\(0, 0.5\)"),
+])
+def test_bad_sampling_is_rejected_with_the_input_and_its_range(kwargs, match):
+    with pytest.raises(ParameterError, match=match):
+        sampled(Design.uniform(), "upper", COARSE, **kwargs)
+    if "tolerance" not in kwargs:
+        with pytest.raises(ParameterError, match=match):  # the caller's error, not a failed design
+            evaluate(Design.uniform().vector, "upper", COARSE, **kwargs)

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from models.docking import DockingParams, current_changes
 from optimizer.objectives import DOCKING_MISSING, make_objective
 from puzzlebot.cli import main
 
@@ -78,3 +79,49 @@ def test_synthetic_optimum_moves_inside_other_bounds():
     assert c.contains(x_opt) and f(x_opt) == 0.0
     assert np.all(x_opt > c.lower) and np.all(x_opt < c.upper)
     assert f(c.x0()) > 0.0
+
+
+def _fake_evaluate_with_options(x, position, params=None, samples=1):
+    # A docking model that reports the options it was called with in its value (no params: the defaults).
+    params = params or DockingParams()
+    return {"objective": float(np.sum((x - 5.0) ** 2) + 100 * params.current + 10 * params.mesh_size + samples),
+            "status": "ok"}
+
+
+def test_the_docking_model_options_reach_evaluate_and_identify_the_run(monkeypatch, tmp_path, capsys):
+    fake = types.ModuleType("models.docking")
+    fake.evaluate, fake.DockingParams, fake.current_changes = (_fake_evaluate_with_options, DockingParams,
+                                                               current_changes)
+    _fake_evaluate_with_options.__module__ = "models.docking"
+    monkeypatch.setitem(sys.modules, "models.docking", fake)
+    run = ["optimize", "--objective", "docking", "--position", "lower", "--generations", "1", "--children", "4",
+           "--population", "2", "--workers", "1", "--json"]
+    assert main([*run, "--current", "0.3", "--mesh-size", "0.6", "--samples", "4", "--out", str(tmp_path)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["best_by_generation"][0] == pytest.approx(100 * 0.3 + 10 * 0.6 + 4)  # X0 is the uniform design
+    assert out["docking"] == {"current": 0.3, "mesh_size": 0.6, "samples": 4}
+    header = json.loads((tmp_path / "evaluations.jsonl").read_text().splitlines()[0])
+    assert header["docking"] == out["docking"]
+    # A resume with other model options is another run, and refused.
+    assert main([*run, "--current", "0.3", "--mesh-size", "0.6", "--samples", "2", "--resume",
+                 "--out", str(tmp_path)]) == 2
+    assert "docking: log has" in capsys.readouterr().err
+    # Without options the model's own defaults are used, and the header says nothing of them.
+    assert main([*run, "--out", str(tmp_path / "defaults")]) == 0
+    d = DockingParams()
+    assert json.loads(capsys.readouterr().out)["best_by_generation"][0] == pytest.approx(
+        100 * d.current + 10 * d.mesh_size + 1)
+    assert "docking" not in json.loads((tmp_path / "defaults" / "evaluations.jsonl").read_text().splitlines()[0])
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--objective", "quadratic", "--samples", "3"], "--samples: objective = 'quadratic' takes no model options"),
+    (["--objective", "rastrigin", "--current", "0.4", "--mesh-size", "0.6"],
+     "--current, --mesh-size: objective = 'rastrigin' takes no model options; valid: objective = 'docking'"),
+    (["--objective", "docking", "--samples", "0"], "samples = 0 is invalid; valid range: an integer in [1, inf)"),
+    (["--objective", "docking", "--mesh-size", "-1"], "mesh_size = -1.0 is invalid"),
+])
+def test_bad_model_options_are_refused_before_any_evaluation(tmp_path, capsys, argv, message):
+    assert main(["optimize", *argv, "--out", str(tmp_path)]) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "evaluations.jsonl").exists()
