@@ -402,8 +402,8 @@ class Calibration:
                 return w * (self.obs.values - f)
 
             if free:
-                res = optimize.least_squares(fun, np.clip(x, lo, hi), jac=lambda xx: -w[:, None] * state["J"],
-                                             bounds=(lo, hi), x_scale=scale, max_nfev=MAX_NFEV, method="trf")
+                optimize.least_squares(fun, np.clip(x, lo, hi), jac=lambda xx: -w[:, None] * state["J"],
+                                    bounds=(lo, hi), x_scale=scale, max_nfev=MAX_NFEV, method="trf")
                 if state["best"] is None:  # every point tried failed: the effect cannot be evaluated here
                     return self._failed(names, keys)
                 _, x, pred = state["best"]

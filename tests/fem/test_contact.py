@@ -34,7 +34,7 @@ def _boxes(gap, n=8, shift=0.3):
 def _comb():
     """One body shaped like a U whose arms' inner faces are 0.2 apart: self-contact."""
     corners = np.array([[0, 0], [3, 0], [3, 2], [1.6, 2], [1.6, 0.5], [1.4, 0.5], [1.4, 2], [0, 2]], float)
-    pts, edges = [], []
+    pts = []
     for a, b in zip(corners, np.roll(corners, -1, axis=0)):
         k = max(1, int(round(np.linalg.norm(b - a) / 0.1)))
         t = np.linspace(0.0, 1.0, k, endpoint=False)[:, None]

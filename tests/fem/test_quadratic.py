@@ -69,7 +69,6 @@ def test_shape_functions_are_a_partition_of_unity_and_interpolate_quadratics_exa
 
 
 def q_area(mesh):
-    p = mesh.points[mesh.corners]
     return signed_areas(mesh.points, mesh.corners).sum()
 
 

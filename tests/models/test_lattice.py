@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from shapely.geometry import LineString, box
+from shapely.geometry import box
 
 from models.lattice import (Design, DesignError, LatticeSpec, cell_holes, centrelines, check_design,
                             lattice_region, row_edges)
