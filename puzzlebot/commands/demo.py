@@ -201,6 +201,9 @@ def write_report(out: Path, stages: list[dict], table: list[dict]) -> Path:
               "Each best-by-generation entry is the best of that generation's new candidates. The mesh",
               "spread of a best design is its objective's (max - min) / value at 0.975 / 1 / 1.025 x the",
               "element size: designs closer than that are not ranked by the model (`docs/docking.md`).",
+              "Through the lower position's cascade at 0.5 A the 0.8 mm mesh also biases each design's",
+              "mean by its own few percent (-3.4 % and +5.8 % for two neighbours), so a lower ranking",
+              "worth trusting takes `puzzlebot optimize --position lower --mesh-size 0.6 --samples 4`.",
               "The gait rows: two docked cube modules in MuJoCo, the uniform design's tab stiffness",
               "(lattice FEM), the default rotation gait (4 s period, 0.5 A); `--quick` runs "
               f"{QUICK_CYCLES} cycles. A disconnection is a slip beyond 90 % of the lock height",
