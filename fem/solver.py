@@ -140,7 +140,10 @@ class SolverOptions:
 class _Factorization:
     # Sparse symmetric solves. qdldl takes the upper triangle in CSC, which for a
     # symmetric matrix has the arrays of the lower triangle in CSR; the mask that
-    # cuts it is kept per pattern, and so is qdldl's symbolic analysis.
+    # cuts it is kept per pattern, and so is qdldl's symbolic analysis. (Keeping the
+    # analysis of the union of the contact patterns seen, with explicit zeros, was
+    # measured on the uniform upper docking solve: 42 analyses instead of 70, but
+    # the union's fill doubled the time in the linear solves, 22 s against 10-14 s.)
     def __init__(self, kind: str):
         self.kind = kind
         self._solver = None
