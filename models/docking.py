@@ -301,8 +301,8 @@ def current_spread(design: Design, position: str, params: DockingParams = Dockin
     0.3 A). Past a snap-through it can move it by percents (lower at 0.5 A: 20.06 / 19.43 / 19.44 mm^2 at
     -1e-6 / 0 / +1e-6, 3.2 %): the change flips one of the solver's discrete choices (whether Newton
     takes a load step or the continuation does), and the collapse lands in another crushed state. Such
-    an objective is one sample of a spread that no finer mesh removes; what converges with the mesh there
-    is its mean over many samples, from 0.6 mm on (docs/docking.md).
+    an objective is one sample of a spread that no finer mesh removes; what comes closest to converging
+    there is its mean over many samples, within about 2 % from 0.6 mm on (docs/docking.md).
     solved: the simulation at `params` if there is one already (it is not solved again).
     Returns the currents, their objectives (None for a failed solve) and the relative spread,
     (max - min) / the objective at `params` (None unless every solve converged).
@@ -358,9 +358,9 @@ def sampled(design: Design, position: str, params: DockingParams = DockingParams
 
     Where the lattice snaps through a cascade, one solve is one draw from the crushed states its path can
     reach (uniform lower design at 0.5 A on the 0.8 mm mesh: 19.46 or 20.20 mm^2, s.d. 0.38), and only the
-    mean over draws converges with the mesh (to 0.5 +- 0.8 % between 0.6 and 0.4 mm; the 0.8 mm mesh's mean
-    is 3.4 % low for that design and 5.8 % high for a neighbour, so ranking designs there wants 0.6 mm and
-    the mean, docs/docking.md). Short of any snap the mean is the nominal objective to within the
+    mean over draws comes close to converging with the mesh (0.6 / 0.4 / 0.3 mm within about 2 %; the
+    0.8 mm mesh's mean is 3.4 % low for that design and 5.8 % high for a neighbour, so ranking designs
+    there wants 0.6 mm and the mean, docs/docking.md). Short of any snap the mean is the nominal objective to within the
     current's small effect. The currents are `params.current` x (1 + `current_changes(samples, tolerance,
     seed)`); the first is the nominal one, for which `solved` stands in if given.
     Returns `summary` of the nominal solve with 'objective', 'clearance_mm' and 'max_tab_width_mm'

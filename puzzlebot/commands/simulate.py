@@ -28,8 +28,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "how much of it the solver's path decides (large where the lattice snapped through)")
     p.add_argument("--samples", type=int, default=1,
                    help="also solve at SAMPLES - 1 currents drawn within +-0.1 %% of --current and report the "
-                        "objective's mean and standard error: the number that converges with the mesh where the "
-                        "lattice snapped through (default 1: the nominal current only)")
+                        "objective's mean and standard error: where the lattice snapped through, the number that "
+                        "comes closest to converging with the mesh (default 1: the nominal current only)")
     add_output_arguments(p, default_out="runs/simulate")
 
 
