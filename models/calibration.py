@@ -403,7 +403,7 @@ class Calibration:
 
             if free:
                 optimize.least_squares(fun, np.clip(x, lo, hi), jac=lambda xx: -w[:, None] * state["J"],
-                                    bounds=(lo, hi), x_scale=scale, max_nfev=MAX_NFEV, method="trf")
+                                       bounds=(lo, hi), x_scale=scale, max_nfev=MAX_NFEV, method="trf")
                 if state["best"] is None:  # every point tried failed: the effect cannot be evaluated here
                     return self._failed(names, keys)
                 _, x, pred = state["best"]

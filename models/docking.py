@@ -340,16 +340,22 @@ supply's setting and ripple. Past a snap-through 1e-7 of the current already fli
 (docs/docking.md), so the samples land in the crushed states the path can reach."""
 
 
+def check_samples(samples) -> int:
+    """`samples` as an int if it is a valid count of solves for `sampled`, else ParameterError naming it."""
+    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 1:
+        raise ParameterError("samples", samples, "an integer in [1, inf)")
+    return int(samples)
+
+
 def current_changes(samples: int, tolerance: float = CURRENT_TOLERANCE, seed: int = 0) -> np.ndarray:
     """Relative current changes of a sampled objective: 0 (the nominal current), then `samples` - 1 draws
     from U(-tolerance, tolerance) with `seed`. They do not depend on the design, so that every design of
     an optimisation is solved at the same currents."""
-    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 1:
-        raise ParameterError("samples", samples, "an integer in [1, inf)")
+    samples = check_samples(samples)
     if not 0 < tolerance < 0.5:
         raise ParameterError("tolerance", tolerance, "(0, 0.5), relative to the current")
     rng = np.random.default_rng(seed)
-    return np.concatenate([[0.0], rng.uniform(-tolerance, tolerance, int(samples) - 1)])
+    return np.concatenate([[0.0], rng.uniform(-tolerance, tolerance, samples - 1)])
 
 
 def sampled(design: Design, position: str, params: DockingParams = DockingParams(), samples: int = 8,
@@ -360,8 +366,8 @@ def sampled(design: Design, position: str, params: DockingParams = DockingParams
     reach (uniform lower design at 0.5 A on the 0.8 mm mesh: 19.46 or 20.20 mm^2, s.d. 0.38), and only the
     mean over draws comes close to converging with the mesh (0.6 / 0.4 / 0.3 mm within about 2 %; the
     0.8 mm mesh's mean is 3.4 % low for that design and 5.8 % high for a neighbour, so ranking designs
-    there wants 0.6 mm and the mean, docs/docking.md). Short of any snap the mean is the nominal objective to within the
-    current's small effect. The currents are `params.current` x (1 + `current_changes(samples, tolerance,
+    there wants 0.6 mm and the mean, docs/docking.md). Short of any snap the mean is the nominal objective
+    to within the current's small effect. The currents are `params.current` x (1 + `current_changes(samples, tolerance,
     seed)`); the first is the nominal one, for which `solved` stands in if given.
     Returns `summary` of the nominal solve with 'objective', 'clearance_mm' and 'max_tab_width_mm'
     replaced by their means and 'seconds' by the sum over the samples, plus 'objective_sem' (the standard
@@ -402,7 +408,7 @@ def evaluate(x, position: str, params: DockingParams | None = None, samples: int
     Never raises for an infeasible design or a failed solve.
     """
     params = params or DockingParams()
-    current_changes(samples)  # a bad sample count is the caller's error, not the design's
+    check_samples(samples)  # a bad sample count is the caller's error, not the design's
     try:
         design = Design.from_vector(x, params.mechanism.lattice)
         if samples > 1:

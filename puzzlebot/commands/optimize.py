@@ -131,9 +131,9 @@ def _docking_options(args: argparse.Namespace) -> tuple[dict, dict]:
                          "objective = 'docking'")
     from dataclasses import replace
 
-    from models.docking import DockingParams, current_changes
+    from models.docking import DockingParams, check_samples
 
-    current_changes(args.samples)  # a bad count fails before any evaluation
+    check_samples(args.samples)  # a bad count fails before any evaluation
     params = replace(DockingParams(), **{k: v for k, v in given.items() if k != "samples"})
     return {"params": params, "samples": args.samples}, {"docking": given}
 

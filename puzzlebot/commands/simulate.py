@@ -47,13 +47,13 @@ def params_from_args(args: argparse.Namespace):
 
 def run(args: argparse.Namespace) -> dict:
     from fem.io import write_vtu
-    from models.docking import current_changes, current_spread, mesh_spread, sampled, simulate, summary
+    from models.docking import check_samples, current_spread, mesh_spread, sampled, simulate, summary
     from models.figures import plot_mechanism
     from models.lattice import Design
     from puzzlebot.io import write_json_atomic
 
     design, params = Design.parse(args.design), params_from_args(args)
-    current_changes(args.samples)  # a bad count fails before any solve
+    check_samples(args.samples)  # a bad count fails before any solve
     sim = simulate(design, args.position, params)
     out = args.out
     result = summary(sim)

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from models.docking import DockingParams, current_changes
+from models.docking import DockingParams, check_samples
 from optimizer.objectives import DOCKING_MISSING, make_objective
 from puzzlebot.cli import main
 
@@ -90,8 +90,8 @@ def _fake_evaluate_with_options(x, position, params=None, samples=1):
 
 def test_the_docking_model_options_reach_evaluate_and_identify_the_run(monkeypatch, tmp_path, capsys):
     fake = types.ModuleType("models.docking")
-    fake.evaluate, fake.DockingParams, fake.current_changes = (_fake_evaluate_with_options, DockingParams,
-                                                               current_changes)
+    fake.evaluate, fake.DockingParams, fake.check_samples = (_fake_evaluate_with_options, DockingParams,
+                                                             check_samples)
     _fake_evaluate_with_options.__module__ = "models.docking"
     monkeypatch.setitem(sys.modules, "models.docking", fake)
     run = ["optimize", "--objective", "docking", "--position", "lower", "--generations", "1", "--children", "4",
