@@ -124,6 +124,8 @@ class BarrierContact:
         self._project = bool(project)
         self._cache_key = None
         self._cache = None
+        self._active_key = None
+        self._active_pairs = None
         self.friction = None
         if friction > 0:
             self.friction = Friction(self, friction, 0.01 * self._dhat if slip_eps is None else slip_eps)
@@ -210,7 +212,15 @@ class BarrierContact:
         return out.numpy()
 
     def _active(self, x: np.ndarray) -> np.ndarray:
-        return self._candidates(x, self._dhat)
+        # Cached for the last x: the solver asks for the energy, the gradient and the friction's
+        # lag at one state in turn (on a docking solve 443 of 783 candidate searches repeated the
+        # one before). Read-only, so that no caller can change the cached pairs.
+        key = x.tobytes()
+        if self._active_key != key:
+            pairs = self._candidates(x, self._dhat)
+            pairs.setflags(write=False)
+            self._active_key, self._active_pairs = key, pairs
+        return self._active_pairs
 
     # -- potential interface -----------------------------------------------
 

@@ -163,6 +163,22 @@ def test_no_energy_beyond_dhat_and_infinite_at_contact():
     assert c.energy(x) == np.inf
 
 
+
+def test_pairs_follow_the_state_through_the_cache_of_the_last_one():
+    # The active pairs are cached for the last state asked: alternating states, one array changed in
+    # place between them, must give each state's own energy and gradient, as a fresh contact does.
+    pts, edges, n1 = _boxes(0.2)
+    c = BarrierContact(pts, edges, dhat=0.05, kappa=1.0)
+    far, near = pts.copy(), pts.copy()
+    near[n1:, 1] -= 0.2 - 0.02
+    x = far.copy()
+    for state in (near, far, near, near, far):
+        x[:] = state
+        fresh = BarrierContact(pts, edges, dhat=0.05, kappa=1.0)
+        assert c.energy(x) == fresh.energy(state)
+        assert np.array_equal(c.gradient(x), fresh.gradient(state))
+    assert c.energy(near) > 0 and c.energy(far) == 0.0
+
 def _first_crossing(x0, x1, edges, verts, t_max):
     """Exact earliest time in [0, t_max] a vertex lies on a non-incident edge, or None."""
     v, e = np.meshgrid(verts, np.arange(len(edges)), indexing="ij")
