@@ -367,8 +367,9 @@ def sampled(design: Design, position: str, params: DockingParams = DockingParams
     mean over draws comes close to converging with the mesh (0.6 / 0.4 / 0.3 mm within about 2 %; the
     0.8 mm mesh's mean is 3.4 % low for that design and 5.8 % high for a neighbour, so ranking designs
     there wants 0.6 mm and the mean, docs/docking.md). Short of any snap the mean is the nominal objective
-    to within the current's small effect. The currents are `params.current` x (1 + `current_changes(samples, tolerance,
-    seed)`); the first is the nominal one, for which `solved` stands in if given.
+    to within the current's small effect. The currents are `params.current` x (1 +
+    `current_changes(samples, tolerance, seed)`); the first is the nominal one, for which `solved` stands
+    in if given.
     Returns `summary` of the nominal solve with 'objective', 'clearance_mm' and 'max_tab_width_mm'
     replaced by their means and 'seconds' by the sum over the samples, plus 'objective_sem' (the standard
     error of the mean; None for one sample), 'nominal_objective', 'objective_samples' and 'currents_a'.

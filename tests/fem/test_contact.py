@@ -163,7 +163,6 @@ def test_no_energy_beyond_dhat_and_infinite_at_contact():
     assert c.energy(x) == np.inf
 
 
-
 def test_pairs_follow_the_state_through_the_cache_of_the_last_one():
     # The active pairs are cached for the last state asked: alternating states, one array changed in
     # place between them, must give each state's own energy and gradient, as a fresh contact does.
@@ -178,6 +177,7 @@ def test_pairs_follow_the_state_through_the_cache_of_the_last_one():
         assert c.energy(x) == fresh.energy(state)
         assert np.array_equal(c.gradient(x), fresh.gradient(state))
     assert c.energy(near) > 0 and c.energy(far) == 0.0
+
 
 def _first_crossing(x0, x1, edges, verts, t_max):
     """Exact earliest time in [0, t_max] a vertex lies on a non-incident edge, or None."""
