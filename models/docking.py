@@ -282,15 +282,16 @@ def mesh_spread(design: Design, position: str, params: DockingParams = DockingPa
     1.4 %; lower: 20.21 / 19.43 / 20.21, 4.0 %), and two designs whose objectives differ by less than the
     spread are not ranked by the model (docs/docking.md).
     solved: the simulation at `params` if there is one already (it is not solved again).
-    Returns the element sizes, their objectives (None for a failed solve) and the relative spread,
-    (max - min) / the objective at `params` (None unless every solve converged).
+    Returns the element sizes, their objectives (None for a failed solve), the relative spread,
+    (max - min) / the objective at `params`, and `marker_spread` against the solve at `params`, mm (both
+    None unless every solve converged).
     """
     if not factors or any(not f > 0 for f in factors) or 1.0 not in factors:
         raise ParameterError("factors", factors, "positive element-size factors that include 1.0")
     sizes = [f * params.mesh_size for f in factors]
-    objectives, spread = _spread(design, position, [replace(params, mesh_size=s) for s in sizes],
-                                 factors.index(1.0), solved)
-    return {"mesh_sizes_mm": sizes, "objectives": objectives, "relative_spread": spread}
+    objectives, spread, markers = _spread(design, position, [replace(params, mesh_size=s) for s in sizes],
+                                          factors.index(1.0), solved)
+    return {"mesh_sizes_mm": sizes, "objectives": objectives, "relative_spread": spread, "marker_spread_mm": markers}
 
 
 def current_spread(design: Design, position: str, params: DockingParams = DockingParams(),
@@ -304,15 +305,16 @@ def current_spread(design: Design, position: str, params: DockingParams = Dockin
     an objective is one sample of a spread that no finer mesh removes; what comes closest to converging
     there is its mean over many samples, within about 2 % from 0.6 mm on (docs/docking.md).
     solved: the simulation at `params` if there is one already (it is not solved again).
-    Returns the currents, their objectives (None for a failed solve) and the relative spread,
-    (max - min) / the objective at `params` (None unless every solve converged).
+    Returns the currents, their objectives (None for a failed solve), the relative spread,
+    (max - min) / the objective at `params`, and `marker_spread` against the solve at `params`, mm (both
+    None unless every solve converged).
     """
     if not changes or 0.0 not in changes or any(not -0.5 < c < 0.5 for c in changes):
         raise ParameterError("changes", changes, "relative current changes in (-0.5, 0.5) that include 0.0")
     currents = [params.current * (1.0 + c) for c in changes]
-    objectives, spread = _spread(design, position, [replace(params, current=c) for c in currents],
-                                 changes.index(0.0), solved)
-    return {"currents_a": currents, "objectives": objectives, "relative_spread": spread}
+    objectives, spread, markers = _spread(design, position, [replace(params, current=c) for c in currents],
+                                          changes.index(0.0), solved)
+    return {"currents_a": currents, "objectives": objectives, "relative_spread": spread, "marker_spread_mm": markers}
 
 
 def _solve_variants(design: Design, position: str, variants: list, default: int,
@@ -325,13 +327,23 @@ def _solve_variants(design: Design, position: str, variants: list, default: int,
 
 
 def _spread(design: Design, position: str, variants: list, default: int, solved: Simulation | None):
-    """Objectives of the design under each of `variants` (see `_solve_variants`), and their
-    (max - min) / the default's objective (None unless all converged)."""
-    objectives = [sim.objective if sim.result.converged else None
-                  for sim in _solve_variants(design, position, variants, default, solved)]
+    """Objectives of the design under each of `variants` (see `_solve_variants`), their
+    (max - min) / the default's objective, and the spread at the markers (`marker_spread`); both spreads
+    None unless every solve converged."""
+    sims = _solve_variants(design, position, variants, default, solved)
+    objectives = [sim.objective if sim.result.converged else None for sim in sims]
     if any(o is None for o in objectives):
-        return objectives, None
-    return objectives, (max(objectives) - min(objectives)) / objectives[default]
+        return objectives, None, None
+    return objectives, (max(objectives) - min(objectives)) / objectives[default], marker_spread(sims, default)
+
+
+def marker_spread(sims: list[Simulation], default: int = 0) -> float:
+    """The largest mean distance, over the six interface points, between a simulation's displacement there
+    and that of `sims[default]`, mm: the paper's model-against-specimen measure (0.2949 mm), applied to
+    solves of one design. Eq. 4 squares residuals of 1-2 mm, so it moves by percents where the
+    markers move by hundredths of a millimetre (docs/docking.md)."""
+    ref = sims[default].marker_u
+    return max(float(np.linalg.norm(sim.marker_u - ref, axis=1).mean()) for sim in sims)
 
 
 CURRENT_TOLERANCE = 1e-3

@@ -62,7 +62,9 @@ def test_demo_quick_reports_every_stage(tmp_path):
     # The best designs come with how much of their objective the mesh decides.
     best = next(s for s in summary["stages"] if s["name"] == "optimize")["result"]["positions"]
     assert all(0 <= best[p]["mesh_spread"] < 1 for p in ("upper", "lower")), best
+    assert all(0 <= best[p]["mesh_spread_marker_mm"] < 1 for p in ("upper", "lower")), best  # mm
     assert "mesh spread of the best: upper" in summary["paper_table"][3]["this_run"]
+    assert "mm at the markers" in summary["paper_table"][3]["this_run"]
     assert json.loads((tmp_path / "summary.json").read_text())["paper_table"] == summary["paper_table"]
     report = (tmp_path / "report.md").read_text()
     figures = [line.split("(")[1].rstrip(")") for line in report.splitlines() if line.startswith("![")]

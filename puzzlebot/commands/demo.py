@@ -79,8 +79,9 @@ def _optimize(args: argparse.Namespace, out: Path, done: dict) -> dict:
             design = Design.from_vector(res.best_x)
             sims[position] = simulate(design, position, params)
             # How much of the best objective the mesh decides: designs closer than this are not ranked.
-            best[position]["mesh_spread"] = mesh_spread(design, position, params,
-                                                        solved=sims[position])["relative_spread"]
+            spread = mesh_spread(design, position, params, solved=sims[position])
+            best[position]["mesh_spread"] = spread["relative_spread"]
+            best[position]["mesh_spread_marker_mm"] = spread["marker_spread_mm"]
     finally:
         executor.close()
     return {"positions": best, "clearances": pair_clearances(sims["upper"], sims["lower"]), "files": []}
@@ -170,9 +171,10 @@ def paper_table(done: dict) -> list[dict]:
     gait = done.get("gait", {}).get("scenarios", {})
     opt = done.get("optimize", {}).get("positions", {})
     best = {p: [round(v, 3) for v in r["best_by_generation"]] for p, r in opt.items()}
-    spread = {p: r.get("mesh_spread") for p, r in opt.items()}
+    spread = {p: (r.get("mesh_spread"), r.get("mesh_spread_marker_mm")) for p, r in opt.items()}
     spread_text = ", mesh spread of the best: " + ", ".join(
-        f"{p} {'n/a' if v is None else f'{100 * v:.1f} %'}" for p, v in spread.items()) if spread else ""
+        f"{p} {'n/a' if v is None else f'{100 * v:.1f} % ({mm:.3f} mm at the markers)'}"
+        for p, (v, mm) in spread.items()) if spread else ""
     rows = [
         ("model vs specimen, mean marker displacement error (6 markers), mm", 0.2949, cal.get("mean_error_mm")),
         ("minimum docking clearance, upper male into lower female, mm", 1.3, dock.get("upper_into_lower_mm")),

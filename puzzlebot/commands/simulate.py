@@ -22,10 +22,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="SMA wires (default) or the same force spread along the tab's sides")
     p.add_argument("--mesh-spread", action="store_true",
                    help="also solve at 0.975 and 1.025 x the element size and report the objective's relative "
-                        "spread: how much of it the mesh decides (large where the lattice snapped through)")
+                        "spread, and the largest mean move of the six markers from the nominal mesh's, mm: how much of "
+                        "it the mesh decides (large where the lattice snapped through)")
     p.add_argument("--current-spread", action="store_true",
                    help="also solve at 1 -/+ 1e-6 x the current and report the objective's relative spread: "
-                        "how much of it the solver's path decides (large where the lattice snapped through)")
+                        "and the largest mean move of the six markers, mm: how much of it the solver's path decides "
+                        "(large where the lattice snapped through)")
     p.add_argument("--samples", type=int, default=1,
                    help="also solve at SAMPLES - 1 currents drawn within +-0.1 %% of --current and report the "
                         "objective's mean and standard error: where the lattice snapped through, the number that "
@@ -60,11 +62,13 @@ def run(args: argparse.Namespace) -> dict:
     if args.mesh_spread:
         spread = mesh_spread(design, args.position, params, solved=sim)
         result.update({"mesh_spread": spread["relative_spread"], "mesh_spread_sizes_mm": spread["mesh_sizes_mm"],
-                       "mesh_spread_objectives": spread["objectives"]})
+                       "mesh_spread_objectives": spread["objectives"],
+                       "mesh_spread_marker_mm": spread["marker_spread_mm"]})
     if args.current_spread:
         spread = current_spread(design, args.position, params, solved=sim)
         result.update({"current_spread": spread["relative_spread"], "current_spread_currents_a": spread["currents_a"],
-                       "current_spread_objectives": spread["objectives"]})
+                       "current_spread_objectives": spread["objectives"],
+                       "current_spread_marker_mm": spread["marker_spread_mm"]})
     if args.samples > 1:
         mean = sampled(design, args.position, params, args.samples, solved=sim)
         result.update({"sampled_objective": mean["objective"], "sampled_objective_sem": mean["objective_sem"],

@@ -8,7 +8,8 @@ import pytest
 import shapely
 
 from models.docking import (DockingParams, _interpolate, coarse, current_changes, current_spread, evaluate,
-                            mesh_mechanism, mesh_spread, objective, pair_clearances, sampled, simulate)
+                            marker_spread, mesh_mechanism, mesh_spread, objective, pair_clearances, sampled,
+                            simulate)
 from models.lattice import Design, DesignError
 from models.mechanism import POSITIONS, MechanismParams, TopologyParams, build_mechanism, male_tab
 from models.errors import ParameterError
@@ -65,6 +66,20 @@ def test_objective_is_zero_at_u_des_and_falls_as_the_sides_approach_vertical():
     values = [objective(alpha * mech.u_des, mech.u_des) for alpha in np.linspace(0, 1, 6)]
     assert all(a > b for a, b in zip(values, values[1:]))
     assert values[0] == pytest.approx(np.sum(mech.u_des**2))
+
+
+def test_marker_spread_is_the_largest_mean_distance_at_the_markers():
+    from types import SimpleNamespace
+
+    rng = np.random.default_rng(0)
+    ref = rng.normal(size=(6, 2))
+    moved = ref.copy()
+    moved[:3] += [0.3, 0.4]  # three of the six markers move by 0.5 mm: a mean of 0.25 mm
+    sims = [SimpleNamespace(marker_u=u) for u in (ref, ref + [0.0, 0.1], moved)]
+    assert marker_spread(sims[:1]) == 0.0
+    assert marker_spread(sims) == pytest.approx(0.25, rel=1e-12)
+    # from the moved one: the shifted reference is 0.3 sqrt(2) mm away at three markers and 0.1 at three
+    assert marker_spread(sims, default=2) == pytest.approx((0.3 * np.sqrt(2) + 0.1) / 2, rel=1e-12)
 
 
 def test_marker_interpolation_is_exact_for_linear_fields():
@@ -177,9 +192,11 @@ def test_simulate_cli_contract_and_its_spreads(tmp_path, capsys):
     assert res["mesh_spread_sizes_mm"] == pytest.approx([0.78, 0.8, 0.82])
     assert res["mesh_spread_objectives"][1] == pytest.approx(res["objective"])
     assert 0 < res["mesh_spread"] < 0.005, res["mesh_spread_objectives"]
+    assert 0 < res["mesh_spread_marker_mm"] < 0.005  # mm, a mean over the six markers: 0.6 um measured
     assert res["current_spread_currents_a"] == pytest.approx([0.3 * (1 - 1e-6), 0.3, 0.3 * (1 + 1e-6)], rel=1e-12)
     assert res["current_spread_objectives"][1] == res["objective"]
     assert 0 < res["current_spread"] < 1e-5, res["current_spread_objectives"]
+    assert 0 < res["current_spread_marker_mm"] < 1e-4  # 1e-6 mm measured
     # Sampled within 0.1 % of the current: there the mean is the nominal objective to within 0.1 %.
     assert res["sampled_objectives"][0] == res["objective"] and len(res["sampled_currents_a"]) == 3
     assert res["sampled_objective"] == pytest.approx(res["objective"], rel=1e-3)

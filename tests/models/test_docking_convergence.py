@@ -8,10 +8,14 @@ from dataclasses import replace
 
 import pytest
 
-from models.docking import DockingParams, current_spread, simulate, summary
+from models.docking import DockingParams, current_spread, marker_spread, simulate, summary
 from models.lattice import Design
 
 pytestmark = pytest.mark.heavy
+
+# Half the paper's mean marker error of its model against its specimen (0.2949 mm): a mesh error at the
+# markers below it leaves a comparison with measured markers to the model, not to the mesh.
+MARKER_TOLERANCE = 0.5 * 0.2949  # mm
 
 
 def _default_and_halved(position, params):
@@ -32,6 +36,8 @@ def test_upper_objective_changes_less_than_2_percent_when_the_element_size_is_ha
     """
     default, fine = _default_and_halved("upper", DockingParams())
     assert abs(default.objective - fine.objective) < 0.02 * fine.objective, (default.objective, fine.objective)
+    # At the markers the two meshes are 0.12 mm apart on average (0.17 at most)
+    assert marker_spread([default, fine]) < MARKER_TOLERANCE
 
 
 def test_lower_objective_changes_less_than_2_percent_through_its_first_snap():
@@ -45,6 +51,7 @@ def test_lower_objective_changes_less_than_2_percent_through_its_first_snap():
     # past a snap-through (Newton could not take a load step, continuation did), and the JSON says so
     assert summary(default)["snap_throughs"] >= 1 and summary(fine)["snap_throughs"] >= 1
     assert abs(default.objective - fine.objective) < 0.02 * fine.objective, (default.objective, fine.objective)
+    assert marker_spread([default, fine]) < MARKER_TOLERANCE, marker_spread([default, fine])
 
 
 def test_past_the_lower_cascade_a_millionth_of_the_current_moves_the_objective_by_percents():
@@ -60,3 +67,6 @@ def test_past_the_lower_cascade_a_millionth_of_the_current_moves_the_objective_b
     """
     spread = current_spread(Design.uniform(), "lower", DockingParams(), changes=(-1e-6, 0.0, 1e-6))
     assert spread["relative_spread"] > 0.02, spread
+    # Eq. 4 sums squared residuals of 1-2 mm: its 3 % are 0.055 mm at the markers (a mean over the six),
+    # against 1e-6 mm at 0.3 A, and a fifth of the paper's model-against-specimen error
+    assert 0.01 < spread["marker_spread_mm"] < 0.1, spread
