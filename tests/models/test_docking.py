@@ -135,6 +135,33 @@ def test_localized_sma_force_narrows_the_tab_far_more_than_the_same_force_spread
     assert narrowing_sma > 2.5 * change_spread, (narrowing_sma, change_spread)
 
 
+def test_the_crushed_lower_lattice_overlaps_nowhere_and_folds_no_element_at_its_corners():
+    """The most deformed state of the suite: the uniform lower design at the default 0.5 A, past its cascade.
+
+    Checked with shapely, not with the solver's own (ipctk) collision test: no two sides of the contact
+    polygon (the corner chords, `Mesh.boundary_sides`) cross, and det F > 0 at every element's quadrature
+    points and corners. Measured (2026-12-18): det F >= 0.51 at the quadrature points and >= 0.42 at the
+    corners. Two things the model allows and the test does not hide: at the side midpoints one element of
+    3362 reaches det F = -0.011 (folded there, which the 3-point rule cannot see), and the curved sides
+    stand off their chords by up to 0.34 mm, so where they touch, 79 pairs of the polyline through the
+    mid nodes cross (docs/docking.md).
+    """
+    from fem import elements
+
+    sim = solved("lower", params=DockingParams())
+    assert sim.result.converged and sim.result.stats["stabilized_steps"] >= 1  # it snapped
+    mesh, x = sim.mesh, sim.mesh.points + sim.result.displacement
+    sides = np.asarray(mesh.boundary_sides)
+    chords = [shapely.LineString(x[e]) for e in sides]
+    left, right = shapely.STRtree(chords).query(chords, predicate="intersects")
+    assert not [(i, j) for i, j in zip(left, right) if i < j and not set(sides[i]) & set(sides[j])]
+    grad_lam, _ = elements.barycentric_gradients(mesh)
+    for lam in (elements.quadrature(mesh.order)[0], np.eye(3)):
+        d = elements.barycentric_derivatives(mesh.order, lam)  # (points, nodes, 3)
+        f = np.einsum("mae,mpad->mped", x[mesh.triangles], np.einsum("pai,mid->mpad", d, grad_lam))
+        assert np.linalg.det(f).min() > 0.0
+
+
 def test_pair_clearances_follow_eq6():
     up, low = solved("upper"), solved("lower")
     c = pair_clearances(up, low)
