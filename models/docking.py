@@ -342,8 +342,43 @@ def marker_spread(sims: list[Simulation], default: int = 0) -> float:
     and that of `sims[default]`, mm: the paper's model-against-specimen measure (0.2949 mm), applied to
     solves of one design. Eq. 4 squares residuals of 1-2 mm, so it moves by percents where the
     markers move by hundredths of a millimetre (docs/docking.md)."""
-    ref = sims[default].marker_u
-    return max(float(np.linalg.norm(sim.marker_u - ref, axis=1).mean()) for sim in sims)
+    return max(_marker_distance(sim.marker_u, sims[default].marker_u) for sim in sims)
+
+
+def _marker_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """Mean over the markers of the distance between two (6, 2) marker displacements, mm."""
+    return float(np.linalg.norm(np.reshape(a, (-1, 2)) - np.reshape(b, (-1, 2)), axis=1).mean())
+
+
+STATE_SEPARATION = 0.5 * 0.2949
+"""mm: solves of one design whose markers lie farther apart than this (a mean over the six) reached
+different states (`states`). It is half the paper's model-against-specimen error, so a measurement of a
+specimen could tell the states apart."""
+
+
+def states(markers, separation: float = STATE_SEPARATION) -> list[list[int]]:
+    """Group solves of one design by the state they reached: (s, 6, 2) marker displacements, mm.
+
+    Single linkage on `marker_spread`'s measure: two solves are in one state when a chain of solves
+    joins them with no step longer than `separation`. The best design of a demo optimisation of the
+    upper position reaches two states, 0.64 mm apart: its top edge buckles one way or the other, with
+    objectives 13.52 and 13.33 mm^2 (docs/docking.md). Returns the indices of each state, the most
+    frequent state first.
+    """
+    from scipy.cluster.hierarchy import fcluster, linkage
+    from scipy.spatial.distance import pdist
+
+    m = np.asarray(markers, dtype=np.float64)
+    if m.ndim != 3 or m.shape[1:] != (6, 2) or len(m) == 0:
+        raise ParameterError("markers", m.shape, "an array of shape (solves >= 1, 6, 2): marker displacements, mm")
+    if not separation > 0:
+        raise ParameterError("separation", separation, "(0, inf) mm")
+    if len(m) == 1:
+        return [[0]]
+    labels = fcluster(linkage(pdist(m.reshape(len(m), -1), _marker_distance), "single"), separation,
+                      criterion="distance")
+    groups = [np.flatnonzero(labels == k).tolist() for k in np.unique(labels)]
+    return sorted(groups, key=lambda g: (-len(g), g[0]))
 
 
 CURRENT_TOLERANCE = 1e-3
@@ -384,7 +419,9 @@ def sampled(design: Design, position: str, params: DockingParams = DockingParams
     in if given.
     Returns `summary` of the nominal solve with 'objective', 'clearance_mm' and 'max_tab_width_mm'
     replaced by their means and 'seconds' by the sum over the samples, plus 'objective_sem' (the standard
-    error of the mean; None for one sample), 'nominal_objective', 'objective_samples' and 'currents_a'.
+    error of the mean; None for one sample), 'nominal_objective', 'objective_samples', 'currents_a',
+    'marker_spread_mm' (the samples' `marker_spread` from the nominal one) and 'states' (`states` of the
+    samples: their indices, share and mean objective, the most frequent first).
     A sample that fails fails the whole evaluation (status and objective None): the mean of the others
     would lean toward the currents that converge.
     """
@@ -403,6 +440,10 @@ def sampled(design: Design, position: str, params: DockingParams = DockingParams
                               f"{sim.result.reason} at t = {sim.result.failed_time}"})
         return out
     values = np.array(objectives)
+    groups = states([sim.marker_u for sim in sims])
+    out.update({"marker_spread_mm": marker_spread(sims),
+                "states": [{"samples": g, "share": len(g) / len(sims), "objective": float(values[g].mean())}
+                           for g in groups]})
     out.update({"objective": float(values.mean()),
                 "objective_sem": float(values.std(ddof=1) / np.sqrt(len(values))) if len(values) > 1 else None,
                 "clearance_mm": float(np.mean([sim.clearance for sim in sims])),

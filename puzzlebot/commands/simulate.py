@@ -30,8 +30,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "(large where the lattice snapped through)")
     p.add_argument("--samples", type=int, default=1,
                    help="also solve at SAMPLES - 1 currents drawn within +-0.1 %% of --current and report the "
-                        "objective's mean and standard error: where the lattice snapped through, the number that "
-                        "comes closest to converging with the mesh (default 1: the nominal current only)")
+                        "objective's mean and standard error (where the lattice snapped through, the number that "
+                        "comes closest to converging with the mesh) and the states the samples reached, told "
+                        "apart by their markers (default 1: the nominal current only)")
     add_output_arguments(p, default_out="runs/simulate")
 
 
@@ -72,7 +73,8 @@ def run(args: argparse.Namespace) -> dict:
     if args.samples > 1:
         mean = sampled(design, args.position, params, args.samples, solved=sim)
         result.update({"sampled_objective": mean["objective"], "sampled_objective_sem": mean["objective_sem"],
-                       "sampled_objectives": mean["objective_samples"], "sampled_currents_a": mean["currents_a"]})
+                       "sampled_objectives": mean["objective_samples"], "sampled_currents_a": mean["currents_a"],
+                       "sampled_marker_spread_mm": mean.get("marker_spread_mm"), "sampled_states": mean.get("states")})
     files = [plot_mechanism(sim, out / f"mechanism_{args.position}.png"),
              write_vtu(out / f"mechanism_{args.position}.vtu", sim.mesh, sim.result.displacement)]
     result["files"] = [str(f) for f in files]

@@ -9,7 +9,7 @@ import shapely
 
 from models.docking import (DockingParams, _interpolate, coarse, current_changes, current_spread, evaluate,
                             marker_spread, mesh_mechanism, mesh_spread, objective, pair_clearances, sampled,
-                            simulate)
+                            simulate, states)
 from models.lattice import Design, DesignError
 from models.mechanism import POSITIONS, MechanismParams, TopologyParams, build_mechanism, male_tab
 from models.errors import ParameterError
@@ -80,6 +80,22 @@ def test_marker_spread_is_the_largest_mean_distance_at_the_markers():
     assert marker_spread(sims) == pytest.approx(0.25, rel=1e-12)
     # from the moved one: the shifted reference is 0.3 sqrt(2) mm away at three markers and 0.1 at three
     assert marker_spread(sims, default=2) == pytest.approx((0.3 * np.sqrt(2) + 0.1) / 2, rel=1e-12)
+
+
+def test_states_group_solves_whose_markers_are_chained_within_the_separation():
+    rng = np.random.default_rng(1)
+    base = rng.normal(size=(6, 2))
+    other = base + [0.6, 0.0]  # every marker 0.6 mm away: another state
+    markers = [state + rng.uniform(-0.01, 0.01, size=(6, 2)) for state in (base, other, base, other, base)]
+    assert states(markers) == [[0, 2, 4], [1, 3]]
+    assert states(markers, separation=1.0) == [[0, 1, 2, 3, 4]]
+    # Single linkage: steps of 0.1 mm join a chain whose ends are 0.4 mm apart, one state.
+    assert states([base + [0.1 * k, 0.0] for k in range(5)]) == [[0, 1, 2, 3, 4]]
+    assert states([base]) == [[0]]
+    with pytest.raises(ParameterError, match=r"markers = \(1, 5, 2\) is invalid.*\(solves >= 1, 6, 2\)"):
+        states([base[:5]])
+    with pytest.raises(ParameterError, match="separation = 0"):
+        states(markers, separation=0)
 
 
 def test_marker_interpolation_is_exact_for_linear_fields():
@@ -228,6 +244,9 @@ def test_simulate_cli_contract_and_its_spreads(tmp_path, capsys):
     assert res["sampled_objectives"][0] == res["objective"] and len(res["sampled_currents_a"]) == 3
     assert res["sampled_objective"] == pytest.approx(res["objective"], rel=1e-3)
     assert 0 < res["sampled_objective_sem"] < 1e-3 * res["objective"]
+    # one state: the three samples' markers within 1e-3 mm of each other
+    assert [s["samples"] for s in res["sampled_states"]] == [[0, 1, 2]] and res["sampled_states"][0]["share"] == 1
+    assert 0 < res["sampled_marker_spread_mm"] < 1e-3
     assert main(["simulate", "--position", "lower", "--samples", "0", "--out", str(out)]) == 2
     assert "samples = 0 is invalid; valid range: an integer in [1, inf)" in capsys.readouterr().err
     assert main(["simulate", "--position", "lower", "--mesh-size", "-1", "--out", str(out)]) == 2
@@ -253,6 +272,7 @@ def test_a_sampled_objective_solves_at_the_currents_it_reports_and_averages_them
     line = np.polyval(np.polyfit(d, values, 1), d)
     assert np.abs(values - line).max() < 1e-3 * np.ptp(values), (d, values)
     assert out["objective"] == pytest.approx(values.mean()) and out["status"] == "ok"
+    assert out["states"] == [{"samples": [0, 1, 2, 3], "share": 1.0, "objective": pytest.approx(values.mean())}]
     assert 0 < out["objective_sem"] < 1e-3 * out["objective"]
     # The same currents for every design and call; another seed draws others.
     np.testing.assert_allclose(current_changes(4, seed=3), d, rtol=0, atol=1e-14)
