@@ -283,15 +283,15 @@ def mesh_spread(design: Design, position: str, params: DockingParams = DockingPa
     spread are not ranked by the model (docs/docking.md).
     solved: the simulation at `params` if there is one already (it is not solved again).
     Returns the element sizes, their objectives (None for a failed solve), the relative spread,
-    (max - min) / the objective at `params`, and `marker_spread` against the solve at `params`, mm (both
-    None unless every solve converged).
+    (max - min) / the objective at `params`, `marker_spread` against the solve at `params`, mm, and the
+    `states` the solves reached (indices; each None unless every solve converged).
     """
     if not factors or any(not f > 0 for f in factors) or 1.0 not in factors:
         raise ParameterError("factors", factors, "positive element-size factors that include 1.0")
     sizes = [f * params.mesh_size for f in factors]
-    objectives, spread, markers = _spread(design, position, [replace(params, mesh_size=s) for s in sizes],
-                                          factors.index(1.0), solved)
-    return {"mesh_sizes_mm": sizes, "objectives": objectives, "relative_spread": spread, "marker_spread_mm": markers}
+    objectives, spreads = _spread(design, position, [replace(params, mesh_size=s) for s in sizes],
+                                  factors.index(1.0), solved)
+    return {"mesh_sizes_mm": sizes, "objectives": objectives, **spreads}
 
 
 def current_spread(design: Design, position: str, params: DockingParams = DockingParams(),
@@ -306,15 +306,15 @@ def current_spread(design: Design, position: str, params: DockingParams = Dockin
     there is its mean over many samples, within about 2 % from 0.6 mm on (docs/docking.md).
     solved: the simulation at `params` if there is one already (it is not solved again).
     Returns the currents, their objectives (None for a failed solve), the relative spread,
-    (max - min) / the objective at `params`, and `marker_spread` against the solve at `params`, mm (both
-    None unless every solve converged).
+    (max - min) / the objective at `params`, `marker_spread` against the solve at `params`, mm, and the
+    `states` the solves reached (indices; each None unless every solve converged).
     """
     if not changes or 0.0 not in changes or any(not -0.5 < c < 0.5 for c in changes):
         raise ParameterError("changes", changes, "relative current changes in (-0.5, 0.5) that include 0.0")
     currents = [params.current * (1.0 + c) for c in changes]
-    objectives, spread, markers = _spread(design, position, [replace(params, current=c) for c in currents],
-                                          changes.index(0.0), solved)
-    return {"currents_a": currents, "objectives": objectives, "relative_spread": spread, "marker_spread_mm": markers}
+    objectives, spreads = _spread(design, position, [replace(params, current=c) for c in currents],
+                                  changes.index(0.0), solved)
+    return {"currents_a": currents, "objectives": objectives, **spreads}
 
 
 def _solve_variants(design: Design, position: str, variants: list, default: int,
@@ -327,14 +327,16 @@ def _solve_variants(design: Design, position: str, variants: list, default: int,
 
 
 def _spread(design: Design, position: str, variants: list, default: int, solved: Simulation | None):
-    """Objectives of the design under each of `variants` (see `_solve_variants`), their
-    (max - min) / the default's objective, and the spread at the markers (`marker_spread`); both spreads
-    None unless every solve converged."""
+    """Objectives of the design under each of `variants` (see `_solve_variants`), and a dict of their
+    (max - min) / the default's objective, the spread at the markers (`marker_spread`) and the `states`
+    the variants reached (each None unless every solve converged)."""
     sims = _solve_variants(design, position, variants, default, solved)
     objectives = [sim.objective if sim.result.converged else None for sim in sims]
     if any(o is None for o in objectives):
-        return objectives, None, None
-    return objectives, (max(objectives) - min(objectives)) / objectives[default], marker_spread(sims, default)
+        return objectives, {"relative_spread": None, "marker_spread_mm": None, "states": None}
+    return objectives, {"relative_spread": (max(objectives) - min(objectives)) / objectives[default],
+                        "marker_spread_mm": marker_spread(sims, default),
+                        "states": states([sim.marker_u for sim in sims])}
 
 
 def marker_spread(sims: list[Simulation], default: int = 0) -> float:

@@ -65,6 +65,7 @@ def test_demo_quick_reports_every_stage(tmp_path):
     assert all(0 <= best[p]["mesh_spread_marker_mm"] < 1 for p in ("upper", "lower")), best  # mm
     assert "mesh spread of the best: upper" in summary["paper_table"][3]["this_run"]
     assert "mm at the markers" in summary["paper_table"][3]["this_run"]
+    assert all(sorted(i for g in best[p]["mesh_spread_states"] for i in g) == [0, 1, 2] for p in ("upper", "lower"))
     assert json.loads((tmp_path / "summary.json").read_text())["paper_table"] == summary["paper_table"]
     report = (tmp_path / "report.md").read_text()
     figures = [line.split("(")[1].rstrip(")") for line in report.splitlines() if line.startswith("![")]

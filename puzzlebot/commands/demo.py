@@ -82,6 +82,7 @@ def _optimize(args: argparse.Namespace, out: Path, done: dict) -> dict:
             spread = mesh_spread(design, position, params, solved=sims[position])
             best[position]["mesh_spread"] = spread["relative_spread"]
             best[position]["mesh_spread_marker_mm"] = spread["marker_spread_mm"]
+            best[position]["mesh_spread_states"] = spread["states"]
     finally:
         executor.close()
     return {"positions": best, "clearances": pair_clearances(sims["upper"], sims["lower"]), "files": []}
@@ -164,6 +165,11 @@ def _gait_row(result: dict | None) -> str | None:
     return f"slip/lock after {result['cycles']} cycles: {slips}; disconnected: {', '.join(broke) or 'none'}"
 
 
+def _count(groups: list) -> str:
+    """'1 state' or 'N states' (`models.docking.states`)."""
+    return "1 state" if len(groups) == 1 else f"{len(groups)} states"
+
+
 def paper_table(done: dict) -> list[dict]:
     """The paper's results (NOTES.md section 5) next to this run's numbers, where a stage produced them."""
     dock = done.get("optimize", done.get("docking", {})).get("clearances", {})
@@ -171,10 +177,11 @@ def paper_table(done: dict) -> list[dict]:
     gait = done.get("gait", {}).get("scenarios", {})
     opt = done.get("optimize", {}).get("positions", {})
     best = {p: [round(v, 3) for v in r["best_by_generation"]] for p, r in opt.items()}
-    spread = {p: (r.get("mesh_spread"), r.get("mesh_spread_marker_mm")) for p, r in opt.items()}
+    spread = {p: (r.get("mesh_spread"), r.get("mesh_spread_marker_mm"), r.get("mesh_spread_states"))
+              for p, r in opt.items()}
     spread_text = ", mesh spread of the best: " + ", ".join(
-        f"{p} {'n/a' if v is None else f'{100 * v:.1f} % ({mm:.3f} mm at the markers)'}"
-        for p, (v, mm) in spread.items()) if spread else ""
+        f"{p} {'n/a' if v is None else f'{100 * v:.1f} % ({mm:.3f} mm at the markers, {_count(groups)})'}"
+        for p, (v, mm, groups) in spread.items()) if spread else ""
     rows = [
         ("model vs specimen, mean marker displacement error (6 markers), mm", 0.2949, cal.get("mean_error_mm")),
         ("minimum docking clearance, upper male into lower female, mm", 1.3, dock.get("upper_into_lower_mm")),
@@ -203,6 +210,9 @@ def write_report(out: Path, stages: list[dict], table: list[dict]) -> Path:
               "Each best-by-generation entry is the best of that generation's new candidates. The mesh",
               "spread of a best design is its objective's (max - min) / value at 0.975 / 1 / 1.025 x the",
               "element size: designs closer than that are not ranked by the model (`docs/docking.md`).",
+              "In brackets: the largest mean move of the six markers between those meshes (the measure of",
+              "the paper's 0.2949 mm) and how many states they reached; two states are two buckled",
+              "shapes that the objective hardly tells apart, such as a top edge buckling either way.",
               "Through the lower position's cascade at 0.5 A the 0.8 mm mesh also biases each design's",
               "mean by its own few percent (-3.4 % and +5.8 % for two neighbours), so a lower ranking",
               "worth trusting takes `puzzlebot optimize --position lower --mesh-size 0.6 --samples 4`.",

@@ -64,12 +64,13 @@ def run(args: argparse.Namespace) -> dict:
         spread = mesh_spread(design, args.position, params, solved=sim)
         result.update({"mesh_spread": spread["relative_spread"], "mesh_spread_sizes_mm": spread["mesh_sizes_mm"],
                        "mesh_spread_objectives": spread["objectives"],
-                       "mesh_spread_marker_mm": spread["marker_spread_mm"]})
+                       "mesh_spread_marker_mm": spread["marker_spread_mm"], "mesh_spread_states": spread["states"]})
     if args.current_spread:
         spread = current_spread(design, args.position, params, solved=sim)
         result.update({"current_spread": spread["relative_spread"], "current_spread_currents_a": spread["currents_a"],
                        "current_spread_objectives": spread["objectives"],
-                       "current_spread_marker_mm": spread["marker_spread_mm"]})
+                       "current_spread_marker_mm": spread["marker_spread_mm"],
+                       "current_spread_states": spread["states"]})
     if args.samples > 1:
         mean = sampled(design, args.position, params, args.samples, solved=sim)
         result.update({"sampled_objective": mean["objective"], "sampled_objective_sem": mean["objective_sem"],

@@ -236,10 +236,12 @@ def test_simulate_cli_contract_and_its_spreads(tmp_path, capsys):
     assert res["mesh_spread_objectives"][1] == pytest.approx(res["objective"])
     assert 0 < res["mesh_spread"] < 0.005, res["mesh_spread_objectives"]
     assert 0 < res["mesh_spread_marker_mm"] < 0.005  # mm, a mean over the six markers: 0.6 um measured
+    assert res["mesh_spread_states"] == [[0, 1, 2]]
     assert res["current_spread_currents_a"] == pytest.approx([0.3 * (1 - 1e-6), 0.3, 0.3 * (1 + 1e-6)], rel=1e-12)
     assert res["current_spread_objectives"][1] == res["objective"]
     assert 0 < res["current_spread"] < 1e-5, res["current_spread_objectives"]
     assert 0 < res["current_spread_marker_mm"] < 1e-4  # 1e-6 mm measured
+    assert res["current_spread_states"] == [[0, 1, 2]]
     # Sampled within 0.1 % of the current: there the mean is the nominal objective to within 0.1 %.
     assert res["sampled_objectives"][0] == res["objective"] and len(res["sampled_currents_a"]) == 3
     assert res["sampled_objective"] == pytest.approx(res["objective"], rel=1e-3)

@@ -70,3 +70,4 @@ def test_past_the_lower_cascade_a_millionth_of_the_current_moves_the_objective_b
     # Eq. 4 sums squared residuals of 1-2 mm: its 3 % are 0.055 mm at the markers (a mean over the six),
     # against 1e-6 mm at 0.3 A, and a fifth of the paper's model-against-specimen error
     assert 0.01 < spread["marker_spread_mm"] < 0.1, spread
+    assert spread["states"] == [[0, 1, 2]]  # one state at the paper's resolution (models.docking.states)
