@@ -66,6 +66,11 @@ def test_demo_quick_reports_every_stage(tmp_path):
     assert "mesh spread of the best: upper" in summary["paper_table"][3]["this_run"]
     assert "mm at the markers" in summary["paper_table"][3]["this_run"]
     assert all(sorted(i for g in best[p]["mesh_spread_states"] for i in g) == [0, 1, 2] for p in ("upper", "lower"))
+    # ... and their objective and X0's on a mesh of half the element size, solved there, not copied
+    for p in ("upper", "lower"):
+        assert best[p]["half_mesh_best"] > 0 and best[p]["half_mesh_x0"] > 0, best[p]
+        assert best[p]["half_mesh_best"] != best[p]["best_value"]
+    assert "at half the element size, best / X0: upper" in summary["paper_table"][3]["this_run"]
     assert json.loads((tmp_path / "summary.json").read_text())["paper_table"] == summary["paper_table"]
     report = (tmp_path / "report.md").read_text()
     figures = [line.split("(")[1].rstrip(")") for line in report.splitlines() if line.startswith("![")]

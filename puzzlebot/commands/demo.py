@@ -56,10 +56,12 @@ def _docking(args: argparse.Namespace, out: Path, done: dict) -> dict:
 def _optimize(args: argparse.Namespace, out: Path, done: dict) -> dict:
     """The paper's random search on both positions (a reduced budget; the paper's is 4 x 64)."""
     import functools
+    from dataclasses import replace
 
     from models.docking import DockingParams, coarse, evaluate, mesh_spread, pair_clearances, simulate
     from models.lattice import Design
     from optimizer import ProcessExecutor, RandomSearchConfig, minimize, paper_constraints
+    from optimizer.evaluation import OK
 
     params = DockingParams()
     if args.quick:
@@ -83,6 +85,14 @@ def _optimize(args: argparse.Namespace, out: Path, done: dict) -> dict:
             best[position]["mesh_spread"] = spread["relative_spread"]
             best[position]["mesh_spread_marker_mm"] = spread["marker_spread_mm"]
             best[position]["mesh_spread_states"] = spread["states"]
+            # The best against X0 at half the element size: a search on one mesh can pick a design whose
+            # objective that mesh errs low on (docs/docking.md: this demo's upper best, 9 % low at 0.8 mm).
+            fine = replace(params, mesh_size=params.mesh_size / 2)
+            check = dict(executor.map_unordered(functools.partial(evaluate, position=position, params=fine),
+                                                [res.best_x, Design.uniform().vector], None))
+            best[position]["half_mesh_mm"] = fine.mesh_size
+            best[position]["half_mesh_best"], best[position]["half_mesh_x0"] = (
+                check[k].value if check[k].status == OK else None for k in (0, 1))
     finally:
         executor.close()
     return {"positions": best, "clearances": pair_clearances(sims["upper"], sims["lower"]), "files": []}
@@ -165,6 +175,10 @@ def _gait_row(result: dict | None) -> str | None:
     return f"slip/lock after {result['cycles']} cycles: {slips}; disconnected: {', '.join(broke) or 'none'}"
 
 
+def _value(v) -> str:
+    return "failed" if v is None else f"{v:.3f}"
+
+
 def _count(groups: list) -> str:
     """'1 state' or 'N states' (`models.docking.states`)."""
     return "1 state" if len(groups) == 1 else f"{len(groups)} states"
@@ -182,6 +196,9 @@ def paper_table(done: dict) -> list[dict]:
     spread_text = ", mesh spread of the best: " + ", ".join(
         f"{p} {'n/a' if v is None else f'{100 * v:.1f} % ({mm:.3f} mm at the markers, {_count(groups)})'}"
         for p, (v, mm, groups) in spread.items()) if spread else ""
+    spread_text += "; at half the element size, best / X0: " + ", ".join(
+        f"{p} {_value(r.get('half_mesh_best'))} / {_value(r.get('half_mesh_x0'))}" for p, r in opt.items()) \
+        if opt else ""
     rows = [
         ("model vs specimen, mean marker displacement error (6 markers), mm", 0.2949, cal.get("mean_error_mm")),
         ("minimum docking clearance, upper male into lower female, mm", 1.3, dock.get("upper_into_lower_mm")),
@@ -213,6 +230,8 @@ def write_report(out: Path, stages: list[dict], table: list[dict]) -> Path:
               "In brackets: the largest mean move of the six markers between those meshes (the measure of",
               "the paper's 0.2949 mm) and how many states they reached; two states are two buckled",
               "shapes that the objective hardly tells apart, such as a top edge buckling either way.",
+              "Last, the best design and X0 solved at half the element size: a search on one mesh can",
+              "pick a design that mesh errs low on, and only a finer mesh shows whether it beats X0.",
               "Through the lower position's cascade at 0.5 A the 0.8 mm mesh also biases each design's",
               "mean by its own few percent (-3.4 % and +5.8 % for two neighbours), so a lower ranking",
               "worth trusting takes `puzzlebot optimize --position lower --mesh-size 0.6 --samples 4`.",
