@@ -176,6 +176,7 @@ def _gait_row(result: dict | None) -> str | None:
 
 
 def _value(v) -> str:
+    """An objective for the report, or 'failed' for a solve that did not converge (None)."""
     return "failed" if v is None else f"{v:.3f}"
 
 
