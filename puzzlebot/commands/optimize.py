@@ -56,6 +56,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "+-0.1 %% of --current, the same for every design (default 1: the nominal "
                              "current). Where the lattice snaps through, single solves rank mesh artefacts; "
                              "see docs/docking.md")
+    parser.add_argument("--check-half-mesh", action="store_true",
+                        help="docking: after the search, solve the best design and X0 again at half the element "
+                             "size and report both ('half_mesh'): a search on one mesh favours the designs that "
+                             "mesh errs low on (docs/docking.md)")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
     parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
                         help="local worker processes; 1 evaluates in this process (default: %(default)s)")
@@ -84,6 +88,9 @@ def run(args: argparse.Namespace) -> dict:
     bounds = {k: v for k, v in (("h_lower", args.h_lower), ("h_upper", args.h_upper),
                                 ("w_lower", args.w_lower), ("w_upper", args.w_upper)) if v is not None}
     constraints = paper_constraints(**bounds)
+    if args.check_half_mesh and args.objective != "docking":
+        raise ValueError(f"--check-half-mesh: objective = {args.objective!r} has no mesh; valid: objective = "
+                         "'docking'")
     docking_options, run_info = _docking_options(args)
     objective = make_objective(args.objective, position=args.position, constraints=constraints,
                                sleep=args.sleep, docking_options=docking_options)
@@ -96,6 +103,8 @@ def run(args: argparse.Namespace) -> dict:
             res = minimize(objective, constraints, config, seed=args.seed, executor=executor,
                            log_path=out / LOG_NAME, resume=args.resume, timeout=args.timeout,
                            run_info=run_info, progress=bar)
+        half_mesh = _check_half_mesh(args, constraints, docking_options, res, executor) \
+            if args.check_half_mesh else None
     finally:
         executor.close()
     png = _plot(res, out / "convergence.png", f"{args.objective} ({args.position}), seed {args.seed}")
@@ -110,10 +119,31 @@ def run(args: argparse.Namespace) -> dict:
     }
     if "docking" in run_info:
         result["docking"] = run_info["docking"]
+    if half_mesh is not None:
+        result["half_mesh"] = half_mesh
     write_json_atomic(out / "result.json", result)
     log.info("best_x = %s mm", [round(float(v), 4) for v in res.best_x])
     log.info("best_by_generation = %s", [float(f"{v:.6g}") for v in res.best_by_generation])
     return result
+
+
+def _check_half_mesh(args, constraints, docking_options: dict, res, executor) -> dict:
+    """The best design and X0 solved with the run's model at half its element size, on the run's executor:
+    {'mesh_size_mm', 'best', 'x0'}, each objective None for a failed solve."""
+    from dataclasses import replace
+
+    from models.docking import DockingParams
+    from optimizer.evaluation import OK
+    from optimizer.objectives import make_objective
+
+    params = docking_options.get("params", DockingParams())
+    fine = replace(params, mesh_size=params.mesh_size / 2)
+    objective = make_objective("docking", position=args.position,
+                               docking_options={**docking_options, "params": fine})
+    done = dict(executor.map_unordered(objective, [res.best_x, constraints.x0()], args.timeout))
+    best, x0 = (done[k].value if done[k].status == OK else None for k in (0, 1))
+    log.info("at half the element size (%g mm): best %s, X0 %s", fine.mesh_size, best, x0)
+    return {"mesh_size_mm": fine.mesh_size, "best": best, "x0": x0}
 
 
 def _docking_options(args: argparse.Namespace) -> tuple[dict, dict]:

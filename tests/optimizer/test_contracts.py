@@ -106,6 +106,14 @@ def test_the_docking_model_options_reach_evaluate_and_identify_the_run(monkeypat
     assert main([*run, "--current", "0.3", "--mesh-size", "0.6", "--samples", "2", "--resume",
                  "--out", str(tmp_path)]) == 2
     assert "docking: log has" in capsys.readouterr().err
+    # The winner and X0 again at half the element size, with the run's other options.
+    assert main([*run, "--current", "0.3", "--mesh-size", "0.6", "--samples", "4", "--check-half-mesh",
+                 "--out", str(tmp_path / "checked")]) == 0
+    checked = json.loads(capsys.readouterr().out)
+    fine = 100 * 0.3 + 10 * 0.3 + 4
+    assert checked["half_mesh"]["mesh_size_mm"] == pytest.approx(0.3)
+    assert checked["half_mesh"]["x0"] == pytest.approx(fine)
+    assert checked["half_mesh"]["best"] == pytest.approx(fine + np.sum((np.array(checked["best_x"]) - 5.0) ** 2))
     # Without options the model's own defaults are used, and the header says nothing of them.
     assert main([*run, "--out", str(tmp_path / "defaults")]) == 0
     d = DockingParams()
