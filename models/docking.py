@@ -445,8 +445,8 @@ def sampled(design: Design, position: str, params: DockingParams = DockingParams
     groups = states([sim.marker_u for sim in sims])
     out.update({"marker_spread_mm": marker_spread(sims),
                 "states": [{"samples": g, "share": len(g) / len(sims), "objective": float(values[g].mean())}
-                           for g in groups]})
-    out.update({"objective": float(values.mean()),
+                           for g in groups],
+                "objective": float(values.mean()),
                 "objective_sem": float(values.std(ddof=1) / np.sqrt(len(values))) if len(values) > 1 else None,
                 "clearance_mm": float(np.mean([sim.clearance for sim in sims])),
                 "max_tab_width_mm": float(np.mean([sim.max_width for sim in sims]))})

@@ -56,12 +56,11 @@ def _docking(args: argparse.Namespace, out: Path, done: dict) -> dict:
 def _optimize(args: argparse.Namespace, out: Path, done: dict) -> dict:
     """The paper's random search on both positions (a reduced budget; the paper's is 4 x 64)."""
     import functools
-    from dataclasses import replace
 
     from models.docking import DockingParams, coarse, evaluate, mesh_spread, pair_clearances, simulate
     from models.lattice import Design
     from optimizer import ProcessExecutor, RandomSearchConfig, minimize, paper_constraints
-    from optimizer.evaluation import OK
+    from puzzlebot.commands.optimize import check_half_mesh
 
     params = DockingParams()
     if args.quick:
@@ -87,12 +86,9 @@ def _optimize(args: argparse.Namespace, out: Path, done: dict) -> dict:
             best[position]["mesh_spread_states"] = spread["states"]
             # The best against X0 at half the element size: a search on one mesh can pick a design whose
             # objective that mesh errs low on (docs/docking.md: this demo's upper best, 9 % low at 0.8 mm).
-            fine = replace(params, mesh_size=params.mesh_size / 2)
-            check = dict(executor.map_unordered(functools.partial(evaluate, position=position, params=fine),
-                                                [res.best_x, Design.uniform().vector], None))
-            best[position]["half_mesh_mm"] = fine.mesh_size
-            best[position]["half_mesh_best"], best[position]["half_mesh_x0"] = (
-                check[k].value if check[k].status == OK else None for k in (0, 1))
+            check = check_half_mesh(position, {"params": params}, res.best_x, Design.uniform().vector, executor)
+            best[position].update({"half_mesh_mm": check["mesh_size_mm"], "half_mesh_best": check["best"],
+                                   "half_mesh_x0": check["x0"]})
     finally:
         executor.close()
     return {"positions": best, "clearances": pair_clearances(sims["upper"], sims["lower"]), "files": []}

@@ -103,8 +103,8 @@ def run(args: argparse.Namespace) -> dict:
             res = minimize(objective, constraints, config, seed=args.seed, executor=executor,
                            log_path=out / LOG_NAME, resume=args.resume, timeout=args.timeout,
                            run_info=run_info, progress=bar)
-        half_mesh = _check_half_mesh(args, constraints, docking_options, res, executor) \
-            if args.check_half_mesh else None
+        half_mesh = check_half_mesh(args.position, docking_options, res.best_x, constraints.x0(), executor,
+                                    args.timeout) if args.check_half_mesh else None
     finally:
         executor.close()
     png = _plot(res, out / "convergence.png", f"{args.objective} ({args.position}), seed {args.seed}")
@@ -127,9 +127,11 @@ def run(args: argparse.Namespace) -> dict:
     return result
 
 
-def _check_half_mesh(args, constraints, docking_options: dict, res, executor) -> dict:
-    """The best design and X0 solved with the run's model at half its element size, on the run's executor:
-    {'mesh_size_mm', 'best', 'x0'}, each objective None for a failed solve."""
+def check_half_mesh(position: str, docking_options: dict, best_x, x0, executor, timeout: float | None = None) -> dict:
+    """The best design and X0 solved with a run's docking model (`docking_options`: its `params` and
+    `samples`) at half its element size, on `executor`: {'mesh_size_mm', 'best', 'x0'}, each objective
+    None for a failed solve. A search on one mesh favours the designs that mesh errs low on; the demo
+    makes the same check."""
     from dataclasses import replace
 
     from models.docking import DockingParams
@@ -138,12 +140,11 @@ def _check_half_mesh(args, constraints, docking_options: dict, res, executor) ->
 
     params = docking_options.get("params", DockingParams())
     fine = replace(params, mesh_size=params.mesh_size / 2)
-    objective = make_objective("docking", position=args.position,
-                               docking_options={**docking_options, "params": fine})
-    done = dict(executor.map_unordered(objective, [res.best_x, constraints.x0()], args.timeout))
-    best, x0 = (done[k].value if done[k].status == OK else None for k in (0, 1))
-    log.info("at half the element size (%g mm): best %s, X0 %s", fine.mesh_size, best, x0)
-    return {"mesh_size_mm": fine.mesh_size, "best": best, "x0": x0}
+    objective = make_objective("docking", position=position, docking_options={**docking_options, "params": fine})
+    done = dict(executor.map_unordered(objective, [best_x, x0], timeout))
+    best, x0_value = (done[k].value if done[k].status == OK else None for k in (0, 1))
+    log.info("at half the element size (%g mm): best %s, X0 %s", fine.mesh_size, best, x0_value)
+    return {"mesh_size_mm": fine.mesh_size, "best": best, "x0": x0_value}
 
 
 def _docking_options(args: argparse.Namespace) -> tuple[dict, dict]:
