@@ -1,7 +1,10 @@
 """Self-contact of 2D boundaries: the IPC log barrier, a collision-free step and lagged friction.
 
 Every boundary vertex is paired with every boundary edge it is not incident
-to, across bodies and within one body (a lattice folding onto itself). A pair
+to, across bodies and within one body (a lattice folding onto itself); with
+``skip_neighbours`` also not with an edge one step along the boundary from it
+that lies within ``dhat`` at rest (a curved side drawn as two segments through
+its mid node, at a sharp corner). A pair
 closer than ``dhat`` adds ``kappa * b(s, dhat^2)`` to the total potential, with
 ``s`` the squared unsigned point-edge distance and
 ``b(s, t) = -(s - t)^2 ln(s / t)``; this is ipctk's ``BarrierPotential`` on an
@@ -13,6 +16,8 @@ barrier alone cannot see a crossing, so the solver must cap every step with
 Units follow the FEM (mm, N, MPa): ``dhat`` in mm and ``kappa`` in N/mm^3, so
 that ``kappa * b`` (b in mm^4) is an energy in N mm.
 """
+
+import contextlib
 
 import ipctk
 import numpy as np
@@ -73,6 +78,15 @@ class BarrierContact:
             elastic stiffness keeps the tangent positive definite (the solver
             asks for ``project=True`` when a step is not a descent direction);
             True, each pair's block projected to PSD.
+        skip_neighbours: False (default) pairs a vertex with every edge it is
+            not an end of. True leaves out a vertex and an edge one step along
+            the boundary from it (an end of the edge is the vertex's neighbour)
+            where they lie within ``dhat`` at rest, in the barrier and in the
+            collision-free step; such pairs lie farther apart than the
+            smallest rest gap need. For a boundary through the mid nodes of
+            quadratic sides: at a sharp corner a short side's mid node sits
+            closer to the next side's first segment than any real gap, and
+            only a fold of the boundary there could close that gap.
     """
 
     def __init__(
@@ -84,6 +98,7 @@ class BarrierContact:
         friction: float = 0.0,
         slip_eps: float | None = None,
         project: bool = False,
+        skip_neighbours: bool = False,
     ):
         points = np.ascontiguousarray(rest_points, dtype=np.float64)
         edges = np.ascontiguousarray(boundary_edges, dtype=np.int64)
@@ -104,6 +119,9 @@ class BarrierContact:
         self._n = len(points)
         self._edges = edges
         self._verts = np.unique(edges)
+        # (vertex, edge) keys v * len(edges) + e of the pairs left out; while the rest gap is sought, all
+        # pairs one step apart, then those of them within dhat at rest
+        self._skip = _neighbour_pairs(edges, len(points)) if skip_neighbours else None
         lengths = np.linalg.norm(points[edges[:, 1]] - points[edges[:, 0]], axis=1)
         if lengths.min() <= 0:
             raise ValueError("boundary_edges: an edge has zero length at rest")
@@ -116,11 +134,17 @@ class BarrierContact:
                 "between a boundary vertex and a non-incident boundary edge"
             )
         self._dhat = float(dhat)
+        if skip_neighbours:
+            v, e = np.divmod(self._skip, len(edges))
+            near = self._sq_distances(points, np.column_stack([v, edges[e]]).astype(np.int32)) < self._dhat**2
+            self._skip = self._skip[near]
         self._kappa = float(barrier_stiffness(2 * DRAGON_SKIN_10_C10, self._dhat) if kappa is None else kappa)
         self._rest = points
         self._ipc_mesh = ipctk.CollisionMesh.build_from_full_mesh(
             np.asfortranarray(points), np.asfortranarray(edges.astype(np.int32))
         )
+        if skip_neighbours:
+            self._ipc_mesh.can_collide = _skip_filter(self._ipc_mesh, edges, self._skip)
         self._project = bool(project)
         self._cache_key = None
         self._cache = None
@@ -131,29 +155,36 @@ class BarrierContact:
             self.friction = Friction(self, friction, 0.01 * self._dhat if slip_eps is None else slip_eps)
 
     @classmethod
-    def from_mesh(cls, mesh, dhat=None, kappa=None, friction=0.0, slip_eps=None, project=False, parts=None):
+    def from_mesh(cls, mesh, dhat=None, kappa=None, friction=0.0, slip_eps=None, project=False, parts=None,
+                  mid_nodes=False):
         """Contact on a :class:`fem.mesh.Mesh`'s boundary.
 
-        The boundary is the polygon of the element corners (`Mesh.boundary_sides`):
-        for quadratic elements the mid-side nodes take no part, so a side is
-        its chord (the curved side may cross it by its sagitta, h^2 / (8 R)
-        for a side of length h bent to radius R). With the mid nodes on the
-        contact polyline, the mid node of a short side at a sharp corner sits
-        closer to the next side than any real gap, which would force a tiny
-        ``dhat``, and excluding such pairs from the barrier but not from the
-        collision check stalls the solver.
+        By default the boundary is the polygon of the element corners
+        (`Mesh.boundary_sides`): for quadratic elements the mid-side nodes take
+        no part, so a side is its chord, and the curved side may cross another
+        by its sagitta, h^2 / (8 R) for a side of length h bent to radius R
+        (up to 0.34 mm on the docking lattice's 0.95 mm beams at h = 0.8 mm).
+
+        ``mid_nodes=True`` (quadratic meshes): the polyline through every
+        boundary node (`Mesh.boundary_edges`, two segments per side), which
+        divides that sagitta by four, with ``skip_neighbours=True``: the mid
+        node of a short side at a sharp corner sits closer to the next side
+        than any real gap, and that pair takes part neither in the barrier nor
+        in the collision-free step.
 
         ``parts``: names in ``mesh.node_sets``; only boundary edges with both
         ends in their union take part (``None`` = the whole boundary).
         """
-        edges = np.asarray(mesh.boundary_sides)
+        curved = mid_nodes and mesh.order == 2
+        edges = np.asarray(mesh.boundary_edges if curved else mesh.boundary_sides)
         if parts is not None:
             missing = [p for p in parts if p not in mesh.node_sets]
             if missing:
                 raise ValueError(f"parts: {missing} not in mesh.node_sets {sorted(mesh.node_sets)}")
             nodes = np.unique(np.concatenate([np.asarray(mesh.node_sets[p]) for p in parts]))
             edges = edges[np.isin(edges, nodes).all(axis=1)]
-        return cls(mesh.points, edges, dhat=dhat, kappa=kappa, friction=friction, slip_eps=slip_eps, project=project)
+        return cls(mesh.points, edges, dhat=dhat, kappa=kappa, friction=friction, slip_eps=slip_eps, project=project,
+                   skip_neighbours=curved)
 
     # -- parameters --------------------------------------------------------
 
@@ -186,6 +217,8 @@ class BarrierContact:
         hits = cKDTree(x[self._verts]).sparse_distance_matrix(cKDTree(mid), float(reach.max()), output_type="ndarray")
         v, e = self._verts[hits["i"]], hits["j"]
         keep = (hits["v"] <= reach[e]) & (v != self._edges[e, 0]) & (v != self._edges[e, 1])
+        if self._skip is not None:
+            keep &= ~np.isin(v * len(self._edges) + e, self._skip)
         return np.column_stack([v[keep], self._edges[e[keep]]]).astype(np.int32)
 
     def _min_rest_gap(self, points: np.ndarray, lengths: np.ndarray) -> float:
@@ -280,9 +313,10 @@ class BarrierContact:
         x = self._check(x)
         dx = self._check(dx, "dx")
         m = self._ipc_mesh
-        t = ipctk.compute_collision_free_stepsize(
-            m, np.asfortranarray(m.vertices(x)), np.asfortranarray(m.vertices(x + dx))
-        )
+        with self._ipc_threads():
+            t = ipctk.compute_collision_free_stepsize(
+                m, np.asfortranarray(m.vertices(x)), np.asfortranarray(m.vertices(x + dx))
+            )
         # A zero step would stall the solver silently; the smallest positive
         # double tells it the step is blocked while staying in (0, 1].
         return float(max(t, np.finfo(np.float64).tiny))
@@ -332,9 +366,23 @@ class BarrierContact:
     def has_intersections(self, x: np.ndarray) -> bool:
         """True if two boundary edges cross at ``x`` (ipctk's exact test)."""
         x = self._check(x)
-        return bool(ipctk.has_intersections(self._ipc_mesh, np.asfortranarray(self._ipc_mesh.vertices(x))))
+        with self._ipc_threads():
+            return bool(ipctk.has_intersections(self._ipc_mesh, np.asfortranarray(self._ipc_mesh.vertices(x))))
 
     # -- internals ---------------------------------------------------------
+
+    @contextlib.contextmanager
+    def _ipc_threads(self):
+        """ipctk on this thread alone while a Python filter is set: the filter needs the GIL this thread holds."""
+        if self._skip is None:
+            yield
+            return
+        threads = ipctk.get_num_threads()
+        ipctk.set_num_threads(1)
+        try:
+            yield
+        finally:
+            ipctk.set_num_threads(threads)
 
     def _check(self, x, name="x") -> np.ndarray:
         x = np.asarray(x, dtype=np.float64)
@@ -457,6 +505,36 @@ class Friction:
     def hessian(self, x: np.ndarray) -> sp.coo_matrix:
         """Friction Hessian (PSD by construction in 2D), N/mm, COO with duplicates."""
         return _assemble(self._pairs, self._eval(x)[2], self._contact._n)
+
+
+def _neighbour_pairs(edges: np.ndarray, n_nodes: int) -> np.ndarray:
+    """Sorted keys v * len(edges) + e of the vertices one step along the boundary from each edge's ends.
+
+    An edge (a, b) runs along the boundary from a to b, so they are the node before a and the node after b.
+    """
+    after = np.full(n_nodes, -1, np.int64)
+    before = np.full(n_nodes, -1, np.int64)
+    after[edges[:, 0]], before[edges[:, 1]] = edges[:, 1], edges[:, 0]
+    e = np.arange(len(edges))
+    v = np.concatenate([before[edges[:, 0]], after[edges[:, 1]]])
+    e = np.concatenate([e, e])
+    ok = (v >= 0) & (v != edges[e, 0]) & (v != edges[e, 1])
+    return np.unique(v[ok] * len(edges) + e[ok])
+
+
+def _skip_filter(mesh: "ipctk.CollisionMesh", edges: np.ndarray, skip: np.ndarray) -> "ipctk.CollisionFilter":
+    """ipctk's filter that leaves out the vertex-edge pairs with keys `skip`.
+
+    ipctk drops a vertex-edge pair when the filter rejects the vertex with both of the edge's ends
+    (called as filter(vertex, end)); the ends of a vertex's skipped edges are its neighbour and the node
+    beyond, and no other edge has both of them as ends.
+    """
+    v, e = np.divmod(skip, len(edges))
+    reject: dict[int, set] = {}
+    for vertex, ends in zip(v.tolist(), edges[e].tolist()):
+        reject.setdefault(vertex, set()).update(ends)
+    full = [mesh.to_full_vertex_id(i) for i in range(mesh.num_vertices)]
+    return ipctk.CollisionFilter(lambda i, j: full[j] not in reject.get(full[i], ()))
 
 
 def _vec2(x: np.ndarray) -> wp.array:

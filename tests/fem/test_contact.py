@@ -383,3 +383,60 @@ def test_from_mesh_restricts_contact_to_named_parts():
     assert set(np.unique(only_upper.boundary_edges)) <= set(mesh.node_sets["upper"])
     with pytest.raises(ValueError, match="parts"):
         BarrierContact.from_mesh(mesh, parts=["shell"])
+
+
+def test_skipping_neighbours_leaves_out_only_the_pairs_one_step_apart_that_start_within_dhat():
+    """An open chain with a short bevel at a corner, as a curved side's two segments make it.
+
+    Node 3, the bevel's mid node, lies 0.035 from the edge (1, 2) before it, and nodes 2 and 4 as close to
+    the bevel's far halves: closer than dhat = 0.05, which the plain barrier therefore refuses. With
+    ``skip_neighbours`` those pairs neither repel nor stop a step through them. A pair one step apart that
+    starts farther off still repels, and a pair farther along still stops a step.
+    """
+    pts = np.array([[0.0, 0.0], [0.5, 0.0], [0.95, 0.0], [0.975, 0.025], [1.0, 0.05], [1.0, 0.5]])
+    edges = np.column_stack([np.arange(5), np.arange(1, 6)])
+    with pytest.raises(ValueError, match="dhat"):
+        BarrierContact(pts, edges, dhat=0.05, kappa=1.0)
+    c = BarrierContact(pts, edges, dhat=0.05, kappa=1.0, skip_neighbours=True)
+    assert c.energy(pts) == 0.0
+    through = np.zeros_like(pts)
+    through[3] = (-0.06, -0.04)  # the bevel's mid node through the edge (1, 2)
+    assert c.max_step(pts, through) == 1.0
+    folded = pts.copy()
+    folded[0] = (0.7, 0.03)  # node 0 folded back over the edge (1, 2), one step on, 0.5 off at rest
+    assert c.energy(folded) > 0
+    beyond = np.zeros_like(pts)
+    beyond[4] = (-0.15, -0.1)  # node 4 through the edge (1, 2), two steps on
+    assert c.max_step(pts, beyond) < 0.6
+
+
+def test_contact_through_the_mid_nodes_of_quadratic_sides():
+    """``mid_nodes=True``: the polyline through every boundary node of a quadratic mesh, neighbours skipped.
+
+    It follows a bent side closer than the chords do: a strip bent so that its lower edge is a circle of
+    radius R = 1, elements of h = 0.5; the chords stand off that circle by h^2 / (8 R) = 0.031, the half-sides
+    by about a quarter of it.
+    """
+    from shapely.geometry import box
+
+    from fem import mesh_polygon
+
+    mesh = mesh_polygon(box(0.0, 0.0, 3.0, 0.5), 0.5).quadratic()
+    chords, curved = BarrierContact.from_mesh(mesh), BarrierContact.from_mesh(mesh, mid_nodes=True)
+    np.testing.assert_array_equal(curved.boundary_edges, mesh.boundary_edges)
+    np.testing.assert_array_equal(chords.boundary_edges, mesh.boundary_sides)
+    assert len(curved.boundary_edges) == 2 * len(chords.boundary_edges)
+    r = 1.0 + mesh.points[:, 1]  # the lower edge onto the unit circle, the strip's length along it
+    bent = np.column_stack([r * np.sin(mesh.points[:, 0]), r * np.cos(mesh.points[:, 0])])
+
+    def stand_off(edges):  # largest distance inside the unit circle of the midpoint of a lower-edge segment
+        lower = edges[(mesh.points[edges, 1] < 1e-9).all(axis=1)]
+        return float((1.0 - np.linalg.norm(0.5 * (bent[lower[:, 0]] + bent[lower[:, 1]]), axis=1)).max())
+
+    h = np.diff(np.sort(mesh.points[mesh.points[:, 1] < 1e-9][:, 0])).max() * 2  # the longest lower side
+    assert stand_off(chords.boundary_edges) == pytest.approx(h**2 / 8, rel=0.05)
+    assert stand_off(curved.boundary_edges) == pytest.approx(h**2 / 32, rel=0.05)
+    # a linear mesh has no mid nodes: the same corner polygon either way
+    linear = mesh_polygon(box(0.0, 0.0, 3.0, 0.5), 0.5)
+    np.testing.assert_array_equal(BarrierContact.from_mesh(linear, mid_nodes=True).boundary_edges,
+                                  linear.boundary_sides)
