@@ -58,6 +58,10 @@ class DockingParams:
     contact_scale: float = 0.1
     """Barrier stiffness as a multiple of mu x thickness / dhat^2 (0.1 needed the fewest Newton
     iterations on collapsing lattices; the barrier is a numerical device, so its stiffness is not physics)."""
+    contact_mid_nodes: bool = True
+    """Quadratic elements: contact on the polyline through every boundary node, two segments per curved side
+    (`BarrierContact.from_mesh(mid_nodes=True)`). False: on the corner chords, which the curved sides of
+    bent beams cross by up to 0.34 mm at 0.8 mm, so that touching beams sink into each other (docs/docking.md)."""
     friction: float = 1.0
     """Self-contact friction coefficient, the paper's (Table II); 0 = frictionless."""
     steps: int = 10
@@ -189,11 +193,13 @@ def contact_potentials(mesh: fem.Mesh, params: DockingParams) -> list:
     """The self-contact barrier of `params` on the mesh's boundary ([] without contact)."""
     if not params.contact:
         return []
-    auto = BarrierContact.from_mesh(mesh)  # its dhat: half the median edge, capped at half the closest rest gap
+    # Its dhat: half the median edge, capped at half the closest rest gap.
+    auto = BarrierContact.from_mesh(mesh, mid_nodes=params.contact_mid_nodes)
     # A design with a rest gap narrower than the barrier (a sharp void tip) gets the mesh's own dhat.
     dhat = auto.dhat if params.dhat is None or 2 * auto.dhat < params.dhat else params.dhat
     kappa = barrier_stiffness(params.material.mu, dhat, params.thickness, params.contact_scale)
-    return [BarrierContact.from_mesh(mesh, dhat=dhat, kappa=kappa, friction=params.friction)]
+    return [BarrierContact.from_mesh(mesh, dhat=dhat, kappa=kappa, friction=params.friction,
+                                     mid_nodes=params.contact_mid_nodes)]
 
 
 def _check_same_case(name: str, sim: Simulation, design: Design, position: str) -> None:
@@ -278,8 +284,8 @@ def mesh_spread(design: Design, position: str, params: DockingParams = DockingPa
 
     Away from an instability the objective is smooth in the element size (uniform lower design at 0.3 A:
     40.976 / 40.980 / 40.993 mm^2 at 0.78 / 0.80 / 0.82 mm, spread 0.04 %). Where the lattice has snapped
-    through, each mesh may land in its own crushed state (uniform upper at 0.5 A: 13.70 / 13.89 / 13.76,
-    1.4 %; lower: 20.21 / 19.43 / 20.21, 4.0 %), and two designs whose objectives differ by less than the
+    through, each mesh may land in its own crushed state (uniform upper at 0.5 A: 12.32 / 12.26 / 12.30,
+    0.5 %; lower: 16.87 / 16.50 / 16.48, 2.3 %), and two designs whose objectives differ by less than the
     spread are not ranked by the model (docs/docking.md).
     solved: the simulation at `params` if there is one already (it is not solved again).
     Returns the element sizes, their objectives (None for a failed solve), the relative spread,
@@ -299,11 +305,11 @@ def current_spread(design: Design, position: str, params: DockingParams = Dockin
     """How much of an objective the solver's path decides: the design solved at the current x (1 + `changes`).
 
     A millionth of the current moves a smooth objective by about a millionth (uniform lower design at
-    0.3 A). Past a snap-through it can move it by percents (lower at 0.5 A: 20.06 / 19.43 / 19.44 mm^2 at
-    -1e-6 / 0 / +1e-6, 3.2 %): the change flips one of the solver's discrete choices (whether Newton
-    takes a load step or the continuation does), and the collapse lands in another crushed state. Such
-    an objective is one sample of a spread that no finer mesh removes; what comes closest to converging
-    there is its mean over many samples, within about 2 % from 0.6 mm on (docs/docking.md).
+    0.3 A; upper at 0.5 A, 5e-6). Past the lower's cascade it can move it by percents (lower at 0.5 A:
+    16.08 / 16.50 / 16.48 mm^2 at -1e-6 / 0 / +1e-6, 2.6 %): the change flips one of the solver's discrete
+    choices (whether Newton takes a load step or the continuation does), and the collapse lands in another
+    crushed state. Such an objective is one sample of a spread that no finer mesh removes; its mean over
+    samples converges where single solves do not (`sampled`; docs/docking.md).
     solved: the simulation at `params` if there is one already (it is not solved again).
     Returns the currents, their objectives (None for a failed solve), the relative spread,
     (max - min) / the objective at `params`, `marker_spread` against the solve at `params`, mm, and the
@@ -362,10 +368,10 @@ def states(markers, separation: float = STATE_SEPARATION) -> list[list[int]]:
     """Group solves of one design by the state they reached: (s, 6, 2) marker displacements, mm.
 
     Single linkage on `marker_spread`'s measure: two solves are in one state when a chain of solves
-    joins them with no step longer than `separation`. The best design of a demo optimisation of the
-    upper position reaches two states, 0.64 mm apart: its top edge buckles one way or the other, with
-    objectives 13.52 and 13.33 mm^2 (docs/docking.md). Returns the indices of each state, the most
-    frequent state first.
+    joins them with no step longer than `separation`. With contact on the corner chords the best design
+    of a demo optimisation of the upper position reached two states on meshes of 0.4-0.9 mm, 0.64 mm
+    apart: its top edge buckled one way or the other (docs/docking.md). Returns the indices of each
+    state, the most frequent state first.
     """
     from scipy.cluster.hierarchy import fcluster, linkage
     from scipy.spatial.distance import pdist
@@ -412,13 +418,12 @@ def sampled(design: Design, position: str, params: DockingParams = DockingParams
     """The design's numbers as means over a supply current known to +-`tolerance`, `samples` solves.
 
     Where the lattice snaps through a cascade, one solve is one draw from the crushed states its path can
-    reach (uniform lower design at 0.5 A on the 0.8 mm mesh: 19.46 or 20.20 mm^2, s.d. 0.38), and only the
-    mean over draws comes close to converging with the mesh (0.6 / 0.4 / 0.3 mm within about 2 %; the
-    0.8 mm mesh's mean is 3.4 % low for that design and 5.8 % high for a neighbour, so ranking designs
-    there wants 0.6 mm and the mean, docs/docking.md). Short of any snap the mean is the nominal objective
-    to within the current's small effect. The currents are `params.current` x (1 +
-    `current_changes(samples, tolerance, seed)`); the first is the nominal one, for which `solved` stands
-    in if given.
+    reach (uniform lower design at 0.5 A on the 0.8 mm mesh: 16.50 to 16.87 mm^2 over 8 currents, s.d.
+    0.12), and the mean over draws converges with the mesh where one solve does not (16.59 +- 0.04 at
+    0.8 mm, 16.53 +- 0.25 at 0.4 mm; single solves 16.50 / 16.16, docs/docking.md). Short of any snap
+    the mean is the nominal objective to within the current's small effect. The currents are
+    `params.current` x (1 + `current_changes(samples, tolerance, seed)`); the first is the nominal one,
+    for which `solved` stands in if given.
     Returns `summary` of the nominal solve with 'objective', 'clearance_mm' and 'max_tab_width_mm'
     replaced by their means and 'seconds' by the sum over the samples, plus 'objective_sem' (the standard
     error of the mean; None for one sample), 'nominal_objective', 'objective_samples', 'currents_a',

@@ -229,9 +229,10 @@ def write_report(out: Path, stages: list[dict], table: list[dict]) -> Path:
               "shapes that the objective hardly tells apart, such as a top edge buckling either way.",
               "Last, the best design and X0 solved at half the element size: a search on one mesh can",
               "pick a design that mesh errs low on, and only a finer mesh shows whether it beats X0.",
-              "Through the lower position's cascade at 0.5 A the 0.8 mm mesh also biases each design's",
-              "mean by its own few percent (-3.4 % and +5.8 % for two neighbours), so a lower ranking",
-              "worth trusting takes `puzzlebot optimize --position lower --mesh-size 0.6 --samples 4`.",
+              "Through the lower position's cascade at 0.5 A one solve is one sample of the crushed",
+              "states its path can reach (a millionth of the current moves the uniform design's objective",
+              "by 2.6 %), so a lower ranking worth trusting takes means over currents within 0.1 %:",
+              "`puzzlebot optimize --position lower --samples 4`.",
               "The gait rows: two docked cube modules in MuJoCo, the uniform design's tab stiffness",
               "(lattice FEM), the default rotation gait (4 s period, 0.5 A); `--quick` runs "
               f"{QUICK_CYCLES} cycles. A disconnection is a slip beyond 90 % of the lock height",

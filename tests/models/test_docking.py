@@ -138,10 +138,11 @@ def test_localized_sma_force_narrows_the_tab_far_more_than_the_same_force_spread
     """Paper section I/III: the structure buckles under localized forces and barely deforms under distributed ones.
 
     Measured as the change of the tab's largest width (what undocking needs), at the default resolution with
-    the paper's self-contact friction (2026-12-17): the SMA narrows it by 6.54 mm (upper) and 8.04 mm (lower);
-    the same total force spread over the sides changes it by 0.54 and 1.82 mm, and outward (the free-end
-    corners flare while the sides bow in): ratios 12.0 and 4.4 (frictionless: 6.7 / 0.24 and 8.1 / 1.7 mm,
-    ratios 28 and 4.6).
+    the paper's self-contact friction (2026-12-18, contact through the mid nodes): the SMA narrows it by
+    6.38 mm (upper) and 8.02 mm (lower); the same total force spread over the sides changes it by 1.04 and
+    1.78 mm, and outward (the free-end corners flare while the sides bow in): ratios 6.1 and 4.5
+    (frictionless: 6.54 / 0.86 and 8.04 / 1.83 mm, ratios 7.6 and 4.4; with contact on the corner chords
+    the ratios were 12.0 and 4.4).
     """
     sma, spread = solved(position, params=DockingParams()), solved(position, "distributed", DockingParams())
     assert sma.result.converged and spread.result.converged
@@ -154,23 +155,24 @@ def test_localized_sma_force_narrows_the_tab_far_more_than_the_same_force_spread
 def test_the_crushed_lower_lattice_overlaps_nowhere_and_folds_no_element_at_its_corners():
     """The most deformed state of the suite: the uniform lower design at the default 0.5 A, past its cascade.
 
-    Checked with shapely, not with the solver's own (ipctk) collision test: no two sides of the contact
-    polygon (the corner chords, `Mesh.boundary_sides`) cross, and det F > 0 at every element's quadrature
-    points and corners. Measured (2026-12-18): det F >= 0.51 at the quadrature points and >= 0.42 at the
-    corners. Two things the model allows and the test does not hide: at the side midpoints one element of
-    3362 reaches det F = -0.011 (folded there, which the 3-point rule cannot see), and the curved sides
-    stand off their chords by up to 0.34 mm, so where they touch, 79 pairs of the polyline through the
-    mid nodes cross (docs/docking.md).
+    Checked with shapely, not with the solver's own (ipctk) collision test: no two segments of the contact
+    polyline (through every boundary node, `Mesh.boundary_edges`) cross, and det F > 0 at every element's
+    quadrature points and corners. Measured (2026-12-18): det F >= 0.50 at the quadrature points, >= 0.46 at
+    the corners and >= 0.0009 at the side midpoints. What the test does not cover: the curved sides
+    themselves, sampled at nine points each, cross in 9 places, where a side's quarter point stands off its
+    half-side by up to 0.05 mm. With contact on the corner chords instead (`contact_mid_nodes=False`) the
+    mid nodes stood off the chords by up to 0.34 mm and the polyline through them crossed in 79 places
+    (docs/docking.md).
     """
     from fem import elements
 
     sim = solved("lower", params=DockingParams())
     assert sim.result.converged and sim.result.stats["stabilized_steps"] >= 1  # it snapped
     mesh, x = sim.mesh, sim.mesh.points + sim.result.displacement
-    sides = np.asarray(mesh.boundary_sides)
-    chords = [shapely.LineString(x[e]) for e in sides]
-    left, right = shapely.STRtree(chords).query(chords, predicate="intersects")
-    assert not [(i, j) for i, j in zip(left, right) if i < j and not set(sides[i]) & set(sides[j])]
+    segments = np.asarray(mesh.boundary_edges)  # two per curved side, through its mid node
+    lines = [shapely.LineString(x[e]) for e in segments]
+    left, right = shapely.STRtree(lines).query(lines, predicate="intersects")
+    assert not [(i, j) for i, j in zip(left, right) if i < j and not set(segments[i]) & set(segments[j])]
     grad_lam, _ = elements.barycentric_gradients(mesh)
     for lam in (elements.quadrature(mesh.order)[0], np.eye(3)):
         d = elements.barycentric_derivatives(mesh.order, lam)  # (points, nodes, 3)
