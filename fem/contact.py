@@ -82,8 +82,8 @@ class BarrierContact:
             not an end of. True leaves out a vertex and an edge one step along
             the boundary from it (an end of the edge is the vertex's neighbour)
             where they lie within ``dhat`` at rest, in the barrier and in the
-            collision-free step; such pairs lie farther apart than the
-            smallest rest gap need. For a boundary through the mid nodes of
+            collision-free step; the rest gap that bounds ``dhat`` is then
+            taken over the other pairs. For a boundary through the mid nodes of
             quadratic sides: at a sharp corner a short side's mid node sits
             closer to the next side's first segment than any real gap, and
             only a fold of the boundary there could close that gap.
@@ -132,6 +132,7 @@ class BarrierContact:
             raise ValueError(
                 f"dhat={dhat!r} mm: must lie in (0, {gap:.6g}), the smallest rest distance "
                 "between a boundary vertex and a non-incident boundary edge"
+                + (" more than one step along the boundary from it" if skip_neighbours else "")
             )
         self._dhat = float(dhat)
         if skip_neighbours:
