@@ -18,6 +18,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--thickness", type=float, default=None, help="out-of-plane thickness, mm (default: the model's)")
     p.add_argument("--friction", type=float, default=None,
                    help="self-contact friction coefficient (default 1.0, the paper's)")
+    p.add_argument("--contact", choices=("mid-nodes", "chords"), default="mid-nodes",
+                   help="self-contact on the polyline through every boundary node (default) or on the chords "
+                        "between element corners, which bent beams cross by up to a third of their thickness "
+                        "(the model before 2026-12-18; docs/docking.md)")
     p.add_argument("--load", choices=("sma", "distributed"), default="sma",
                    help="SMA wires (default) or the same force spread along the tab's sides")
     p.add_argument("--mesh-spread", action="store_true",
@@ -41,7 +45,7 @@ def params_from_args(args: argparse.Namespace):
 
     from models.docking import DockingParams
 
-    p = DockingParams(current=args.current, load=args.load)
+    p = DockingParams(current=args.current, load=args.load, contact_mid_nodes=args.contact == "mid-nodes")
     for name, value in (("mesh_size", args.mesh_size), ("thickness", args.thickness), ("friction", args.friction)):
         if value is not None:
             p = replace(p, **{name: value})

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 import shapely
 
-from models.docking import (DockingParams, _interpolate, coarse, current_changes, current_spread, evaluate,
-                            marker_spread, mesh_mechanism, mesh_spread, objective, pair_clearances, sampled,
+from models.docking import (DockingParams, _interpolate, coarse, contact_potentials, current_changes, current_spread,
+                            evaluate, marker_spread, mesh_mechanism, mesh_spread, objective, pair_clearances, sampled,
                             simulate, states)
 from models.lattice import Design, DesignError
 from models.mechanism import POSITIONS, MechanismParams, TopologyParams, build_mechanism, male_tab
@@ -229,7 +229,7 @@ def test_simulate_cli_contract_and_its_spreads(tmp_path, capsys):
     assert res["converged"] and res["objective"] > 0 and res["dofs"] > 10_000  # the default resolution
     assert (out / "mechanism_upper.png").stat().st_size > 0 and (out / "mechanism_upper.vtu").stat().st_size > 0
     # Short of any snap-through the objective is smooth in the element size: 40.976 / 40.980 / 40.993 mm^2
-    # at 0.78 / 0.80 / 0.82 mm for the lower position at 0.3 A (0.04 %; 4 % at 0.5 A, through a cascade),
+    # at 0.78 / 0.80 / 0.82 mm for the lower position at 0.3 A (0.04 %; 2.3 % at 0.5 A, through a cascade),
     # and in the current: a millionth of it moves the objective by about a millionth (percents at 0.5 A).
     assert main(["simulate", "--position", "lower", "--current", "0.3", "--mesh-spread", "--current-spread",
                  "--samples", "3", "--out", str(out), "--json"]) == 0
@@ -255,6 +255,13 @@ def test_simulate_cli_contract_and_its_spreads(tmp_path, capsys):
     assert "samples = 0 is invalid; valid range: an integer in [1, inf)" in capsys.readouterr().err
     assert main(["simulate", "--position", "lower", "--mesh-size", "-1", "--out", str(out)]) == 2
     assert "mesh_size" in capsys.readouterr().err
+    from puzzlebot.cli import build_parser
+    from puzzlebot.commands.simulate import params_from_args
+
+    mesh = mesh_mechanism(build_mechanism(Design.uniform(), "upper"), DockingParams.mesh_size)
+    for flag, polyline in (([], mesh.boundary_edges), (["--contact", "chords"], mesh.boundary_sides)):
+        params = params_from_args(build_parser().parse_args(["simulate", *flag]))
+        np.testing.assert_array_equal(contact_potentials(mesh, params)[0].boundary_edges, polyline)
     with pytest.raises(ParameterError, match=r"factors = \(0.9, 1.1\).*include 1.0"):
         mesh_spread(Design.uniform(), "upper", COARSE, factors=(0.9, 1.1))
     with pytest.raises(ParameterError, match=r"changes = \(0.5,\).*\(-0.5, 0.5\) that include 0.0"):
