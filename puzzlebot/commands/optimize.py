@@ -51,6 +51,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="docking: SMA supply current, A (default: the model's, 0.5)")
     parser.add_argument("--mesh-size", type=float, default=None,
                         help="docking: element size, mm (default: the model's, 0.8)")
+    parser.add_argument("--contact", choices=("mid-nodes", "chords"), default="mid-nodes",
+                        help="docking: self-contact on the polyline through every boundary node (default) or on "
+                             "the corner chords, the model of run logs written before 2026-12-18, which resume "
+                             "only with this (docs/docking.md)")
     parser.add_argument("--samples", type=int, default=1,
                         help="docking: each design's objective as the mean over this many currents within "
                              "+-0.1 %% of --current, the same for every design (default 1: the nominal "
@@ -148,25 +152,37 @@ def check_half_mesh(position: str, docking_options: dict, best_x, x0, executor, 
 
 
 def _docking_options(args: argparse.Namespace) -> tuple[dict, dict]:
-    """The docking model's keyword arguments (`models.docking.evaluate`) from --current, --mesh-size and
-    --samples, and the run-log header entries that identify them (only the options given, so that a log
-    of a run with the model's defaults resumes as before)."""
+    """The docking model's keyword arguments (`models.docking.evaluate`) from --current, --mesh-size,
+    --contact and --samples, and the run-log header entries that identify them.
+
+    The header names the options given, and the contact when it is the mid nodes: run logs written before
+    the contact moved there (2026-12-18) have no entry for it and were solved on the corner chords, so they
+    resume with --contact chords only, and a run on the mid nodes refuses them.
+    """
     given = {k: v for k, v in (("current", args.current), ("mesh_size", args.mesh_size)) if v is not None}
+    if args.contact != "mid-nodes":
+        given["contact"] = args.contact
     if args.samples != 1:
         given["samples"] = args.samples
-    if not given:
-        return {}, {}
     if args.objective != "docking":
-        flags = ", ".join("--" + k.replace("_", "-") for k in given)
-        raise ValueError(f"{flags}: objective = {args.objective!r} takes no model options; valid: "
-                         "objective = 'docking'")
+        if given:
+            flags = ", ".join("--" + k.replace("_", "-") for k in given)
+            raise ValueError(f"{flags}: objective = {args.objective!r} takes no model options; valid: "
+                             "objective = 'docking'")
+        return {}, {}
+    header = {k: v for k, v in given.items() if k != "contact"}
+    if args.contact == "mid-nodes":
+        header["contact"] = "mid-nodes"
+    if not given:
+        return {}, {"docking": header}  # the model's defaults: any models.docking with an `evaluate` will do
     from dataclasses import replace
 
     from models.docking import DockingParams, check_samples
 
     check_samples(args.samples)  # a bad count fails before any evaluation
-    params = replace(DockingParams(), **{k: v for k, v in given.items() if k != "samples"})
-    return {"params": params, "samples": args.samples}, {"docking": given}
+    params = replace(DockingParams(), contact_mid_nodes=args.contact == "mid-nodes",
+                     **{k: v for k, v in given.items() if k in ("current", "mesh_size")})
+    return {"params": params, "samples": args.samples}, ({"docking": header} if header else {})
 
 
 def _plot(res, path, title):

@@ -81,9 +81,13 @@ def test_synthetic_optimum_moves_inside_other_bounds():
     assert f(c.x0()) > 0.0
 
 
+_CONTACTS = []  # contact_mid_nodes of each call of the fake docking model
+
+
 def _fake_evaluate_with_options(x, position, params=None, samples=1):
     # A docking model that reports the options it was called with in its value (no params: the defaults).
     params = params or DockingParams()
+    _CONTACTS.append(params.contact_mid_nodes)
     return {"objective": float(np.sum((x - 5.0) ** 2) + 100 * params.current + 10 * params.mesh_size + samples),
             "status": "ok"}
 
@@ -99,7 +103,7 @@ def test_the_docking_model_options_reach_evaluate_and_identify_the_run(monkeypat
     assert main([*run, "--current", "0.3", "--mesh-size", "0.6", "--samples", "4", "--out", str(tmp_path)]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["best_by_generation"][0] == pytest.approx(100 * 0.3 + 10 * 0.6 + 4)  # X0 is the uniform design
-    assert out["docking"] == {"current": 0.3, "mesh_size": 0.6, "samples": 4}
+    assert out["docking"] == {"current": 0.3, "mesh_size": 0.6, "samples": 4, "contact": "mid-nodes"}
     header = json.loads((tmp_path / "evaluations.jsonl").read_text().splitlines()[0])
     assert header["docking"] == out["docking"]
     # A resume with other model options is another run, and refused.
@@ -114,16 +118,31 @@ def test_the_docking_model_options_reach_evaluate_and_identify_the_run(monkeypat
     assert checked["half_mesh"]["mesh_size_mm"] == pytest.approx(0.3)
     assert checked["half_mesh"]["x0"] == pytest.approx(fine)
     assert checked["half_mesh"]["best"] == pytest.approx(fine + np.sum((np.array(checked["best_x"]) - 5.0) ** 2))
-    # Without options the model's own defaults are used, and the header says nothing of them.
+    # Without options the model's own defaults are used, and the header names only the contact.
     assert main([*run, "--out", str(tmp_path / "defaults")]) == 0
     d = DockingParams()
     assert json.loads(capsys.readouterr().out)["best_by_generation"][0] == pytest.approx(
         100 * d.current + 10 * d.mesh_size + 1)
-    assert "docking" not in json.loads((tmp_path / "defaults" / "evaluations.jsonl").read_text().splitlines()[0])
+    log = tmp_path / "defaults" / "evaluations.jsonl"
+    assert json.loads(log.read_text().splitlines()[0])["docking"] == {"contact": "mid-nodes"}
+    # A log written before contact moved to the mid nodes has no such entry: it was solved on the chords,
+    # and resumes with --contact chords only.
+    lines = log.read_text().splitlines()
+    head = json.loads(lines[0])
+    del head["docking"]
+    log.write_text("\n".join([json.dumps(head), *lines[1:]]) + "\n")
+    assert main([*run, "--resume", "--out", str(tmp_path / "defaults")]) == 2
+    assert "docking: log has None" in capsys.readouterr().err
+    assert main([*run, "--contact", "chords", "--resume", "--out", str(tmp_path / "defaults")]) == 0
+    assert json.loads(capsys.readouterr().out)["evaluated"] == 0  # all of it read back from the log
+    assert main([*run, "--contact", "chords", "--out", str(tmp_path / "chords")]) == 0
+    assert _CONTACTS[-1] is False  # the model was called with the chords
+    assert "docking" not in json.loads((tmp_path / "chords" / "evaluations.jsonl").read_text().splitlines()[0])
 
 
 @pytest.mark.parametrize("argv, message", [
     (["--objective", "quadratic", "--samples", "3"], "--samples: objective = 'quadratic' takes no model options"),
+    (["--objective", "quadratic", "--contact", "chords"], "--contact: objective = 'quadratic' takes no model options"),
     (["--objective", "rastrigin", "--current", "0.4", "--mesh-size", "0.6"],
      "--current, --mesh-size: objective = 'rastrigin' takes no model options; valid: objective = 'docking'"),
     (["--objective", "docking", "--samples", "0"], "samples = 0 is invalid; valid range: an integer in [1, inf)"),
