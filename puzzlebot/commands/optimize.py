@@ -160,28 +160,23 @@ def _docking_options(args: argparse.Namespace) -> tuple[dict, dict]:
     resume with --contact chords only, and a run on the mid nodes refuses them.
     """
     given = {k: v for k, v in (("current", args.current), ("mesh_size", args.mesh_size)) if v is not None}
-    if args.contact != "mid-nodes":
-        given["contact"] = args.contact
-    if args.samples != 1:
-        given["samples"] = args.samples
+    chords = {"contact": args.contact} if args.contact != "mid-nodes" else {}
+    samples = {"samples": args.samples} if args.samples != 1 else {}
     if args.objective != "docking":
-        if given:
-            flags = ", ".join("--" + k.replace("_", "-") for k in given)
+        if given or chords or samples:
+            flags = ", ".join("--" + k.replace("_", "-") for k in {**given, **chords, **samples})
             raise ValueError(f"{flags}: objective = {args.objective!r} takes no model options; valid: "
                              "objective = 'docking'")
         return {}, {}
-    header = {k: v for k, v in given.items() if k != "contact"}
-    if args.contact == "mid-nodes":
-        header["contact"] = "mid-nodes"
-    if not given:
+    header = {**given, **samples, **({} if chords else {"contact": "mid-nodes"})}
+    if not (given or chords or samples):
         return {}, {"docking": header}  # the model's defaults: any models.docking with an `evaluate` will do
     from dataclasses import replace
 
     from models.docking import DockingParams, check_samples
 
     check_samples(args.samples)  # a bad count fails before any evaluation
-    params = replace(DockingParams(), contact_mid_nodes=args.contact == "mid-nodes",
-                     **{k: v for k, v in given.items() if k in ("current", "mesh_size")})
+    params = replace(DockingParams(), contact_mid_nodes=not chords, **given)
     return {"params": params, "samples": args.samples}, ({"docking": header} if header else {})
 
 
