@@ -120,3 +120,24 @@ def test_trimesh_path_with_a_hole():
     poly = box(0, 0, 2, 1).difference(Point(1, 0.5).buffer(0.2))
     mesh = mesh_polygon(trimesh.load_path(poly), size=0.2)
     assert signed_areas(mesh.points, mesh.triangles).sum() == pytest.approx(poly.area, rel=1e-9)
+
+
+def test_a_line_region_along_a_curved_boundary_keeps_its_ends():
+    # A stretch of an irregular outline (a load patch) lies on the boundary only to round-off: clipped to
+    # the polygon itself, shapely drops up to half of it (151 of 200 such stretches lost a piece).
+    from shapely.ops import substring
+
+    rng = np.random.default_rng(0)
+    angle = np.sort(rng.uniform(0, 2 * np.pi, 60))
+    radius = 10 + rng.uniform(-1, 1, 60)
+    poly = Polygon(np.c_[radius * np.cos(angle) + 3.3, radius * np.sin(angle) + 1.7])
+    ring = LineString(poly.exterior.coords)
+    patch = substring(ring, 29.73, 32.23)
+    assert patch.intersection(poly).length < 0.6 * patch.length  # the case the mesher has to survive
+    for size in (2.0, 1.0, 0.5):
+        mesh = mesh_polygon(poly, size, regions={"patch": patch})
+        on = mesh.points[mesh.node_sets["patch"]]
+        for end in (patch.coords[0], patch.coords[-1]):
+            assert np.linalg.norm(on - end, axis=1).min() < 1e-9
+        span = [patch.project(Point(p)) for p in on]
+        assert min(span) < 1e-9 and max(span) > patch.length - 1e-9
