@@ -10,7 +10,7 @@ straight sides. `Mesh.quadratic` turns a linear mesh into a quadratic one.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Mapping, Sequence
+from typing import Callable, Mapping, Sequence
 
 import numpy as np
 import shapely
@@ -22,6 +22,7 @@ from shapely.geometry.base import BaseGeometry
 # Relative to the squared mean edge length: a triangle this flat (or flatter)
 # is degenerate; relative to the bounding-box size: points this close coincide.
 _TOLERANCE = 1e-10
+_REFINE_PASSES = 8  # refinements towards a size field: each one meets it at the last centroids
 
 
 class MeshError(ValueError):
@@ -278,7 +279,7 @@ def as_polygon(geometry, name: str = "geometry") -> Polygon | MultiPolygon:
 
 
 def mesh_polygon(geometry, size: float, regions: Mapping[str, BaseGeometry] | None = None,
-                 min_angle: float = 30.0) -> Mesh:
+                 min_angle: float = 30.0, size_at: Callable[[np.ndarray], np.ndarray] | None = None) -> Mesh:
     """Mesh a polygon with holes (or several) into quality triangles of edge length about `size` mm.
 
     geometry: shapely Polygon / MultiPolygon, trimesh Path2D, a closed ring, or a closed (k, 2) outline.
@@ -289,6 +290,9 @@ def mesh_polygon(geometry, size: float, regions: Mapping[str, BaseGeometry] | No
         triangles). Line or point regions (load patches on the boundary) give a
         node set of the nodes within a tolerance of the geometry.
     min_angle: smallest triangle angle, degrees, in (0, 34].
+    size_at: a size field, as gmsh's: (k, 2) points -> (k,) target edge lengths, mm, capped at `size`.
+        The mesh is refined (Triangle's -r) until no triangle is larger than an equilateral one of
+        the edge the field gives at its centroid; for grading towards singular points.
     """
     poly = as_polygon(geometry)
     if not (np.isfinite(size) and size > 0):
@@ -321,6 +325,15 @@ def mesh_polygon(geometry, size: float, regions: Mapping[str, BaseGeometry] | No
         spec["holes"] = np.array(holes)
     max_area = np.sqrt(3.0) / 4.0 * size**2
     out = _triangle.triangulate(spec, f"pq{min_angle:g}a{max_area:.17g}Q")
+    for _ in range(_REFINE_PASSES if size_at is not None else 0):
+        cen = out["vertices"][out["triangles"]].mean(axis=1)
+        edge = np.minimum(size, np.asarray(size_at(cen), dtype=np.float64))
+        if not np.all(edge > 0):
+            raise MeshError(f"size_at gave {float(np.min(edge)):g} mm; expected edge lengths in (0, inf) mm")
+        target = np.sqrt(3.0) / 4.0 * edge**2
+        if np.all(np.abs(signed_areas(out["vertices"], out["triangles"])) <= target * (1 + 1e-9)):
+            break
+        out = _triangle.triangulate(dict(out, triangle_max_area=target), f"rpq{min_angle:g}aQ")
     pts = np.asarray(out["vertices"], dtype=np.float64)
     tri = np.asarray(out["triangles"], dtype=np.int32)
     # Triangle (the program) eats triangles outside the segments from the convex

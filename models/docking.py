@@ -20,7 +20,7 @@ import fem
 from fem.contact import BarrierContact, barrier_stiffness
 from models.errors import ParameterError
 from models.lattice import Design, DesignError, check_design
-from models.mechanism import Mechanism, MechanismParams, build_mechanism
+from models.mechanism import Mechanism, MechanismParams, build_mechanism, reentrant_corners
 from models.sma import SMAParams, wire_forces
 
 _NODE_TOL = 1e-6  # mm: a node this close to a line lies on it
@@ -49,6 +49,13 @@ class DockingParams:
     bending, which linear triangles resolve only with many elements across a 0.95 mm beam: on a
     cantilever of 20 x 1 mm they reach 65 / 88 / 96 % of the Timoshenko deflection with 2 / 4 / 8
     elements across, quadratic ones 99 / 99.6 % with 1 / 2 (tests/fem/test_quadratic.py)."""
+    corner_size: float | None = None
+    """Grade the mesh towards the singular points, the re-entrant corners and the wires' patch ends: the
+    element size there, as a fraction of `mesh_size`, growing by `corner_growth` mm per mm away from them.
+    None: uniform. A quarter (0.25) triples the DOFs at 0.8 mm and moves the uniform upper design at
+    0.5 A into the state that uniform meshes reach at 0.3 mm (docs/docking.md)."""
+    corner_growth: float = 0.3
+    """Growth of the graded element size away from the singular points, mm per mm."""
     contact: bool = True
     """Self-contact of every boundary (IPC barrier)."""
     dhat: float | None = 0.05
@@ -79,9 +86,11 @@ class DockingParams:
                 raise ParameterError(name, getattr(self, name), "[0, inf) A")
         if self.element_order not in (1, 2):
             raise ParameterError("element_order", self.element_order, "1 or 2")
-        for name in ("thickness", "mesh_size", "contact_scale"):
+        for name in ("thickness", "mesh_size", "contact_scale", "corner_growth"):
             if not getattr(self, name) > 0:
                 raise ParameterError(name, getattr(self, name), "(0, inf)")
+        if self.corner_size is not None and not 0 < self.corner_size <= 1:
+            raise ParameterError("corner_size", self.corner_size, "(0, 1] or None")
         if self.load not in ("sma", "distributed"):
             raise ParameterError("load", self.load, "'sma' or 'distributed'")
         if self.friction < 0:
@@ -144,9 +153,18 @@ def pair_clearances(upper: Simulation, lower: Simulation) -> dict[str, float]:
     return {"upper_into_lower_mm": up_w - upper.max_width, "lower_into_upper_mm": low_w - lower.max_width}
 
 
-def mesh_mechanism(mech: Mechanism, size: float, order: int = DockingParams.element_order) -> fem.Mesh:
-    """Mesh the mechanism and name its parts: neck, the wires' patches, lattice and shell, exterior."""
-    mesh = fem.mesh_polygon(mech.region, size)
+def mesh_mechanism(mech: Mechanism, size: float, order: int = DockingParams.element_order,
+                   corner_size: float | None = None, corner_growth: float = DockingParams.corner_growth) -> fem.Mesh:
+    """Mesh the mechanism and name its parts: neck, the wires' patches, lattice and shell, exterior.
+
+    corner_size, corner_growth: `DockingParams`' grading towards the singular points (None: uniform).
+    """
+    size_at = None
+    if corner_size is not None:
+        ends = [line.coords[k] for pair in mech.patches for line in pair for k in (0, -1)]
+        singular = shapely.MultiPoint(np.concatenate([reentrant_corners(mech.region), ends]))
+        size_at = lambda p: corner_size * size + corner_growth * shapely.distance(singular, shapely.points(p))  # noqa: E731
+    mesh = fem.mesh_polygon(mech.region, size, size_at=size_at)
     if order == 2:
         mesh = mesh.quadratic()
     pts = shapely.points(mesh.points)
@@ -224,7 +242,7 @@ def simulate(design: Design, position: str, params: DockingParams = DockingParam
     t0 = time.perf_counter()
     check_design(design, params.mechanism.lattice)
     mech = build_mechanism(design, position, params.mechanism)
-    mesh = mesh_mechanism(mech, params.mesh_size, params.element_order)
+    mesh = mesh_mechanism(mech, params.mesh_size, params.element_order, params.corner_size, params.corner_growth)
     t_mesh = time.perf_counter() - t0
     forces = wire_forces(params.current, mech.wire_lengths, params.sma, params.wire_gains)
     model = fem.ElasticModel(mesh, params.material, thickness=params.thickness)
@@ -284,8 +302,8 @@ def mesh_spread(design: Design, position: str, params: DockingParams = DockingPa
 
     Away from an instability the objective is smooth in the element size (uniform lower design at 0.3 A:
     40.976 / 40.980 / 40.993 mm^2 at 0.78 / 0.80 / 0.82 mm, spread 0.04 %). Where the lattice has snapped
-    through, each mesh may land in its own crushed state (uniform upper at 0.5 A: 12.32 / 12.26 / 12.30,
-    0.5 %; lower: 16.87 / 16.50 / 16.48, 2.3 %), and two designs whose objectives differ by less than the
+    through, each mesh may land in its own crushed state (uniform upper at 0.5 A: 12.08 / 12.05 / 12.03,
+    0.4 %; lower: 16.68 / 16.79 / 16.78, 0.65 %), and two designs whose objectives differ by less than the
     spread are not ranked by the model (docs/docking.md).
     solved: the simulation at `params` if there is one already (it is not solved again).
     Returns the element sizes, their objectives (None for a failed solve), the relative spread,
@@ -306,7 +324,7 @@ def current_spread(design: Design, position: str, params: DockingParams = Dockin
 
     A millionth of the current moves a smooth objective by about a millionth (uniform lower design at
     0.3 A; upper at 0.5 A, 5e-6). Past the lower's cascade it can move it by percents (lower at 0.5 A:
-    16.08 / 16.50 / 16.48 mm^2 at -1e-6 / 0 / +1e-6, 2.6 %): the change flips one of the solver's discrete
+    16.46 / 16.79 / 16.77 mm^2 at -1e-6 / 0 / +1e-6, 1.9 %): the change flips one of the solver's discrete
     choices (whether Newton takes a load step or the continuation does), and the collapse lands in another
     crushed state. Such an objective is one sample of a spread that no finer mesh removes; its mean over
     samples converges where single solves do not (`sampled`; docs/docking.md).
@@ -418,9 +436,10 @@ def sampled(design: Design, position: str, params: DockingParams = DockingParams
     """The design's numbers as means over a supply current known to +-`tolerance`, `samples` solves.
 
     Where the lattice snaps through a cascade, one solve is one draw from the crushed states its path can
-    reach (uniform lower design at 0.5 A on the 0.8 mm mesh: 16.50 to 16.87 mm^2 over 8 currents, s.d.
-    0.12), and the mean over draws converges with the mesh where one solve does not (16.59 +- 0.04 at
-    0.8 mm, 16.53 +- 0.25 at 0.4 mm; single solves 16.50 / 16.16, docs/docking.md). Short of any snap
+    reach (uniform lower design at 0.5 A on the 0.8 mm mesh, measured before the wires' patch ends were
+    vertices of every mesh: 16.50 to 16.87 mm^2 over 8 currents, s.d. 0.12), and the mean over draws
+    converged with the mesh where one solve did not (16.59 +- 0.04 at 0.8 mm, 16.53 +- 0.25 at 0.4 mm;
+    single solves 16.50 / 16.16, docs/docking.md). Short of any snap
     the mean is the nominal objective to within the current's small effect. The currents are
     `params.current` x (1 + `current_changes(samples, tolerance, seed)`); the first is the nominal one,
     for which `solved` stands in if given.

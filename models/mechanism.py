@@ -13,6 +13,7 @@ from functools import cache
 
 import numpy as np
 from shapely.geometry import LineString, Point, Polygon, box
+from shapely.geometry.polygon import orient
 from shapely import affinity
 from shapely.ops import substring, unary_union
 
@@ -24,6 +25,7 @@ from models.topology import DockFeature, build_topology
 
 POSITIONS = ("upper", "lower")
 _TIP_RADIUS = 0.1  # mm: the voids' sharp corners are cut back to this size, as a moulded part's are
+_PATCH_CLEAR = 0.15  # mm: the outline's vertices this close to a load patch's end are left out
 
 
 @dataclass(frozen=True)
@@ -173,8 +175,15 @@ def build_mechanism(design: Design, position: str, params: MechanismParams = Mec
             "topology", params.topology, "a module whose male tab holds the lattice with its shell",
             why=f"the {spec.L:g} x {spec.H:g} mm lattice leaves {min(margin):.3g} mm of shell beside its lower corners "
                 f"in the {position} tab (need {params.min_side_shell:g} mm); enlarge the edge or C")
+    wire_y = y_bot + np.asarray(params.wire_heights) * spec.H
+    ends, patches = [], []
+    for y in wire_y:
+        a, b = tab.width_at(y)
+        ends.append([(a, y), (b, y)])
+        patches.append(tuple(_side_patch(tab_poly, x, y, params.patch_length) for x in (a, b)))
+    patch_ends = np.array([line.coords[k] for pair in patches for line in pair for k in (0, -1)])
     lattice = affinity.translate(lattice_region(design, spec), x_left, y_bot)
-    region = tab_poly.difference(_clean(frame.difference(lattice)))
+    region = _outline_through(tab_poly, patch_ends).difference(_clean(frame.difference(lattice)))
     if region.geom_type != "Polygon":
         raise ParameterError("design", str(design), "designs whose mechanism is one connected region")
     ys = y_bot + row_edges(design)[1:]
@@ -182,14 +191,24 @@ def build_mechanism(design: Design, position: str, params: MechanismParams = Mec
     markers = np.array([(x_left, y) for y in ys] + [(x_left + spec.L, y) for y in ys])
     # Eq. 4: u_des = h cot(theta) inward, h the undeformed height above the neck.
     u_des = np.concatenate([ys / np.tan(np.radians(left_deg)), -ys / np.tan(np.radians(right_deg))])
-    wire_y = y_bot + np.asarray(params.wire_heights) * spec.H
-    ends, patches = [], []
-    for y in wire_y:
-        a, b = tab.width_at(y)
-        ends.append([(a, y), (b, y)])
-        patches.append(tuple(_side_patch(tab_poly, x, y, params.patch_length) for x in (a, b)))
     return Mechanism(tab=tab, design=design, region=region, lattice_box=frame, markers=markers, u_des=u_des,
                      wire_y=wire_y, wire_ends=np.array(ends), patches=tuple(patches))
+
+
+def reentrant_corners(poly: Polygon, min_angle: float = 200.0) -> np.ndarray:
+    """(k, 2) vertices of `poly` where the material's angle exceeds `min_angle` degrees.
+
+    The stress is singular at such a corner (Williams), and a uniform mesh converges slowly there: the
+    lattice's void tips are such corners, two to a bevel.
+    """
+    poly = orient(poly, 1.0)  # material on the left of every ring
+    out = []
+    for ring in (poly.exterior, *poly.interiors):
+        c = np.asarray(ring.coords)[:-1]
+        a, b = c - np.roll(c, 1, axis=0), np.roll(c, -1, axis=0) - c
+        turn = np.degrees(np.arctan2(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0], np.sum(a * b, axis=1)))
+        out.append(c[180.0 - turn > min_angle])
+    return np.concatenate(out)
 
 
 def _clean(voids, radius: float = _TIP_RADIUS):
@@ -212,3 +231,22 @@ def _side_patch(tab_poly: Polygon, x: float, y: float, length: float) -> LineStr
     ring = LineString(tab_poly.exterior.coords)
     s = ring.project(Point(x, y))
     return substring(ring, s - length / 2, s + length / 2)
+
+
+def _outline_through(poly: Polygon, points: np.ndarray, clear: float = _PATCH_CLEAR) -> Polygon:
+    """`poly` with `points` (on its exterior) made vertices of it, and its vertices within `clear` of them left out.
+
+    The load patches' ends: as vertices of the outline they are nodes of every mesh, so that each mesh
+    holds the same rigid patch (without them a patch ended at the last node on it, 0.1 mm short on one
+    mesh and not on the next, and at 0.1 A the markers moved by more on each halving of the element
+    size). A vertex a micrometre from an end would leave an edge too short for the contact barrier;
+    leaving it out moves the outline by its distance from the new chord (below a micrometre here).
+    """
+    ring = LineString(poly.exterior.coords)
+    coords = np.asarray(ring.coords)[:-1]
+    s = np.array([ring.project(Point(c)) for c in coords])
+    at = np.array([ring.project(Point(p)) for p in points])
+    gap = np.abs(s[:, None] - at[None, :])
+    keep = np.min(np.minimum(gap, ring.length - gap), axis=1) >= clear
+    order = np.argsort(np.concatenate([s[keep], at]), kind="stable")
+    return Polygon(np.concatenate([coords[keep], np.asarray(points)])[order], [r.coords for r in poly.interiors])

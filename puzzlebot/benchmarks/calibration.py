@@ -17,7 +17,7 @@ import time
 log = logging.getLogger("puzzlebot")
 
 TIMED_NOISE = 0.02  # mm: the timed diagnose's file (the synthesize default)
-SWEEP_NOISE = 0.01  # mm: the sweep's; at 0.02 substrate friction (mu = 1) is below the noise floor
+SWEEP_NOISE = 0.01  # mm: the sweep's; substrate friction (mu = 1) is ranked first at it but named only at 0.005
 HELP = "diagnose over the registry: runtime of one diagnose, and recovery of every hidden effect"
 
 # A realistic magnitude of each effect ('effect.param' -> value) and why.

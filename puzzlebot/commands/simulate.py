@@ -15,6 +15,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="row heights and column widths, mm, 'h1,h2,h3:w1,...,w5' (default uniform)")
     p.add_argument("--current", type=float, default=0.5, help="SMA supply current, A (default 0.5)")
     p.add_argument("--mesh-size", type=float, default=None, help="element size, mm (default: the model's)")
+    p.add_argument("--corner-size", type=float, default=None,
+                   help="grade the mesh towards the re-entrant corners and the wires' patch ends, where the stress "
+                        "is singular: the element size there as a fraction of --mesh-size, in (0, 1] (default: a "
+                        "uniform mesh; 0.25 triples the DOFs and is the check of the default's convergence)")
     p.add_argument("--thickness", type=float, default=None, help="out-of-plane thickness, mm (default: the model's)")
     p.add_argument("--friction", type=float, default=None,
                    help="self-contact friction coefficient (default 1.0, the paper's)")
@@ -46,7 +50,8 @@ def params_from_args(args: argparse.Namespace):
     from models.docking import DockingParams
 
     p = DockingParams(current=args.current, load=args.load, contact_mid_nodes=args.contact == "mid-nodes")
-    for name, value in (("mesh_size", args.mesh_size), ("thickness", args.thickness), ("friction", args.friction)):
+    for name, value in (("mesh_size", args.mesh_size), ("thickness", args.thickness), ("friction", args.friction),
+                        ("corner_size", args.corner_size)):
         if value is not None:
             p = replace(p, **{name: value})
     return p

@@ -141,3 +141,23 @@ def test_a_line_region_along_a_curved_boundary_keeps_its_ends():
             assert np.linalg.norm(on - end, axis=1).min() < 1e-9
         span = [patch.project(Point(p)) for p in on]
         assert min(span) < 1e-9 and max(span) > patch.length - 1e-9
+
+
+def test_a_size_field_grades_the_mesh_towards_a_point_and_keeps_the_geometry():
+    # gmsh-style: the field gives the edge length at every centroid, capped at `size`
+    poly = box(0, 0, 4, 2)
+    size_at = lambda p: 0.05 + 0.3 * np.linalg.norm(p, axis=1)  # noqa: E731
+    uniform = mesh_polygon(poly, 0.5)
+    graded = mesh_polygon(poly, 0.5, size_at=size_at)
+    area = np.abs(signed_areas(graded.points, graded.triangles))
+    cen = graded.points[graded.triangles].mean(axis=1)
+    edge = np.minimum(0.5, size_at(cen))
+    assert np.all(area <= np.sqrt(3) / 4 * edge**2 * (1 + 1e-9))  # no triangle larger than its field allows
+    assert area.sum() == pytest.approx(poly.area, rel=1e-12)
+    near = np.linalg.norm(cen, axis=1) < 0.1
+    assert near.sum() >= 4 and np.sqrt(area[near].max()) < 0.1  # small at the point
+    far = np.linalg.norm(cen, axis=1) > 2.5
+    assert np.median(area[far]) > 0.25 * np.median(np.abs(signed_areas(uniform.points, uniform.triangles)))
+    assert _angles(graded).min() > 29.9  # the quality bound holds through the refinement
+    with pytest.raises(MeshError, match="size_at gave -1"):
+        mesh_polygon(poly, 0.5, size_at=lambda p: np.full(len(p), -1.0))

@@ -11,7 +11,7 @@ from models.docking import (DockingParams, _interpolate, coarse, contact_potenti
                             evaluate, marker_spread, mesh_mechanism, mesh_spread, objective, pair_clearances, sampled,
                             simulate, states)
 from models.lattice import Design, DesignError
-from models.mechanism import POSITIONS, MechanismParams, TopologyParams, build_mechanism, male_tab
+from models.mechanism import POSITIONS, MechanismParams, TopologyParams, build_mechanism, male_tab, reentrant_corners
 from models.errors import ParameterError
 
 pytestmark = pytest.mark.heavy
@@ -37,6 +37,54 @@ def test_the_lattice_sits_inside_the_tab_with_a_shell_all_round(position):
     x0, _, x1, _ = mech.lattice_box.bounds
     assert np.allclose(mech.markers[:3, 0], x0) and np.allclose(mech.markers[3:, 0], x1)
     assert all(mech.region.buffer(1e-9).contains(shapely.Point(p)) for p in mech.markers)
+
+
+@pytest.mark.parametrize("position", POSITIONS)
+def test_every_mesh_holds_the_same_rigid_patches(position):
+    # A patch used to end at the last node that happened to lie on it (0.1 mm short on one mesh and
+    # not on the next), and at 0.1 A the markers moved by more on each halving of the element size.
+    mech = build_mechanism(Design.uniform(), position)
+    outline = np.asarray(mech.region.exterior.coords)
+    # the patch ends are vertices of the outline, with no other vertex within 0.15 mm (an edge that short
+    # would sit inside the contact barrier), and the outline stays the tab's to a micrometre
+    assert mech.tab.polygon.exterior.hausdorff_distance(mech.region.exterior) < 1e-3
+    for line in (line for pair in mech.patches for line in pair):
+        assert line.length == pytest.approx(MechanismParams().patch_length, rel=1e-9)
+        for end in (line.coords[0], line.coords[-1]):
+            gap = np.sort(np.linalg.norm(outline[:-1] - end, axis=1))
+            assert gap[0] < 1e-12 and gap[1] >= 0.15
+    for size in (0.8, 0.4, 0.2):
+        mesh = mesh_mechanism(mech, size)
+        for i, pair in enumerate(mech.patches):
+            for side, line in zip(("left", "right"), pair):
+                span = [line.project(shapely.Point(p)) for p in mesh.points[mesh.nodes(f"wire{i}_{side}")]]
+                assert min(span) < 1e-9 and max(span) > line.length - 1e-9, (size, i, side)
+
+
+def test_reentrant_corners_are_the_vertices_where_the_material_angle_exceeds_180():
+    ell = shapely.Polygon([(0, 0), (2, 0), (2, 1), (1, 1), (1, 2), (0, 2)])  # one corner of 270 degrees
+    assert reentrant_corners(ell).tolist() == [[1.0, 1.0]]
+    assert reentrant_corners(shapely.Polygon(ell.exterior.coords[::-1])).tolist() == [[1.0, 1.0]]  # either winding
+    frame = shapely.box(0, 0, 3, 3).difference(shapely.box(1, 1, 2, 2))  # a hole's corners are 270 in the material
+    assert sorted(map(tuple, reentrant_corners(frame))) == [(1, 1), (1, 2), (2, 1), (2, 2)]
+    # a bevel of the lattice's void tips gives two corners of 243 degrees; the tab's outline, sampled, none
+    mech = build_mechanism(Design.uniform(), "lower")
+    corners = reentrant_corners(mech.region)
+    assert len(corners) > 0 and all(mech.lattice_box.buffer(1e-9).contains(shapely.Point(p)) for p in corners)
+
+
+def test_a_graded_mesh_is_finer_at_the_singular_points_only():
+    mech = build_mechanism(Design.uniform(), "upper")
+    uniform, graded = mesh_mechanism(mech, 0.8), mesh_mechanism(mech, 0.8, corner_size=0.25)
+    assert 2 * uniform.n_nodes < graded.n_nodes < 4 * uniform.n_nodes
+    end = mech.patches[0][0].coords[0]
+    for mesh, low, high in ((graded, 0.0, 0.3), (uniform, 0.3, 1.2)):
+        cen = mesh.points[mesh.corners].mean(axis=1)
+        near = mesh.corners[np.linalg.norm(cen - end, axis=1) < 0.3]  # the elements at a patch end
+        longest = np.linalg.norm(mesh.points[near] - mesh.points[near][:, [1, 2, 0]], axis=2).max()
+        assert low < longest < high, (longest, low, high)
+    with pytest.raises(ParameterError, match="corner_size = 0"):
+        DockingParams(corner_size=0.0)
 
 
 def test_upper_and_lower_tabs_differ_and_open_outward():
@@ -255,6 +303,8 @@ def test_simulate_cli_contract_and_its_spreads(tmp_path, capsys):
     assert "samples = 0 is invalid; valid range: an integer in [1, inf)" in capsys.readouterr().err
     assert main(["simulate", "--position", "lower", "--mesh-size", "-1", "--out", str(out)]) == 2
     assert "mesh_size" in capsys.readouterr().err
+    assert main(["simulate", "--position", "lower", "--corner-size", "1.5", "--out", str(out)]) == 2
+    assert "corner_size = 1.5 is invalid; valid range: (0, 1] or None" in capsys.readouterr().err
     from puzzlebot.cli import build_parser
     from puzzlebot.commands.simulate import params_from_args
 
@@ -262,6 +312,7 @@ def test_simulate_cli_contract_and_its_spreads(tmp_path, capsys):
     for flag, polyline in (([], mesh.boundary_edges), (["--contact", "chords"], mesh.boundary_sides)):
         params = params_from_args(build_parser().parse_args(["simulate", *flag]))
         np.testing.assert_array_equal(contact_potentials(mesh, params)[0].boundary_edges, polyline)
+    assert params_from_args(build_parser().parse_args(["simulate", "--corner-size", "0.25"])).corner_size == 0.25
     with pytest.raises(ParameterError, match=r"factors = \(0.9, 1.1\).*include 1.0"):
         mesh_spread(Design.uniform(), "upper", COARSE, factors=(0.9, 1.1))
     with pytest.raises(ParameterError, match=r"changes = \(0.5,\).*\(-0.5, 0.5\) that include 0.0"):
