@@ -127,6 +127,7 @@ def _docking_case(name: str, position: str, repeats: int, **changes) -> dict:
             "linear_solve_share": r.stats["linear_solve_seconds"] / times[-1],
             "assembly_share": r.stats["assembly_seconds"] / times[-1], "dofs": 2 * sim.mesh.n_nodes,
             "converged": r.converged, "objective": sim.objective, "mesh_size": params.mesh_size,
+            "corner_size": params.corner_size,
             "element_order": params.element_order, "stabilized_steps": r.stats["stabilized_steps"],
             "unsettled_lags": r.stats["unsettled_lags"]}
 
@@ -212,6 +213,8 @@ def run(args: argparse.Namespace) -> dict:
     # The previous default, linear triangles at 0.4 mm: faster, but stiff in the beams' bending.
     cases.append(_docking_case("docking_upper_linear_0.4", "upper", max(1, args.repeats // 2), element_order=1,
                                mesh_size=0.4))
+    # The convergence check's mesh, graded to a quarter at the singular points (docs/docking.md): once.
+    cases.append(_docking_case("docking_upper_graded", "upper", 1, corner_size=0.25))
 
     result = {
         "cases": cases,
