@@ -23,6 +23,11 @@ from models.lattice import Design, DesignError, check_design
 from models.mechanism import Mechanism, MechanismParams, build_mechanism, reentrant_corners
 from models.sma import SMAParams, wire_forces
 
+REVISION = 3
+"""The forward model's revision, named in an optimisation's run log so that a resume does not mix two
+models in one search: raised whenever a change moves the objectives. 1: contact on the corner chords;
+2: contact through the mid nodes; 3: the wires' patch ends vertices of every mesh (all 2026-12-18)."""
+
 _NODE_TOL = 1e-6  # mm: a node this close to a line lies on it
 _MAP_TOL = 1e-6  # mm: a node of one mesh this close outside another lies on its boundary
 

@@ -155,9 +155,9 @@ def _docking_options(args: argparse.Namespace) -> tuple[dict, dict]:
     """The docking model's keyword arguments (`models.docking.evaluate`) from --current, --mesh-size,
     --contact and --samples, and the run-log header entries that identify them.
 
-    The header names the options given, and the contact when it is the mid nodes: run logs written before
-    the contact moved there (2026-12-18) have no entry for it and were solved on the corner chords, so they
-    resume with --contact chords only, and a run on the mid nodes refuses them.
+    The header names the model's revision (`models.docking.REVISION`) and the options given: a log written
+    by another revision of the model, or before revisions were named (2026-12-18), is refused on resume,
+    for its evaluations and this run's would not be of one model.
     """
     given = {k: v for k, v in (("current", args.current), ("mesh_size", args.mesh_size)) if v is not None}
     chords = {"contact": args.contact} if args.contact != "mid-nodes" else {}
@@ -168,16 +168,26 @@ def _docking_options(args: argparse.Namespace) -> tuple[dict, dict]:
             raise ValueError(f"{flags}: objective = {args.objective!r} takes no model options; valid: "
                              "objective = 'docking'")
         return {}, {}
-    header = {**given, **samples, **({} if chords else {"contact": "mid-nodes"})}
+    import importlib
+
+    from optimizer.objectives import DOCKING_MISSING
+
+    try:
+        docking = importlib.import_module("models.docking")
+    except ImportError as exc:
+        raise ValueError(DOCKING_MISSING) from exc
+    # A models.docking with only an `evaluate` (a plugged-in model) names no revision.
+    revision = getattr(docking, "REVISION", None)
+    header = {"docking": {"revision": revision, **given, **chords, **samples}}
     if not (given or chords or samples):
-        return {}, {"docking": header}  # the model's defaults: any models.docking with an `evaluate` will do
+        return {}, header  # the model's defaults: any models.docking with an `evaluate` will do
     from dataclasses import replace
 
     from models.docking import DockingParams, check_samples
 
     check_samples(args.samples)  # a bad count fails before any evaluation
     params = replace(DockingParams(), contact_mid_nodes=not chords, **given)
-    return {"params": params, "samples": args.samples}, ({"docking": header} if header else {})
+    return {"params": params, "samples": args.samples}, header
 
 
 def _plot(res, path, title):

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from models.docking import DockingParams, check_samples
+from models.docking import REVISION, DockingParams, check_samples
 from optimizer.objectives import DOCKING_MISSING, make_objective
 from puzzlebot.cli import main
 
@@ -94,8 +94,8 @@ def _fake_evaluate_with_options(x, position, params=None, samples=1):
 
 def test_the_docking_model_options_reach_evaluate_and_identify_the_run(monkeypatch, tmp_path, capsys):
     fake = types.ModuleType("models.docking")
-    fake.evaluate, fake.DockingParams, fake.check_samples = (_fake_evaluate_with_options, DockingParams,
-                                                             check_samples)
+    fake.evaluate, fake.DockingParams, fake.check_samples, fake.REVISION = (_fake_evaluate_with_options, DockingParams,
+                                                                           check_samples, REVISION)
     _fake_evaluate_with_options.__module__ = "models.docking"
     monkeypatch.setitem(sys.modules, "models.docking", fake)
     run = ["optimize", "--objective", "docking", "--position", "lower", "--generations", "1", "--children", "4",
@@ -103,7 +103,7 @@ def test_the_docking_model_options_reach_evaluate_and_identify_the_run(monkeypat
     assert main([*run, "--current", "0.3", "--mesh-size", "0.6", "--samples", "4", "--out", str(tmp_path)]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["best_by_generation"][0] == pytest.approx(100 * 0.3 + 10 * 0.6 + 4)  # X0 is the uniform design
-    assert out["docking"] == {"current": 0.3, "mesh_size": 0.6, "samples": 4, "contact": "mid-nodes"}
+    assert out["docking"] == {"revision": REVISION, "current": 0.3, "mesh_size": 0.6, "samples": 4}
     header = json.loads((tmp_path / "evaluations.jsonl").read_text().splitlines()[0])
     assert header["docking"] == out["docking"]
     # A resume with other model options is another run, and refused.
@@ -118,26 +118,27 @@ def test_the_docking_model_options_reach_evaluate_and_identify_the_run(monkeypat
     assert checked["half_mesh"]["mesh_size_mm"] == pytest.approx(0.3)
     assert checked["half_mesh"]["x0"] == pytest.approx(fine)
     assert checked["half_mesh"]["best"] == pytest.approx(fine + np.sum((np.array(checked["best_x"]) - 5.0) ** 2))
-    # Without options the model's own defaults are used, and the header names only the contact.
+    # Without options the model's own defaults are used, and the header names only the model's revision.
     assert main([*run, "--out", str(tmp_path / "defaults")]) == 0
     d = DockingParams()
     assert json.loads(capsys.readouterr().out)["best_by_generation"][0] == pytest.approx(
         100 * d.current + 10 * d.mesh_size + 1)
     log = tmp_path / "defaults" / "evaluations.jsonl"
-    assert json.loads(log.read_text().splitlines()[0])["docking"] == {"contact": "mid-nodes"}
-    # A log written before contact moved to the mid nodes has no such entry: it was solved on the chords,
-    # and resumes with --contact chords only.
-    lines = log.read_text().splitlines()
-    head = json.loads(lines[0])
-    del head["docking"]
-    log.write_text("\n".join([json.dumps(head), *lines[1:]]) + "\n")
-    assert main([*run, "--resume", "--out", str(tmp_path / "defaults")]) == 2
-    assert "docking: log has None" in capsys.readouterr().err
-    assert main([*run, "--contact", "chords", "--resume", "--out", str(tmp_path / "defaults")]) == 0
+    assert json.loads(log.read_text().splitlines()[0])["docking"] == {"revision": REVISION}
+    assert main([*run, "--resume", "--out", str(tmp_path / "defaults")]) == 0
     assert json.loads(capsys.readouterr().out)["evaluated"] == 0  # all of it read back from the log
+    # Logs of earlier models are refused, with the chords as well: before revisions were named, the chords
+    # (no entry) and the mid nodes (the contact named); the chords now have the patch ends of revision 3.
+    lines = log.read_text().splitlines()
+    for old, flags in (({}, []), ({}, ["--contact", "chords"]), ({"docking": {"contact": "mid-nodes"}}, [])):
+        head = {k: v for k, v in json.loads(lines[0]).items() if k != "docking"}
+        log.write_text("\n".join([json.dumps({**head, **old}), *lines[1:]]) + "\n")
+        assert main([*run, *flags, "--resume", "--out", str(tmp_path / "defaults")]) == 2
+        assert "docking: log has" in capsys.readouterr().err
     assert main([*run, "--contact", "chords", "--out", str(tmp_path / "chords")]) == 0
     assert _CONTACTS[-1] is False  # the model was called with the chords
-    assert "docking" not in json.loads((tmp_path / "chords" / "evaluations.jsonl").read_text().splitlines()[0])
+    header = json.loads((tmp_path / "chords" / "evaluations.jsonl").read_text().splitlines()[0])
+    assert header["docking"] == {"revision": REVISION, "contact": "chords"}
 
 
 @pytest.mark.parametrize("argv, message", [
