@@ -57,7 +57,7 @@ class DockingParams:
     corner_size: float | None = None
     """Grade the mesh towards the singular points, the re-entrant corners and the wires' patch ends: the
     element size there, as a fraction of `mesh_size`, growing by `corner_growth` mm per mm away from them.
-    None: uniform. A quarter (0.25) triples the DOFs at 0.8 mm and moves the uniform upper design at
+    None: uniform. A quarter (0.25) gives 2.8 times the DOFs at 0.8 mm and moves the uniform upper design at
     0.5 A into the state that uniform meshes reach at 0.3 mm (docs/docking.md)."""
     corner_growth: float = 0.3
     """Growth of the graded element size away from the singular points, mm per mm."""
