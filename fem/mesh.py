@@ -301,21 +301,24 @@ def mesh_polygon(geometry, size: float, regions: Mapping[str, BaseGeometry] | No
         raise MeshError(f"min_angle = {min_angle} is outside the valid range (0, 34] degrees")
     regions = dict(regions or {})
     lines = [poly.boundary]
+    extent = max(1.0, float(np.max(np.ptp(np.asarray(poly.bounds).reshape(2, 2), axis=0))))
+    grown = None  # the polygon grown by far less than any feature, for the line regions
     for name, geom in regions.items():
         if not isinstance(geom, BaseGeometry) or geom.is_empty:
             raise MeshError(f"regions[{name!r}] is {geom!r}; expected a non-empty shapely geometry")
         if geom.geom_type in ("Polygon", "MultiPolygon"):
             lines.append(geom.boundary.intersection(poly))
         elif geom.geom_type in ("LineString", "MultiLineString", "LinearRing"):
-            # Clipped to the polygon grown by far less than any feature: a line that lies along the
-            # boundary (a load patch) is partly "outside" it by round-off, and would lose its ends.
-            lines.append(geom.intersection(poly.buffer(_TOLERANCE * _extent(poly))))
+            # Clipped to the grown polygon: a line that lies along the boundary (a load patch) is partly
+            # "outside" the polygon itself by round-off, and would lose its ends.
+            grown = poly.buffer(_TOLERANCE * extent) if grown is None else grown
+            lines.append(geom.intersection(grown))
     # union_all on a fine precision grid nodes the linework robustly: lines
     # that cross or touch are split at one shared, snapped vertex (a T-junction
     # left unsplit by round-off makes Triangle fail or refine without end).
     # A power of ten keeps round coordinates exact; it is far above round-off
     # and far below any feature.
-    grid = 10.0 ** np.floor(np.log10(0.1 * _TOLERANCE * _extent(poly)))
+    grid = 10.0 ** np.floor(np.log10(0.1 * _TOLERANCE * extent))
     linework = shapely.union_all([g for g in lines if not g.is_empty and g.length > 0], grid_size=grid)
     vertices, segments = _pslg(linework)
     holes = [np.asarray(Polygon(r).representative_point().coords[0])
@@ -361,11 +364,6 @@ def mesh_polygon(geometry, size: float, regions: Mapping[str, BaseGeometry] | No
         if not len(node_sets[name]):
             raise MeshError(f"regions[{name!r}] touches no node of the mesh; it must overlap the geometry")
     return Mesh(pts, tri, None, node_sets, element_sets)
-
-
-def _extent(poly: BaseGeometry) -> float:
-    # The polygon's larger side, at least 1 mm: the scale of the meshing tolerances.
-    return max(1.0, float(np.max(np.ptp(np.asarray(poly.bounds).reshape(2, 2), axis=0))))
 
 
 def _pslg(linework: BaseGeometry) -> tuple[np.ndarray, np.ndarray]:
