@@ -10,11 +10,12 @@ the predicted displacements only, so they cost no solve.
 The forward model is `models.docking`'s, rebuilt here from its public pieces
 because some effects need hooks `simulate` does not have (gravity, substrate
 friction, an extra load): `build_mechanism`, `mesh_mechanism`, its loads, the
-contact barrier and `fem.solve`. One addition: the ends of the wires' rigid
-patches, and PATCH_VERTICES points evenly between them, are inserted as
-vertices of the outline before meshing, so a patch covers exactly its length
-whatever the mesh, the mesh at the patch moves with it, and a shifted wire
-moves its load continuously instead of by whole elements.
+contact barrier and `fem.solve`. One addition: PATCH_VERTICES points evenly
+between the ends of each wire's rigid patch (which `build_mechanism` already
+makes vertices, so that a patch covers exactly its length whatever the mesh)
+are inserted as vertices of the outline before meshing, so the mesh at the
+patch moves with it, and a shifted wire moves its load continuously instead of
+by whole elements.
 
 A measurement's current levels are one load path, in their order (`fem.Path`):
 the substrate friction has history, so a level read on the way down differs
@@ -33,7 +34,6 @@ from functools import lru_cache
 import numpy as np
 import scipy.sparse as sp
 import shapely
-from shapely.geometry import Polygon
 
 import fem
 from models.docking import DockingParams, _interpolate, _loads, contact_potentials, mesh_mechanism
@@ -41,7 +41,7 @@ from models.effects import PARAMS, REGISTRY, check_values, read_config
 from models.errors import ParameterError
 from models.lattice import Design
 from models.measurement import Measurement, ScaleBar
-from models.mechanism import build_mechanism
+from models.mechanism import build_mechanism, outline_through
 from models.sma import wire_forces
 
 G = 9810.0  # mm/s^2
@@ -55,6 +55,7 @@ SOLVE_STEPS = 4  # load steps from each level of a calibration solve's path to t
 # the end state is the same to 1e-4 mm as with the docking model's 10, at half the cost
 DATA_MESH = 0.8  # mm: synthetic data come from this finer mesh by default
 CHECK_MESH = 0.75  # the model's discretisation error is estimated against a mesh this much finer
+_SAME_POINT = 1e-9  # mm: a point this close along the outline to one of its vertices takes its place
 PATCH_VERTICES = 7  # vertices along each wire patch besides its ends, evenly spaced: the mesh at a patch then
 # follows it as the geometry moves (with its ends only, a 0.02 mm shell offset moved the markers by 0.029 mm,
 # with 7 by 0.005; the response of 0.05 mm: 0.032 and 0.011 mm)
@@ -180,22 +181,6 @@ class SubstrateFriction:
         self.x_c = np.array(np.asarray(x).reshape(self.x_c.shape), float)
 
 
-def _with_vertices(poly: Polygon, points) -> Polygon:
-    """The polygon with extra vertices on its exterior at the given boundary points."""
-    ring = shapely.LineString(poly.exterior.coords)
-    coords = [np.asarray(c) for c in ring.coords]
-    ss = sorted((ring.project(shapely.Point(p)), tuple(p)) for p in points)
-    cum = np.concatenate([[0.0], np.cumsum([np.linalg.norm(b - a) for a, b in zip(coords, coords[1:])])])
-    out, j = [coords[0]], 0
-    for k in range(1, len(coords)):
-        while j < len(ss) and ss[j][0] < cum[k] - 1e-9:
-            if ss[j][0] > cum[k - 1] + 1e-9:
-                out.append(np.asarray(ring.interpolate(ss[j][0]).coords[0]))
-            j += 1
-        out.append(coords[k])
-    return Polygon(out, [h.coords for h in poly.interiors])
-
-
 def _material(ph: Physics):
     mu = 2 * fem.materials.DRAGON_SKIN_10_C10
     if ph.plane_strain:
@@ -221,7 +206,7 @@ def _solve(ph: Physics):
     mech = build_mechanism(Design.from_vector(ph.design, mp.lattice), ph.position, mp)
     ends = [np.asarray(line.interpolate(f, normalized=True).coords[0]) for a, b in mech.patches for line in (a, b)
             for f in np.linspace(0.0, 1.0, PATCH_VERTICES + 2)]
-    mech = replace(mech, region=_with_vertices(mech.region, ends))
+    mech = replace(mech, region=outline_through(mech.region, ends, clear=_SAME_POINT))
     mesh = mesh_mechanism(mech, ph.mesh_size, ph.order)
     params = replace(base, mechanism=mp, material=_material(ph), mesh_size=ph.mesh_size, element_order=ph.order,
                      wire_gains=(1 + ph.imbalance, 1 - ph.imbalance))

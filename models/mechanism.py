@@ -183,7 +183,7 @@ def build_mechanism(design: Design, position: str, params: MechanismParams = Mec
         patches.append(tuple(_side_patch(tab_poly, x, y, params.patch_length) for x in (a, b)))
     patch_ends = np.array([line.coords[k] for pair in patches for line in pair for k in (0, -1)])
     lattice = affinity.translate(lattice_region(design, spec), x_left, y_bot)
-    region = _outline_through(tab_poly, patch_ends).difference(_clean(frame.difference(lattice)))
+    region = outline_through(tab_poly, patch_ends).difference(_clean(frame.difference(lattice)))
     if region.geom_type != "Polygon":
         raise ParameterError("design", str(design), "designs whose mechanism is one connected region")
     ys = y_bot + row_edges(design)[1:]
@@ -233,8 +233,10 @@ def _side_patch(tab_poly: Polygon, x: float, y: float, length: float) -> LineStr
     return substring(ring, s - length / 2, s + length / 2)
 
 
-def _outline_through(poly: Polygon, points: np.ndarray, clear: float = _PATCH_CLEAR) -> Polygon:
-    """`poly` with `points` (on its exterior) made vertices of it, and its vertices within `clear` of them left out.
+def outline_through(poly: Polygon, points: np.ndarray, clear: float = _PATCH_CLEAR) -> Polygon:
+    """`poly` with `points` (on its exterior, or projected onto it) made vertices of it, and its vertices
+    within `clear` of them along the outline left out; with clear > 0 a point that falls on a vertex
+    takes its place.
 
     The load patches' ends: as vertices of the outline they are nodes of every mesh, so that each mesh
     holds the same rigid patch (without them a patch ended at the last node on it, 0.1 mm short on one
@@ -249,4 +251,5 @@ def _outline_through(poly: Polygon, points: np.ndarray, clear: float = _PATCH_CL
     gap = np.abs(s[:, None] - at[None, :])
     keep = np.min(np.minimum(gap, ring.length - gap), axis=1) >= clear
     order = np.argsort(np.concatenate([s[keep], at]), kind="stable")
-    return Polygon(np.concatenate([coords[keep], np.asarray(points)])[order], [r.coords for r in poly.interiors])
+    on = np.array([ring.interpolate(a).coords[0] for a in at])  # the points as the outline has them
+    return Polygon(np.concatenate([coords[keep], on])[order], [r.coords for r in poly.interiors])
