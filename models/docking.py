@@ -166,8 +166,7 @@ def mesh_mechanism(mech: Mechanism, size: float, order: int = DockingParams.elem
     """
     size_at = None
     if corner_size is not None:
-        ends = [line.coords[k] for pair in mech.patches for line in pair for k in (0, -1)]
-        singular = shapely.MultiPoint(np.concatenate([reentrant_corners(mech.region), ends]))
+        singular = shapely.MultiPoint(np.concatenate([reentrant_corners(mech.region), mech.patch_ends]))
         size_at = lambda p: corner_size * size + corner_growth * shapely.distance(singular, shapely.points(p))  # noqa: E731
     mesh = fem.mesh_polygon(mech.region, size, size_at=size_at)
     if order == 2:

@@ -151,6 +151,11 @@ class Mechanism:
     """The rigid load patches on the outer sides, left and right, per wire."""
 
     @property
+    def patch_ends(self) -> np.ndarray:
+        """(4 x wires, 2) the ends of the rigid patches, vertices of `region`."""
+        return _ends(self.patches)
+
+    @property
     def wire_lengths(self) -> np.ndarray:
         """Free length of each wire: the mechanism's width at its height, mm."""
         return np.linalg.norm(self.wire_ends[:, 1] - self.wire_ends[:, 0], axis=1)
@@ -181,9 +186,8 @@ def build_mechanism(design: Design, position: str, params: MechanismParams = Mec
         a, b = tab.width_at(y)
         ends.append([(a, y), (b, y)])
         patches.append(tuple(_side_patch(tab_poly, x, y, params.patch_length) for x in (a, b)))
-    patch_ends = np.array([line.coords[k] for pair in patches for line in pair for k in (0, -1)])
     lattice = affinity.translate(lattice_region(design, spec), x_left, y_bot)
-    region = outline_through(tab_poly, patch_ends).difference(_clean(frame.difference(lattice)))
+    region = outline_through(tab_poly, _ends(patches)).difference(_clean(frame.difference(lattice)))
     if region.geom_type != "Polygon":
         raise ParameterError("design", str(design), "designs whose mechanism is one connected region")
     ys = y_bot + row_edges(design)[1:]
@@ -231,6 +235,10 @@ def _side_patch(tab_poly: Polygon, x: float, y: float, length: float) -> LineStr
     ring = LineString(tab_poly.exterior.coords)
     s = ring.project(Point(x, y))
     return substring(ring, s - length / 2, s + length / 2)
+
+
+def _ends(patches) -> np.ndarray:
+    return np.array([line.coords[k] for pair in patches for line in pair for k in (0, -1)])
 
 
 def outline_through(poly: Polygon, points: np.ndarray, clear: float = _PATCH_CLEAR) -> Polygon:

@@ -53,8 +53,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="docking: element size, mm (default: the model's, 0.8)")
     parser.add_argument("--contact", choices=("mid-nodes", "chords"), default="mid-nodes",
                         help="docking: self-contact on the polyline through every boundary node (default) or on "
-                             "the corner chords, the model of run logs written before 2026-12-18, which resume "
-                             "only with this (docs/docking.md)")
+                             "the corner chords, the contact before 2026-12-18 (docs/docking.md); a run log names "
+                             "the model's revision, and one of another revision does not resume")
     parser.add_argument("--samples", type=int, default=1,
                         help="docking: each design's objective as the mean over this many currents within "
                              "+-0.1 %% of --current, the same for every design (default 1: the nominal "
@@ -183,10 +183,8 @@ def _docking_options(args: argparse.Namespace) -> tuple[dict, dict]:
         return {}, header  # the model's defaults: any models.docking with an `evaluate` will do
     from dataclasses import replace
 
-    from models.docking import DockingParams, check_samples
-
-    check_samples(args.samples)  # a bad count fails before any evaluation
-    params = replace(DockingParams(), contact_mid_nodes=not chords, **given)
+    docking.check_samples(args.samples)  # a bad count fails before any evaluation
+    params = replace(docking.DockingParams(), contact_mid_nodes=not chords, **given)
     return {"params": params, "samples": args.samples}, header
 
 

@@ -18,7 +18,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--corner-size", type=float, default=None,
                    help="grade the mesh towards the re-entrant corners and the wires' patch ends, where the stress "
                         "is singular: the element size there as a fraction of --mesh-size, in (0, 1] (default: a "
-                        "uniform mesh; 0.25 triples the DOFs and is the check of the default's convergence)")
+                        "uniform mesh; 0.25, the check of the default's convergence, gives 2.8 times the DOFs and costs "
+                        "about 7 times as much)")
     p.add_argument("--thickness", type=float, default=None, help="out-of-plane thickness, mm (default: the model's)")
     p.add_argument("--friction", type=float, default=None,
                    help="self-contact friction coefficient (default 1.0, the paper's)")
