@@ -119,13 +119,13 @@ class BarrierContact:
         self._n = len(points)
         self._edges = edges
         self._verts = np.unique(edges)
-        # (vertex, edge) keys v * len(edges) + e of the pairs left out; while the rest gap is sought, all
-        # pairs one step apart, then those of them within dhat at rest
-        self._skip = _neighbour_pairs(edges, len(points)) if skip_neighbours else None
+        # (vertex, edge) keys v * len(edges) + e of the pairs left out, sorted. The rest gap is sought
+        # without every pair one step apart; dhat then leaves out only those of them within it at rest.
+        neighbours = _neighbour_pairs(edges, len(points)) if skip_neighbours else None
         lengths = np.linalg.norm(points[edges[:, 1]] - points[edges[:, 0]], axis=1)
         if lengths.min() <= 0:
             raise ValueError("boundary_edges: an edge has zero length at rest")
-        gap = self._min_rest_gap(points, lengths)
+        gap = self._min_rest_gap(points, lengths, neighbours)
         if dhat is None:
             dhat = min(0.5 * float(np.median(lengths)), 0.5 * gap)
         elif not 0 < dhat < gap:
@@ -136,9 +136,9 @@ class BarrierContact:
             )
         self._dhat = float(dhat)
         if skip_neighbours:
-            v, e = np.divmod(self._skip, len(edges))
+            v, e = np.divmod(neighbours, len(edges))
             near = self._sq_distances(points, np.column_stack([v, edges[e]]).astype(np.int32)) < self._dhat**2
-            self._skip = self._skip[near]
+        self._skip = neighbours[near] if skip_neighbours else None
         self._kappa = float(barrier_stiffness(2 * DRAGON_SKIN_10_C10, self._dhat) if kappa is None else kappa)
         self._rest = points
         self._ipc_mesh = ipctk.CollisionMesh.build_from_full_mesh(
@@ -206,8 +206,9 @@ class BarrierContact:
 
     # -- candidates --------------------------------------------------------
 
-    def _candidates(self, x: np.ndarray, radius: float) -> np.ndarray:
-        """(m, 3) [vertex, a, b] of pairs whose distance may be below ``radius``."""
+    def _candidates(self, x: np.ndarray, radius: float, skip: np.ndarray | None) -> np.ndarray:
+        """(m, 3) [vertex, a, b] of pairs whose distance may be below ``radius``, but for those in ``skip``
+        (sorted keys ``v * len(edges) + e``, or None)."""
         # A vertex within `radius` of an edge is within half its length plus
         # `radius` of its midpoint: one tree-tree query with the longest edge,
         # then the exact per-edge bound.
@@ -218,16 +219,17 @@ class BarrierContact:
         hits = cKDTree(x[self._verts]).sparse_distance_matrix(cKDTree(mid), float(reach.max()), output_type="ndarray")
         v, e = self._verts[hits["i"]], hits["j"]
         keep = (hits["v"] <= reach[e]) & (v != self._edges[e, 0]) & (v != self._edges[e, 1])
-        if self._skip is not None:
-            keep &= ~np.isin(v * len(self._edges) + e, self._skip)
+        if skip is not None and len(skip):
+            keys = v * len(self._edges) + e
+            keep &= skip[np.minimum(np.searchsorted(skip, keys), len(skip) - 1)] != keys
         return np.column_stack([v[keep], self._edges[e[keep]]]).astype(np.int32)
 
-    def _min_rest_gap(self, points: np.ndarray, lengths: np.ndarray) -> float:
-        # Grow the search radius until some non-incident pair is found.
+    def _min_rest_gap(self, points: np.ndarray, lengths: np.ndarray, skip: np.ndarray | None) -> float:
+        # Grow the search radius until some non-incident pair (not in `skip`) is found.
         radius = float(np.median(lengths))
         span = float(np.ptp(points[self._verts], axis=0).max())
         while True:
-            pairs = self._candidates(points, radius)
+            pairs = self._candidates(points, radius, skip)
             if len(pairs):
                 s = self._sq_distances(points, pairs)
                 if s.size and np.sqrt(s.min()) <= radius:
@@ -251,7 +253,7 @@ class BarrierContact:
         # one before). Read-only, so that no caller can change the cached pairs.
         key = x.tobytes()
         if self._active_key != key:
-            pairs = self._candidates(x, self._dhat)
+            pairs = self._candidates(x, self._dhat, self._skip)
             pairs.setflags(write=False)
             self._active_key, self._active_pairs = key, pairs
         return self._active_pairs
