@@ -57,8 +57,9 @@ class DockingParams:
     corner_size: float | None = None
     """Grade the mesh towards the singular points, the re-entrant corners and the wires' patch ends: the
     element size there, as a fraction of `mesh_size`, growing by `corner_growth` mm per mm away from them.
-    None: uniform. A quarter (0.25) gives 2.8 times the DOFs at 0.8 mm and moves the uniform upper design at
-    0.5 A into the state that uniform meshes reach at 0.3 mm (docs/docking.md)."""
+    None: uniform. A quarter (0.25) gives 2.8 times the DOFs at 0.8 mm, and its ramp takes the uniform upper
+    design at 0.5 A into the state that uniform meshes reach at 0.3 mm; both states are equilibria of every
+    mesh, and the path through the snap picks one (docs/docking.md)."""
     corner_growth: float = 0.3
     """Growth of the graded element size away from the singular points, mm per mm."""
     contact: bool = True
@@ -440,11 +441,11 @@ def sampled(design: Design, position: str, params: DockingParams = DockingParams
     """The design's numbers as means over a supply current known to +-`tolerance`, `samples` solves.
 
     Where the lattice snaps through a cascade, one solve is one draw from the crushed states its path can
-    reach (uniform lower design at 0.5 A on the 0.8 mm mesh, measured before the wires' patch ends were
-    vertices of every mesh: 16.50 to 16.87 mm^2 over 8 currents, s.d. 0.12), and the mean over draws
-    converged with the mesh where one solve did not (16.59 +- 0.04 at 0.8 mm, 16.53 +- 0.25 at 0.4 mm;
-    single solves 16.50 / 16.16, docs/docking.md). Short of any snap
-    the mean is the nominal objective to within the current's small effect. The currents are
+    reach (uniform lower design at 0.5 A: 16.61 to 16.79 mm^2 over 8 currents on the 0.8 mm mesh, 15.72 to
+    17.72 over 5 at 0.4 mm), and the mean over draws converges with the mesh where one solve does not
+    (16.70 +- 0.02 at 0.8 mm, 16.45 +- 0.43 at 0.4 mm: 1.5 %, within the standard error; single solves
+    16.79 / 15.73, 6.7 %; docs/docking.md). Short of any snap the mean is the nominal objective to within
+    the current's small effect. The currents are
     `params.current` x (1 + `current_changes(samples, tolerance, seed)`); the first is the nominal one,
     for which `solved` stands in if given.
     Returns `summary` of the nominal solve with 'objective', 'clearance_mm' and 'max_tab_width_mm'

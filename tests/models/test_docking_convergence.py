@@ -40,11 +40,25 @@ def test_upper_markers_move_less_than_half_the_papers_error_when_the_element_siz
     does not meet the issue's 2 %: 12.05 / 12.20 / 12.32 mm^2 at 0.8 / 0.6 / 0.4 mm (2.2 %), steadily.
     Meshes that resolve the lattice's re-entrant corners better land in another state, 1-1.3 mm away at
     the markers: 17.12 at 0.3 mm, 16.19 at 0.8 mm graded to a quarter of it at the corners and the
-    wires' patch ends (docs/docking.md). With contact on the corner chords the objective met the 2 %
-    (13.89 / 14.12) while bent beams sank up to 0.34 mm into each other.
+    wires' patch ends (docs/docking.md). Both states are equilibria of every mesh (each persists when
+    mapped onto the other meshes); the path through the snap picks one. With contact on the corner chords
+    the objective met the 2 % (13.89 / 14.12) while bent beams sank up to 0.34 mm into each other.
     """
     default, fine = _default_and_halved("upper", DockingParams())
     assert marker_spread([default, fine]) < MARKER_TOLERANCE, marker_spread([default, fine])
+
+
+def test_without_friction_the_upper_objective_changes_less_than_2_percent_when_the_element_size_is_halved():
+    """What keeps the upper position's objective at 0.5 A from the issue's 2 % comes with friction.
+    Frictionless, the uniform upper design gives 12.60 / 12.66 mm^2 at 0.8 / 0.4 mm (0.5 %), 0.038 mm apart
+    at the markers (0.069 with friction), and its 0.8 mm state mapped onto the 0.4 mm mesh finds the
+    equilibrium 12.68 there. With the paper's friction 1.0 the 0.4 mm mesh holds both 12.32 (its own ramp)
+    and 12.65 (the 0.8 mm state mapped): where contacts stick depends on how they were reached
+    (docs/docking.md). The lower position does not converge without friction either (7.8 %).
+    """
+    default, fine = _default_and_halved("upper", replace(DockingParams(), friction=0.0))
+    assert abs(default.objective - fine.objective) < 0.02 * fine.objective, (default.objective, fine.objective)
+    assert marker_spread([default, fine]) < 0.05, marker_spread([default, fine])
 
 
 def test_lower_markers_move_less_than_half_the_papers_error_past_its_cascade():
