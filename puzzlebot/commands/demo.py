@@ -85,8 +85,8 @@ def _optimize(args: argparse.Namespace, out: Path, done: dict) -> dict:
             best[position]["mesh_spread_marker_mm"] = spread["marker_spread_mm"]
             best[position]["mesh_spread_states"] = spread["states"]
             # The best against X0 at half the element size: a search on one mesh can pick a design whose
-            # objective that mesh errs low on (docs/docking.md: this demo's upper best, 11.77 at 0.8 mm and
-            # 14.17 at 0.4, against X0's 12.26 and 12.76, before the wires' patch ends were mesh vertices).
+            # objective that mesh errs low on (docs/docking.md: this demo's lower best, 7.02 at 0.8 mm and
+            # 16.85 at 0.4, against X0's 16.79 and 15.73).
             check = check_half_mesh(position, {"params": params}, res.best_x, Design.uniform().vector, executor)
             best[position].update({"half_mesh_mm": check["mesh_size_mm"], "half_mesh_best": check["best"],
                                    "half_mesh_x0": check["x0"]})
