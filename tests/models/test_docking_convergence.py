@@ -49,12 +49,14 @@ def test_upper_markers_move_less_than_half_the_papers_error_when_the_element_siz
 
 
 def test_without_friction_the_upper_objective_changes_less_than_2_percent_when_the_element_size_is_halved():
-    """What keeps the upper position's objective at 0.5 A from the issue's 2 % comes with friction.
-    Frictionless, the uniform upper design gives 12.60 / 12.66 mm^2 at 0.8 / 0.4 mm (0.5 %), 0.038 mm apart
-    at the markers (0.069 with friction), and its 0.8 mm state mapped onto the 0.4 mm mesh finds the
-    equilibrium 12.68 there. With the paper's friction 1.0 the 0.4 mm mesh holds both 12.32 (its own ramp)
-    and 12.65 (the 0.8 mm state mapped): where contacts stick depends on how they were reached
-    (docs/docking.md). The lower position does not converge without friction either (7.8 %).
+    """On the default mesh and its half, what keeps the upper position's objective at 0.5 A from the
+    issue's 2 % comes with friction. Frictionless, both ramps land in the same crushed state: 12.60 / 12.66
+    mm^2 at 0.8 / 0.4 mm (0.5 %), 0.038 mm apart at the markers (0.069 with friction), and the 0.8 mm
+    state mapped onto the 0.4 mm mesh finds the equilibrium 12.68 there. With the paper's friction 1.0 the
+    0.4 mm mesh holds both 12.32 (its own ramp) and 12.65 (the 0.8 mm state mapped): where contacts stick
+    depends on how they were reached. Friction does not make the second crushed state: frictionless, a
+    mesh graded to a quarter at 0.4 mm lands in it (16.07). The lower position does not converge without
+    friction either (7.8 %; docs/docking.md).
     """
     default, fine = _default_and_halved("upper", replace(DockingParams(), friction=0.0))
     assert abs(default.objective - fine.objective) < 0.02 * fine.objective, (default.objective, fine.objective)
