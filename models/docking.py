@@ -78,7 +78,9 @@ class DockingParams:
     friction: float = 1.0
     """Self-contact friction coefficient, the paper's (Table II); 0 = frictionless."""
     steps: int = 10
-    """Load steps of the smooth-step ramp."""
+    """Load steps of the smooth-step ramp. With friction they are part of the resolution: the friction is
+    lagged once per step, and the uniform upper design at 0.5 A gives 12.05 / 12.00 / 11.91 mm^2 at 10 / 20 /
+    40 steps on the 0.8 mm mesh (docs/docking.md)."""
     stabilize: bool = True
     """Reach a load step Newton cannot converge (the lattice snapping through) by viscous continuation
     (`fem.SolverOptions.stabilize`)."""
@@ -101,6 +103,8 @@ class DockingParams:
             raise ParameterError("load", self.load, "'sma' or 'distributed'")
         if self.friction < 0:
             raise ParameterError("friction", self.friction, "[0, inf)")
+        if isinstance(self.steps, bool) or not isinstance(self.steps, (int, np.integer)) or self.steps < 1:
+            raise ParameterError("steps", self.steps, "an integer in [1, inf)")
 
 
 def coarse(params: DockingParams = DockingParams()) -> DockingParams:

@@ -20,6 +20,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "is singular: the element size there as a fraction of --mesh-size, in (0, 1] (default: a "
                         "uniform mesh; 0.25, the check of the default's convergence, gives 2.8 times the DOFs and costs "
                         "about 7 times as much)")
+    p.add_argument("--steps", type=int, default=None,
+                   help="load steps of the ramp (default: the model's, 10). With friction they are part of the "
+                        "resolution: refine them with the mesh in a convergence check (docs/docking.md)")
     p.add_argument("--thickness", type=float, default=None, help="out-of-plane thickness, mm (default: the model's)")
     p.add_argument("--friction", type=float, default=None,
                    help="self-contact friction coefficient (default 1.0, the paper's)")
@@ -52,7 +55,7 @@ def params_from_args(args: argparse.Namespace):
 
     p = DockingParams(current=args.current, load=args.load, contact_mid_nodes=args.contact == "mid-nodes")
     for name, value in (("mesh_size", args.mesh_size), ("thickness", args.thickness), ("friction", args.friction),
-                        ("corner_size", args.corner_size)):
+                        ("corner_size", args.corner_size), ("steps", args.steps)):
         if value is not None:
             p = replace(p, **{name: value})
     return p

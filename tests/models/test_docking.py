@@ -305,6 +305,8 @@ def test_simulate_cli_contract_and_its_spreads(tmp_path, capsys):
     assert "mesh_size" in capsys.readouterr().err
     assert main(["simulate", "--position", "lower", "--corner-size", "1.5", "--out", str(out)]) == 2
     assert "corner_size = 1.5 is invalid; valid range: (0, 1] or None" in capsys.readouterr().err
+    assert main(["simulate", "--position", "lower", "--steps", "0", "--out", str(out)]) == 2
+    assert "steps = 0 is invalid; valid range: an integer in [1, inf)" in capsys.readouterr().err
     from puzzlebot.cli import build_parser
     from puzzlebot.commands.simulate import params_from_args
 
@@ -313,6 +315,10 @@ def test_simulate_cli_contract_and_its_spreads(tmp_path, capsys):
         params = params_from_args(build_parser().parse_args(["simulate", *flag]))
         np.testing.assert_array_equal(contact_potentials(mesh, params)[0].boundary_edges, polyline)
     assert params_from_args(build_parser().parse_args(["simulate", "--corner-size", "0.25"])).corner_size == 0.25
+    assert params_from_args(build_parser().parse_args(["simulate", "--steps", "20"])).steps == 20
+    assert params_from_args(build_parser().parse_args(["simulate"])).steps == DockingParams.steps
+    with pytest.raises(ParameterError, match="steps = 2.5"):
+        DockingParams(steps=2.5)
     with pytest.raises(ParameterError, match=r"factors = \(0.9, 1.1\).*include 1.0"):
         mesh_spread(Design.uniform(), "upper", COARSE, factors=(0.9, 1.1))
     with pytest.raises(ParameterError, match=r"changes = \(0.5,\).*\(-0.5, 0.5\) that include 0.0"):
