@@ -82,12 +82,14 @@ def test_synthetic_optimum_moves_inside_other_bounds():
 
 
 _CONTACTS = []  # contact_mid_nodes of each call of the fake docking model
+_STEPS = []  # load steps of each call of the fake docking model
 
 
 def _fake_evaluate_with_options(x, position, params=None, samples=1):
     # A docking model that reports the options it was called with in its value (no params: the defaults).
     params = params or DockingParams()
     _CONTACTS.append(params.contact_mid_nodes)
+    _STEPS.append(params.steps)
     return {"objective": float(np.sum((x - 5.0) ** 2) + 100 * params.current + 10 * params.mesh_size + samples),
             "status": "ok"}
 
@@ -139,6 +141,11 @@ def test_the_docking_model_options_reach_evaluate_and_identify_the_run(monkeypat
     assert _CONTACTS[-1] is False  # the model was called with the chords
     header = json.loads((tmp_path / "chords" / "evaluations.jsonl").read_text().splitlines()[0])
     assert header["docking"] == {"revision": REVISION, "contact": "chords"}
+    # The load steps, which with friction are part of the resolution, reach the model and name the run.
+    assert main([*run, "--steps", "20", "--out", str(tmp_path / "steps")]) == 0
+    assert _STEPS[-1] == 20 and DockingParams.steps != 20
+    header = json.loads((tmp_path / "steps" / "evaluations.jsonl").read_text().splitlines()[0])
+    assert header["docking"] == {"revision": REVISION, "steps": 20}
 
 
 @pytest.mark.parametrize("argv, message", [
@@ -148,6 +155,8 @@ def test_the_docking_model_options_reach_evaluate_and_identify_the_run(monkeypat
      "--current, --mesh-size: objective = 'rastrigin' takes no model options; valid: objective = 'docking'"),
     (["--objective", "docking", "--samples", "0"], "samples = 0 is invalid; valid range: an integer in [1, inf)"),
     (["--objective", "docking", "--mesh-size", "-1"], "mesh_size = -1.0 is invalid"),
+    (["--objective", "docking", "--steps", "0"], "steps = 0 is invalid; valid range: an integer in [1, inf)"),
+    (["--objective", "quadratic", "--steps", "20"], "--steps: objective = 'quadratic' takes no model options"),
 ])
 def test_bad_model_options_are_refused_before_any_evaluation(tmp_path, capsys, argv, message):
     assert main(["optimize", *argv, "--out", str(tmp_path)]) == 2
