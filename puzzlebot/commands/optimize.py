@@ -54,6 +54,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--steps", type=int, default=None,
                         help="docking: load steps of each solve's ramp (default: the model's, 10); with friction "
                              "part of the resolution (docs/docking.md)")
+    parser.add_argument("--corner-size", type=float, default=None,
+                        help="docking: grade each mesh to this fraction of --mesh-size at the re-entrant corners "
+                             "and the wires' patch ends (default: uniform; 0.25 costs about 7 times as much)")
+    parser.add_argument("--friction", type=float, default=None,
+                        help="docking: self-contact friction coefficient (default: the model's, 1.0, the paper's)")
     parser.add_argument("--contact", choices=("mid-nodes", "chords"), default="mid-nodes",
                         help="docking: self-contact on the polyline through every boundary node (default) or on "
                              "the corner chords, the contact before 2026-12-18 (docs/docking.md); a run log names "
@@ -156,14 +161,15 @@ def check_half_mesh(position: str, docking_options: dict, best_x, x0, executor, 
 
 def _docking_options(args: argparse.Namespace) -> tuple[dict, dict]:
     """The docking model's keyword arguments (`models.docking.evaluate`) from --current, --mesh-size,
-    --steps, --contact and --samples, and the run-log header entries that identify them.
+    --steps, --corner-size, --friction, --contact and --samples, and the run-log header entries that identify
+    them.
 
     The header names the model's revision (`models.docking.REVISION`) and the options given: a log written
     by another revision of the model, or before revisions were named (2026-12-18), is refused on resume,
     for its evaluations and this run's would not be of one model.
     """
-    given = {k: v for k, v in (("current", args.current), ("mesh_size", args.mesh_size), ("steps", args.steps))
-             if v is not None}
+    given = {k: v for k, v in (("current", args.current), ("mesh_size", args.mesh_size), ("steps", args.steps),
+                               ("corner_size", args.corner_size), ("friction", args.friction)) if v is not None}
     chords = {"contact": args.contact} if args.contact != "mid-nodes" else {}
     samples = {"samples": args.samples} if args.samples != 1 else {}
     if args.objective != "docking":

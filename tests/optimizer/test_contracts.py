@@ -82,14 +82,14 @@ def test_synthetic_optimum_moves_inside_other_bounds():
 
 
 _CONTACTS = []  # contact_mid_nodes of each call of the fake docking model
-_STEPS = []  # load steps of each call of the fake docking model
+_STEPS = []  # (load steps, corner size, friction) of each call of the fake docking model
 
 
 def _fake_evaluate_with_options(x, position, params=None, samples=1):
     # A docking model that reports the options it was called with in its value (no params: the defaults).
     params = params or DockingParams()
     _CONTACTS.append(params.contact_mid_nodes)
-    _STEPS.append(params.steps)
+    _STEPS.append((params.steps, params.corner_size, params.friction))
     return {"objective": float(np.sum((x - 5.0) ** 2) + 100 * params.current + 10 * params.mesh_size + samples),
             "status": "ok"}
 
@@ -141,11 +141,13 @@ def test_the_docking_model_options_reach_evaluate_and_identify_the_run(monkeypat
     assert _CONTACTS[-1] is False  # the model was called with the chords
     header = json.loads((tmp_path / "chords" / "evaluations.jsonl").read_text().splitlines()[0])
     assert header["docking"] == {"revision": REVISION, "contact": "chords"}
-    # The load steps, which with friction are part of the resolution, reach the model and name the run.
-    assert main([*run, "--steps", "20", "--out", str(tmp_path / "steps")]) == 0
-    assert _STEPS[-1] == 20 and DockingParams.steps != 20
+    # The load steps (with friction part of the resolution), the grading and the friction reach the model
+    # and name the run.
+    assert main([*run, "--steps", "20", "--corner-size", "0.25", "--friction", "0", "--out",
+                 str(tmp_path / "steps")]) == 0
+    assert _STEPS[-1] == (20, 0.25, 0.0) != (DockingParams.steps, DockingParams.corner_size, DockingParams.friction)
     header = json.loads((tmp_path / "steps" / "evaluations.jsonl").read_text().splitlines()[0])
-    assert header["docking"] == {"revision": REVISION, "steps": 20}
+    assert header["docking"] == {"revision": REVISION, "steps": 20, "corner_size": 0.25, "friction": 0.0}
 
 
 @pytest.mark.parametrize("argv, message", [
@@ -157,6 +159,8 @@ def test_the_docking_model_options_reach_evaluate_and_identify_the_run(monkeypat
     (["--objective", "docking", "--mesh-size", "-1"], "mesh_size = -1.0 is invalid"),
     (["--objective", "docking", "--steps", "0"], "steps = 0 is invalid; valid range: an integer in [1, inf)"),
     (["--objective", "quadratic", "--steps", "20"], "--steps: objective = 'quadratic' takes no model options"),
+    (["--objective", "docking", "--corner-size", "2"], "corner_size = 2.0 is invalid; valid range: (0, 1] or None"),
+    (["--objective", "docking", "--friction", "-1"], "friction = -1.0 is invalid; valid range: [0, inf)"),
 ])
 def test_bad_model_options_are_refused_before_any_evaluation(tmp_path, capsys, argv, message):
     assert main(["optimize", *argv, "--out", str(tmp_path)]) == 2
