@@ -15,6 +15,8 @@ import sys
 
 from tqdm import tqdm
 
+from puzzlebot.commands.simulate import add_model_arguments, model_options
+
 HELP = "inverse design of the lattice cell sizes with the paper's random search"
 
 LOG_NAME = "evaluations.jsonl"
@@ -49,16 +51,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         parser.add_argument(f"--{name}", type=float, default=None, help=f"{what} in mm (default: {default})")
     parser.add_argument("--current", type=float, default=None,
                         help="docking: SMA supply current, A (default: the model's, 0.5)")
-    parser.add_argument("--mesh-size", type=float, default=None,
-                        help="docking: element size, mm (default: the model's, 0.8)")
-    parser.add_argument("--steps", type=int, default=None,
-                        help="docking: load steps of each solve's ramp (default: the model's, 10); with friction "
-                             "part of the resolution (docs/docking.md)")
-    parser.add_argument("--corner-size", type=float, default=None,
-                        help="docking: grade each mesh to this fraction of --mesh-size at the re-entrant corners "
-                             "and the wires' patch ends (default: uniform; 0.25 costs about 7 times as much)")
-    parser.add_argument("--friction", type=float, default=None,
-                        help="docking: self-contact friction coefficient (default: the model's, 1.0, the paper's)")
+    add_model_arguments(parser, prefix="docking: ")
     parser.add_argument("--contact", choices=("mid-nodes", "chords"), default="mid-nodes",
                         help="docking: self-contact on the polyline through every boundary node (default) or on "
                              "the corner chords, the contact before 2026-12-18 (docs/docking.md); a run log names "
@@ -168,8 +161,7 @@ def _docking_options(args: argparse.Namespace) -> tuple[dict, dict]:
     by another revision of the model, or before revisions were named (2026-12-18), is refused on resume,
     for its evaluations and this run's would not be of one model.
     """
-    given = {k: v for k, v in (("current", args.current), ("mesh_size", args.mesh_size), ("steps", args.steps),
-                               ("corner_size", args.corner_size), ("friction", args.friction)) if v is not None}
+    given = {**({"current": args.current} if args.current is not None else {}), **model_options(args)}
     chords = {"contact": args.contact} if args.contact != "mid-nodes" else {}
     samples = {"samples": args.samples} if args.samples != 1 else {}
     if args.objective != "docking":

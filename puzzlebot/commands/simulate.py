@@ -7,6 +7,32 @@ import argparse
 HELP = "simulate the docking mechanism of a design at a position (objective, clearance, PNG, VTU)"
 
 
+# The `DockingParams` fields that `simulate` and `optimize` both take from the command line, each None
+# (the model's default) unless given.
+MODEL_OPTIONS = ("mesh_size", "corner_size", "steps", "friction")
+
+
+def add_model_arguments(p: argparse.ArgumentParser, prefix: str = "") -> None:
+    """--mesh-size, --corner-size, --steps and --friction (`MODEL_OPTIONS`); `prefix` starts each help text."""
+    p.add_argument("--mesh-size", type=float, default=None,
+                   help=prefix + "element size, mm (default: the model's, 0.8)")
+    p.add_argument("--corner-size", type=float, default=None,
+                   help=prefix + "grade the mesh towards the re-entrant corners and the wires' patch ends, where the "
+                        "stress is singular: the element size there as a fraction of --mesh-size, in (0, 1] (default: "
+                        "a uniform mesh; 0.25, the check of the default's convergence, gives 2.8 times the DOFs and "
+                        "costs about 7 times as much)")
+    p.add_argument("--steps", type=int, default=None,
+                   help=prefix + "load steps of the ramp (default: the model's, 10). With friction they are part of "
+                        "the resolution: refine them with the mesh in a convergence check (docs/docking.md)")
+    p.add_argument("--friction", type=float, default=None,
+                   help=prefix + "self-contact friction coefficient (default: the model's, 1.0, the paper's)")
+
+
+def model_options(args: argparse.Namespace) -> dict:
+    """The `MODEL_OPTIONS` given on the command line, by `DockingParams` field name."""
+    return {name: getattr(args, name) for name in MODEL_OPTIONS if getattr(args, name) is not None}
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     from puzzlebot.cli import add_output_arguments
 
@@ -14,18 +40,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--design", default="5,5,5:5,5,5,5,5",
                    help="row heights and column widths, mm, 'h1,h2,h3:w1,...,w5' (default uniform)")
     p.add_argument("--current", type=float, default=0.5, help="SMA supply current, A (default 0.5)")
-    p.add_argument("--mesh-size", type=float, default=None, help="element size, mm (default: the model's)")
-    p.add_argument("--corner-size", type=float, default=None,
-                   help="grade the mesh towards the re-entrant corners and the wires' patch ends, where the stress "
-                        "is singular: the element size there as a fraction of --mesh-size, in (0, 1] (default: a "
-                        "uniform mesh; 0.25, the check of the default's convergence, gives 2.8 times the DOFs and costs "
-                        "about 7 times as much)")
-    p.add_argument("--steps", type=int, default=None,
-                   help="load steps of the ramp (default: the model's, 10). With friction they are part of the "
-                        "resolution: refine them with the mesh in a convergence check (docs/docking.md)")
+    add_model_arguments(p)
     p.add_argument("--thickness", type=float, default=None, help="out-of-plane thickness, mm (default: the model's)")
-    p.add_argument("--friction", type=float, default=None,
-                   help="self-contact friction coefficient (default 1.0, the paper's)")
     p.add_argument("--contact", choices=("mid-nodes", "chords"), default="mid-nodes",
                    help="self-contact on the polyline through every boundary node (default) or on the chords "
                         "between element corners, which bent beams cross by up to a third of their thickness "
@@ -53,12 +69,11 @@ def params_from_args(args: argparse.Namespace):
 
     from models.docking import DockingParams
 
-    p = DockingParams(current=args.current, load=args.load, contact_mid_nodes=args.contact == "mid-nodes")
-    for name, value in (("mesh_size", args.mesh_size), ("thickness", args.thickness), ("friction", args.friction),
-                        ("corner_size", args.corner_size), ("steps", args.steps)):
-        if value is not None:
-            p = replace(p, **{name: value})
-    return p
+    given = model_options(args)
+    if args.thickness is not None:
+        given["thickness"] = args.thickness
+    return replace(DockingParams(current=args.current, load=args.load, contact_mid_nodes=args.contact == "mid-nodes"),
+                   **given)
 
 
 def run(args: argparse.Namespace) -> dict:
