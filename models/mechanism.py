@@ -57,6 +57,17 @@ class MechanismParams:
     """Heights of the SMA wires, as fractions of the lattice height above its bottom edge."""
     patch_length: float = 1.5
     """Length of the tab's side taken by each rigid load patch, mm."""
+    wire_offsets: tuple[tuple[float, float], ...] | None = None
+    """Per wire, the (left, right) shift of its anchors along the tab's axis from `wire_heights`, mm (+ up):
+    a wire out of its routing channel on one side, which the paper blames for a reversed buckling of the
+    upper position's top edge. None: every wire level."""
+
+    def __post_init__(self):
+        if self.wire_offsets is not None:
+            shape = np.shape(self.wire_offsets)
+            if shape != (len(self.wire_heights), 2) or not np.all(np.isfinite(self.wire_offsets)):
+                raise ParameterError("wire_offsets", self.wire_offsets,
+                                     f"{len(self.wire_heights)} finite (left, right) pairs in mm, one per wire")
 
 
 @dataclass(frozen=True)
@@ -144,7 +155,7 @@ class Mechanism:
     u_des: np.ndarray
     """(6,) desired x-displacement at the markers (sides turned vertical), mm."""
     wire_y: np.ndarray
-    """Heights of the wires, mm."""
+    """Nominal heights of the wires (their anchors before `MechanismParams.wire_offsets`), mm."""
     wire_ends: np.ndarray
     """(wires, 2, 2): the left and right end of each wire on the tab's outer sides, mm."""
     patches: tuple[tuple[LineString, LineString], ...]
@@ -181,11 +192,15 @@ def build_mechanism(design: Design, position: str, params: MechanismParams = Mec
             why=f"the {spec.L:g} x {spec.H:g} mm lattice leaves {min(margin):.3g} mm of shell beside its lower corners "
                 f"in the {position} tab (need {params.min_side_shell:g} mm); enlarge the edge or C")
     wire_y = y_bot + np.asarray(params.wire_heights) * spec.H
+    offsets = np.zeros((len(wire_y), 2)) if params.wire_offsets is None else np.asarray(params.wire_offsets, float)
     ends, patches = [], []
-    for y in wire_y:
-        a, b = tab.width_at(y)
-        ends.append([(a, y), (b, y)])
-        patches.append(tuple(_side_patch(tab_poly, x, y, params.patch_length) for x in (a, b)))
+    for y, (dl, dr) in zip(wire_y, offsets):
+        if not (0 < min(y + dl, y + dr) and max(y + dl, y + dr) < tab.tip[:, 1].min()):
+            raise ParameterError("wire_offsets", params.wire_offsets,
+                                 f"anchors within (0, {tab.tip[:, 1].min():.3g}) mm of the neck in the {position} tab")
+        (a, _), (_, b) = tab.width_at(y + dl), tab.width_at(y + dr)
+        ends.append([(a, y + dl), (b, y + dr)])
+        patches.append(tuple(_side_patch(tab_poly, x, yy, params.patch_length) for x, yy in ((a, y + dl), (b, y + dr))))
     lattice = affinity.translate(lattice_region(design, spec), x_left, y_bot)
     region = outline_through(tab_poly, _ends(patches)).difference(_clean(frame.difference(lattice)))
     if region.geom_type != "Polygon":

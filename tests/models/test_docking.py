@@ -239,6 +239,32 @@ def test_pair_clearances_follow_eq6():
     assert up.mechanism.tab.female_neck_width < np.ptp(up.mechanism.tab.outline[:, 0])
 
 
+def test_a_wire_offset_moves_only_that_anchor_along_the_side_and_lengthens_the_wire_by_its_tilt():
+    level = build_mechanism(Design.uniform(), "upper")
+    tilted = build_mechanism(Design.uniform(), "upper", MechanismParams(wire_offsets=((0.0, 0.0), (0.3, 0.0))))
+    assert np.array_equal(tilted.wire_ends[0], level.wire_ends[0]) and np.array_equal(tilted.wire_ends[1, 1],
+                                                                                      level.wire_ends[1, 1])
+    left = tilted.wire_ends[1, 0]
+    assert left[1] == pytest.approx(level.wire_y[1] + 0.3, abs=1e-12)
+    assert tilted.tab.polygon.exterior.distance(shapely.Point(left)) < 1e-9  # still on the tab's side
+    # the side leans outward going up, so the raised anchor sits further out; the wire spans the tilted chord
+    assert left[0] < level.wire_ends[1, 0, 0]
+    assert tilted.wire_lengths[1] == pytest.approx(np.hypot(*(tilted.wire_ends[1, 1] - left)), rel=1e-12)
+    patch = tilted.patches[1][0]
+    assert patch.length == pytest.approx(MechanismParams().patch_length, rel=1e-9)
+    assert patch.interpolate(0.5, normalized=True).distance(shapely.Point(left)) < 1e-9
+    assert np.array_equal(build_mechanism(Design.uniform(), "upper",
+                                          MechanismParams(wire_offsets=((0, 0), (0, 0)))).wire_ends, level.wire_ends)
+
+
+@pytest.mark.parametrize("offsets, match", [(((0.3, 0.0),), "2 finite"), (((0, 0), (0, float("nan"))), "2 finite"),
+                                            (((0, 0), (30.0, 0)), "anchors within")])
+def test_bad_wire_offsets_are_rejected_with_the_input_and_its_range(offsets, match):
+    with pytest.raises(ParameterError, match="wire_offsets") as err:
+        build_mechanism(Design.uniform(), "upper", MechanismParams(wire_offsets=offsets))
+    assert match in str(err.value)
+
+
 def test_a_lattice_that_does_not_fit_the_tab_is_rejected():
     small = MechanismParams(topology=TopologyParams(edge=150.0))
     with pytest.raises(ParameterError, match="lattice"):
