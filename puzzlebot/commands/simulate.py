@@ -46,6 +46,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="self-contact on the polyline through every boundary node (default) or on the chords "
                         "between element corners, which bent beams cross by up to a third of their thickness "
                         "(the model before 2026-12-18; docs/docking.md)")
+    p.add_argument("--wire-offsets", default=None, metavar="L,R:L,R",
+                   help="shift each wire's left and right anchor along the tab's side, mm (+ up), lower wire first: "
+                        "a wire out of its channel on one side, e.g. 0,0:0.3,0 (default: level wires)")
     p.add_argument("--load", choices=("sma", "distributed"), default="sma",
                    help="SMA wires (default) or the same force spread along the tab's sides")
     p.add_argument("--mesh-spread", action="store_true",
@@ -64,6 +67,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_output_arguments(p, default_out="runs/simulate")
 
 
+def parse_wire_offsets(text: str) -> tuple[tuple[float, float], ...]:
+    """'L,R:L,R' (mm, one pair per wire) as `MechanismParams.wire_offsets`."""
+    from models.errors import ParameterError
+
+    try:
+        pairs = tuple(tuple(float(v) for v in pair.split(",")) for pair in text.split(":"))
+    except ValueError:
+        pairs = ()
+    if not pairs or any(len(pair) != 2 for pair in pairs):
+        raise ParameterError("--wire-offsets", text, "'L,R:L,R', a left and a right offset in mm per wire")
+    return pairs
+
+
 def params_from_args(args: argparse.Namespace):
     from dataclasses import replace
 
@@ -72,6 +88,8 @@ def params_from_args(args: argparse.Namespace):
     given = model_options(args)
     if args.thickness is not None:
         given["thickness"] = args.thickness
+    if args.wire_offsets is not None:
+        given["mechanism"] = replace(DockingParams().mechanism, wire_offsets=parse_wire_offsets(args.wire_offsets))
     return replace(DockingParams(current=args.current, load=args.load, contact_mid_nodes=args.contact == "mid-nodes"),
                    **given)
 

@@ -343,6 +343,13 @@ def test_simulate_cli_contract_and_its_spreads(tmp_path, capsys):
     assert params_from_args(build_parser().parse_args(["simulate", "--corner-size", "0.25"])).corner_size == 0.25
     assert params_from_args(build_parser().parse_args(["simulate", "--steps", "20"])).steps == 20
     assert params_from_args(build_parser().parse_args(["simulate"])).steps == DockingParams.steps
+    tilted = params_from_args(build_parser().parse_args(["simulate", "--wire-offsets", "0,0:0.3,-0.1"]))
+    assert tilted.mechanism.wire_offsets == ((0.0, 0.0), (0.3, -0.1)) and tilted.mechanism.topology == TopologyParams()
+    assert params_from_args(build_parser().parse_args(["simulate"])).mechanism.wire_offsets is None
+    assert main(["simulate", "--wire-offsets", "0.3", "--out", str(out)]) == 2
+    assert "--wire-offsets = '0.3' is invalid" in capsys.readouterr().err
+    assert main(["simulate", "--wire-offsets", "0,0:0,0:0,0", "--out", str(out)]) == 2
+    assert "2 finite (left, right) pairs" in capsys.readouterr().err
     with pytest.raises(ParameterError, match="steps = 2.5"):
         DockingParams(steps=2.5)
     with pytest.raises(ParameterError, match=r"factors = \(0.9, 1.1\).*include 1.0"):
