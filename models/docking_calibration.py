@@ -84,6 +84,7 @@ class Physics:
     gain: float = 1.0
     imbalance: float = 0.0
     wire_shift: float = 0.0
+    wire_tilt: float = 0.0
     c20: float = 0.0
     plane_strain: bool = False
     gravity: tuple[float, float] = (0.0, 0.0)
@@ -102,7 +103,8 @@ def physics_of(values: dict, position: str, design, currents, mesh_size: float, 
                    currents=tuple(float(c) for c in np.atleast_1d(currents)),
                    mesh_size=float(mesh_size), order=int(order), beam_offset=v["beam_thickness.offset_mm"],
                    shell_offset=v["shell_thickness.offset_mm"], gain=v["sma_gain.gain"],
-                   imbalance=v["wire_imbalance.d"], wire_shift=v["wire_shift.dy_mm"], c20=v["stiffening.c20_mpa"],
+                   imbalance=v["wire_imbalance.d"], wire_shift=v["wire_shift.dy_mm"],
+                   wire_tilt=v["wire_tilt.dy_mm"], c20=v["stiffening.c20_mpa"],
                    plane_strain=v["plane_strain.on"] > 0.5, gravity=(v["gravity.gx_g"], v["gravity.gy_g"]),
                    friction=v["substrate_friction.mu"], extra_force=tuple(extra_force))
 
@@ -202,7 +204,8 @@ def _solve(ph: Physics):
     heights = base.mechanism.wire_heights
     mp = replace(base.mechanism, lattice=replace(spec, t=spec.t + ph.beam_offset),
                  shell=base.mechanism.shell + ph.shell_offset,
-                 wire_heights=(heights[0], heights[1] + ph.wire_shift / spec.H))
+                 wire_heights=(heights[0], heights[1] + ph.wire_shift / spec.H),
+                 wire_offsets=((0.0, 0.0), (ph.wire_tilt, 0.0)) if ph.wire_tilt else None)
     mech = build_mechanism(Design.from_vector(ph.design, mp.lattice), ph.position, mp)
     ends = [np.asarray(line.interpolate(f, normalized=True).coords[0]) for a, b in mech.patches for line in (a, b)
             for f in np.linspace(0.0, 1.0, PATCH_VERTICES + 2)]

@@ -63,6 +63,9 @@ REGISTRY: tuple[Effect, ...] = (
            (Param("d", "1", 0.0, (-0.5, 0.5), 0.1),)),
     Effect("wire_shift", "the upper wire left its routing channel: its load point on the sides moved up (+) or down",
            (Param("dy_mm", "mm", 0.0, (-2.0, 1.5), 0.5),)),
+    Effect("wire_tilt", "the upper wire left its routing channel on one side: its left anchor moved up (+) or "
+                        "down the side, its right one stayed (the paper's reversed buckling of the top edge)",
+           (Param("dy_mm", "mm", 0.0, (-2.0, 1.5), 0.5),)),
     Effect("stiffening", "material stiffens beyond Neo-Hookean: Yeoh C20 with C10 kept",
            (Param("c20_mpa", "MPa", 0.0, (0.0, 0.3), 0.05),)),
     Effect("plane_strain", "the module's thickness acts as plane strain (compressible, nu = 0.45) "

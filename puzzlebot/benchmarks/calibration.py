@@ -27,6 +27,7 @@ REALISTIC = {
     "sma_gain": {"sma_gain.gain": 0.85},                          # coil batch / ambient temperature
     "wire_imbalance": {"wire_imbalance.d": 0.2},                  # wire lengths off by ~ 20 %
     "wire_shift": {"wire_shift.dy_mm": 1.0},                      # a wire out of its channel
+    "wire_tilt": {"wire_tilt.dy_mm": 1.0},                        # ... on one side only
     "stiffening": {"stiffening.c20_mpa": 0.15},
     "plane_strain": {"plane_strain.on": 1.0},
     "gravity": {"gravity.gx_g": 1.0, "gravity.gy_g": 0.0},        # specimen standing on its side

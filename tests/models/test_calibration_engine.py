@@ -128,7 +128,7 @@ def test_error_summary_is_the_mean_of_marker_error_norms():
 
 def test_registry_holds_the_required_effects_with_off_inside_bounds():
     names = {e.name for e in REGISTRY}
-    assert {"beam_thickness", "shell_thickness", "sma_gain", "wire_imbalance", "wire_shift", "stiffening",
+    assert {"beam_thickness", "shell_thickness", "sma_gain", "wire_imbalance", "wire_shift", "wire_tilt", "stiffening",
             "plane_strain", "gravity", "substrate_friction", "camera_scale", "camera_rotation",
             "camera_offset"} <= names
     for e in describe():
