@@ -11,7 +11,7 @@ optimizer: plain arguments in, a small dict out, failures as a status.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 import shapely
@@ -19,8 +19,8 @@ import shapely
 import fem
 from fem.contact import BarrierContact, barrier_stiffness
 from models.errors import ParameterError
-from models.lattice import Design, DesignError, check_design
-from models.mechanism import Mechanism, MechanismParams, build_mechanism, reentrant_corners
+from models.lattice import Design, DesignError, LatticeSpec, check_design
+from models.mechanism import Mechanism, MechanismParams, TopologyParams, build_mechanism, reentrant_corners
 from models.sma import SMAParams, wire_forces
 
 REVISION = 3
@@ -273,6 +273,40 @@ def simulate(design: Design, position: str, params: DockingParams = DockingParam
                       marker_u=_interpolate(mesh, u, mech.markers),
                       tip_inward=np.array([u[left, 0], -u[right, 0]]), max_width=float(np.ptp(x_def)),
                       seconds={"mesh": t_mesh, "solve": t_solve, "total": time.perf_counter() - t0})
+
+
+def model_record(params: DockingParams) -> dict:
+    """Every option of the forward model, JSON-ready, by `DockingParams` field (units in their docs), with the
+    model's `REVISION` and the material's class: what a result file needs to be re-run (`params_from_record`)."""
+    return {"revision": REVISION, "material_model": type(params.material).__name__} | asdict(params)
+
+
+def params_from_record(record: dict) -> DockingParams:
+    """The `DockingParams` of a `model_record` (e.g. read back from `simulate`'s JSON, `"model"`).
+
+    A record of another model revision is refused: its options would not give its numbers here.
+    """
+    r = _tuples(record)
+    if r.get("revision") != REVISION:
+        raise ParameterError("revision", r.get("revision"), f"{REVISION}, this model's (models.docking.REVISION)")
+    try:
+        mech = dict(r["mechanism"])
+        mechanism = MechanismParams(topology=TopologyParams(**mech.pop("topology")),
+                                    lattice=LatticeSpec(**mech.pop("lattice")), **mech)
+        material = getattr(fem, r["material_model"])(**r["material"])
+        rest = {k: v for k, v in r.items() if k not in ("revision", "material_model", "mechanism", "sma", "material")}
+        return DockingParams(mechanism=mechanism, sma=SMAParams(**r["sma"]), material=material, **rest)
+    except (KeyError, TypeError, AttributeError) as err:
+        raise ParameterError("record", f"{err.__class__.__name__}: {err}", "a dict written by model_record") from None
+
+
+def _tuples(value):
+    """JSON's lists back into the tuples of the parameter dataclasses, at every depth."""
+    if isinstance(value, dict):
+        return {k: _tuples(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return tuple(_tuples(v) for v in value)
+    return value
 
 
 def summary(sim: Simulation) -> dict:

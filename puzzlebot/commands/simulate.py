@@ -96,7 +96,7 @@ def params_from_args(args: argparse.Namespace):
 
 def run(args: argparse.Namespace) -> dict:
     from fem.io import write_vtu
-    from models.docking import check_samples, current_spread, mesh_spread, sampled, simulate, summary
+    from models.docking import check_samples, current_spread, mesh_spread, model_record, sampled, simulate, summary
     from models.figures import plot_mechanism
     from models.lattice import Design
     from puzzlebot.io import write_json_atomic
@@ -105,7 +105,7 @@ def run(args: argparse.Namespace) -> dict:
     check_samples(args.samples)  # a bad count fails before any solve
     sim = simulate(design, args.position, params)
     out = args.out
-    result = summary(sim)
+    result = summary(sim) | {"model": model_record(params)}
     if args.mesh_spread:
         spread = mesh_spread(design, args.position, params, solved=sim)
         result.update({"mesh_spread": spread["relative_spread"], "mesh_spread_sizes_mm": spread["mesh_sizes_mm"],

@@ -7,9 +7,10 @@ import numpy as np
 import pytest
 import shapely
 
-from models.docking import (DockingParams, _interpolate, coarse, contact_potentials, current_changes, current_spread,
-                            evaluate, marker_spread, mesh_mechanism, mesh_spread, objective, pair_clearances, sampled,
-                            simulate, states)
+from fem import NeoHookean
+from models.docking import (REVISION, DockingParams, _interpolate, coarse, contact_potentials, current_changes,
+                            current_spread, evaluate, marker_spread, mesh_mechanism, mesh_spread, model_record,
+                            objective, pair_clearances, params_from_record, sampled, simulate, states)
 from models.lattice import Design, DesignError
 from models.mechanism import POSITIONS, MechanismParams, TopologyParams, build_mechanism, male_tab, reentrant_corners
 from models.errors import ParameterError
@@ -265,6 +266,22 @@ def test_bad_wire_offsets_are_rejected_with_the_input_and_its_range(offsets, mat
     assert match in str(err.value)
 
 
+def test_a_model_record_read_back_from_json_rebuilds_the_parameters_and_refuses_another_revision():
+    import json
+
+    params = DockingParams(current=0.3, steps=20, corner_size=0.25, friction=0.5, wire_gains=(1.1, 0.9),
+                           material=NeoHookean(c10=0.1, plane="strain", d1=0.5),
+                           mechanism=MechanismParams(wire_offsets=((0.0, 0.0), (0.3, -0.1)), shell=1.2,
+                                                     topology=TopologyParams(edge=200.0)))
+    record = json.loads(json.dumps(model_record(params)))
+    assert record["mechanism"]["wire_offsets"] == [[0.0, 0.0], [0.3, -0.1]] and record["material_model"] == "NeoHookean"
+    assert params_from_record(record) == params and params_from_record(record) != DockingParams()
+    with pytest.raises(ParameterError, match=f"revision = {REVISION - 1} is invalid"):
+        params_from_record({**record, "revision": REVISION - 1})
+    with pytest.raises(ParameterError, match="unexpected keyword argument 'mesh'"):
+        params_from_record({**record, "mesh": 0.4})
+
+
 def test_a_lattice_that_does_not_fit_the_tab_is_rejected():
     small = MechanismParams(topology=TopologyParams(edge=150.0))
     with pytest.raises(ParameterError, match="lattice"):
@@ -302,12 +319,16 @@ def test_simulate_cli_contract_and_its_spreads(tmp_path, capsys):
     assert {"objective", "clearance_mm", "max_tab_width_mm", "converged", "seconds", "dofs"} <= set(res)
     assert res["converged"] and res["objective"] > 0 and res["dofs"] > 10_000  # the default resolution
     assert (out / "mechanism_upper.png").stat().st_size > 0 and (out / "mechanism_upper.vtu").stat().st_size > 0
+    # the result file names the model that made it, and rebuilds it
+    saved = json.loads((out / "simulate_upper.json").read_text())
+    assert saved["model"]["revision"] == REVISION and params_from_record(saved["model"]) == DockingParams()
     # Short of any snap-through the objective is smooth in the element size: 40.976 / 40.980 / 40.993 mm^2
     # at 0.78 / 0.80 / 0.82 mm for the lower position at 0.3 A (0.04 %; 2.3 % at 0.5 A, through a cascade),
     # and in the current: a millionth of it moves the objective by about a millionth (percents at 0.5 A).
     assert main(["simulate", "--position", "lower", "--current", "0.3", "--mesh-spread", "--current-spread",
                  "--samples", "3", "--out", str(out), "--json"]) == 0
     res = json.loads(capsys.readouterr().out)
+    assert params_from_record(res["model"]) == DockingParams(current=0.3)
     assert res["mesh_spread_sizes_mm"] == pytest.approx([0.78, 0.8, 0.82])
     assert res["mesh_spread_objectives"][1] == pytest.approx(res["objective"])
     assert 0 < res["mesh_spread"] < 0.005, res["mesh_spread_objectives"]
