@@ -384,6 +384,47 @@ def current_spread(design: Design, position: str, params: DockingParams = Dockin
     return {"currents_a": currents, "objectives": objectives, **spreads}
 
 
+WIRE_TOLERANCE = 0.3
+"""mm: how far `wire_spread` moves each wire anchor along the tab's side. A 0.3 mm move of one anchor of
+the upper wire picks which way the uniform upper design's top sways at 0.5 A on every mesh tried, 0.1 mm
+does not (docs/docking.md): about the play of a wire in a moulded channel."""
+
+
+def wire_spread(design: Design, position: str, params: DockingParams = DockingParams(),
+                offset: float = WIRE_TOLERANCE, solved: Simulation | None = None) -> dict:
+    """How much of an objective the wires' placement decides: the design solved with level wires (at
+    `params`' offsets) and with each anchor of each wire moved by -/+ `offset` mm along the side, one at
+    a time (1 + 4 x wires solves).
+
+    The paper traced a reversed buckling of its upper specimens' top edge to wires out of their channels.
+    The uniform upper design at 0.5 A on the default mesh: 12.05 level; 11.93-12.49 for the lower wire's
+    four moves; 13.81 with the upper wire's left anchor 0.3 mm up, where the top swayed the other way
+    (1.3-1.8 mm at the top markers), 11.94-12.84 for its other three: a spread of 15.6 %, 0.75 mm at the
+    markers, two states. Below the snap the objective is smooth in the offsets, and still moves by
+    percents (lower at 0.3 A: 12.4 %, 0.13 mm at the markers).
+    solved: the simulation at `params` if there is one already (it is not solved again).
+    Returns the offsets of each solve ((wires, 2) mm, level first), their objectives (None for a failed
+    solve), the relative spread, (max - min) / the level objective, `marker_spread` against the level
+    solve, mm, and the `states` the solves reached (indices; each None unless every solve converged).
+    """
+    if not 0 < offset < 5:
+        raise ParameterError("offset", offset, "(0, 5) mm")
+    mech = params.mechanism
+    base = np.zeros((len(mech.wire_heights), 2)) if mech.wire_offsets is None else np.asarray(mech.wire_offsets)
+    offsets = [base]
+    for wire in range(len(base)):
+        for side in (0, 1):
+            for sign in (-1.0, 1.0):
+                moved = base.copy()
+                moved[wire, side] += sign * offset
+                offsets.append(moved)
+    variants = [replace(params, mechanism=replace(mech, wire_offsets=tuple(map(tuple, o.tolist()))))
+                for o in offsets]
+    variants[0] = params
+    objectives, spreads = _spread(design, position, variants, 0, solved)
+    return {"wire_offsets_mm": [o.tolist() for o in offsets], "objectives": objectives, **spreads}
+
+
 def _solve_variants(design: Design, position: str, variants: list, default: int,
                     solved: Simulation | None) -> list[Simulation]:
     """The design solved under each of `variants` (params); `solved` stands in for the one at index `default`."""

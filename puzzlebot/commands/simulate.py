@@ -59,6 +59,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="also solve at 1 -/+ 1e-6 x the current and report the objective's relative spread: "
                         "and the largest mean move of the six markers, mm: how much of it the solver's path decides "
                         "(large where the lattice snapped through)")
+    p.add_argument("--wire-spread", action="store_true",
+                   help="also solve with each anchor of each wire moved -/+ 0.3 mm along the tab's side, one at a "
+                        "time, and report the objective's relative spread, the markers' largest mean move, mm, and "
+                        "the states: how much of it the wires' placement decides (a wire out of its channel turned "
+                        "the paper's upper top edge the other way)")
     p.add_argument("--samples", type=int, default=1,
                    help="also solve at SAMPLES - 1 currents drawn within +-0.1 %% of --current and report the "
                         "objective's mean and standard error (where the lattice snapped through, the number that "
@@ -96,7 +101,8 @@ def params_from_args(args: argparse.Namespace):
 
 def run(args: argparse.Namespace) -> dict:
     from fem.io import write_vtu
-    from models.docking import check_samples, current_spread, mesh_spread, model_record, sampled, simulate, summary
+    from models.docking import (check_samples, current_spread, mesh_spread, model_record, sampled, simulate, summary,
+                                wire_spread)
     from models.figures import plot_mechanism
     from models.lattice import Design
     from puzzlebot.io import write_json_atomic
@@ -106,17 +112,16 @@ def run(args: argparse.Namespace) -> dict:
     sim = simulate(design, args.position, params)
     out = args.out
     result = summary(sim) | {"model": model_record(params)}
-    if args.mesh_spread:
-        spread = mesh_spread(design, args.position, params, solved=sim)
-        result.update({"mesh_spread": spread["relative_spread"], "mesh_spread_sizes_mm": spread["mesh_sizes_mm"],
-                       "mesh_spread_objectives": spread["objectives"],
-                       "mesh_spread_marker_mm": spread["marker_spread_mm"], "mesh_spread_states": spread["states"]})
-    if args.current_spread:
-        spread = current_spread(design, args.position, params, solved=sim)
-        result.update({"current_spread": spread["relative_spread"], "current_spread_currents_a": spread["currents_a"],
-                       "current_spread_objectives": spread["objectives"],
-                       "current_spread_marker_mm": spread["marker_spread_mm"],
-                       "current_spread_states": spread["states"]})
+    # each spread: the flag, its name (the JSON keys' prefix), the function, and its axis' key there and here
+    for flag, name, spread_of, axis, label in (
+            (args.mesh_spread, "mesh_spread", mesh_spread, "mesh_sizes_mm", "sizes_mm"),
+            (args.current_spread, "current_spread", current_spread, "currents_a", "currents_a"),
+            (args.wire_spread, "wire_spread", wire_spread, "wire_offsets_mm", "offsets_mm")):
+        if flag:
+            spread = spread_of(design, args.position, params, solved=sim)
+            result.update({name: spread["relative_spread"], f"{name}_{label}": spread[axis],
+                           f"{name}_objectives": spread["objectives"], f"{name}_marker_mm": spread["marker_spread_mm"],
+                           f"{name}_states": spread["states"]})
     if args.samples > 1:
         mean = sampled(design, args.position, params, args.samples, solved=sim)
         result.update({"sampled_objective": mean["objective"], "sampled_objective_sem": mean["objective_sem"],

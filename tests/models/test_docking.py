@@ -10,7 +10,8 @@ import shapely
 from fem import NeoHookean
 from models.docking import (REVISION, DockingParams, _interpolate, coarse, contact_potentials, current_changes,
                             current_spread, evaluate, marker_spread, mesh_mechanism, mesh_spread, model_record,
-                            objective, pair_clearances, params_from_record, sampled, simulate, states)
+                            objective, pair_clearances, params_from_record, sampled, simulate, states, wire_spread,
+                            WIRE_TOLERANCE)
 from models.lattice import Design, DesignError
 from models.mechanism import POSITIONS, MechanismParams, TopologyParams, build_mechanism, male_tab, reentrant_corners
 from models.errors import ParameterError
@@ -326,9 +327,13 @@ def test_simulate_cli_contract_and_its_spreads(tmp_path, capsys):
     # at 0.78 / 0.80 / 0.82 mm for the lower position at 0.3 A (0.04 %; 2.3 % at 0.5 A, through a cascade),
     # and in the current: a millionth of it moves the objective by about a millionth (percents at 0.5 A).
     assert main(["simulate", "--position", "lower", "--current", "0.3", "--mesh-spread", "--current-spread",
-                 "--samples", "3", "--out", str(out), "--json"]) == 0
+                 "--wire-spread", "--samples", "3", "--out", str(out), "--json"]) == 0
     res = json.loads(capsys.readouterr().out)
     assert params_from_record(res["model"]) == DockingParams(current=0.3)
+    assert len(res["wire_spread_offsets_mm"]) == 9 and res["wire_spread_objectives"][0] == res["objective"]
+    # A 0.3 mm move of one wire anchor moves it by far more than the mesh or the current do: 12.4 %, 0.133 mm
+    # at the markers (38.47-43.50 mm^2 about 40.53), still one state.
+    assert 0.05 < res["wire_spread"] < 0.2 and res["wire_spread_states"] == [list(range(9))]
     assert res["mesh_spread_sizes_mm"] == pytest.approx([0.78, 0.8, 0.82])
     assert res["mesh_spread_objectives"][1] == pytest.approx(res["objective"])
     assert 0 < res["mesh_spread"] < 0.005, res["mesh_spread_objectives"]
@@ -377,6 +382,27 @@ def test_simulate_cli_contract_and_its_spreads(tmp_path, capsys):
         mesh_spread(Design.uniform(), "upper", COARSE, factors=(0.9, 1.1))
     with pytest.raises(ParameterError, match=r"changes = \(0.5,\).*\(-0.5, 0.5\) that include 0.0"):
         current_spread(Design.uniform(), "upper", COARSE, changes=(0.5,))
+
+
+def test_below_the_snap_the_objective_is_smooth_in_each_wire_anchor_and_a_moved_anchor_moves_it_by_percents():
+    """Coarse model, 0.3 A, short of any snap. Measured 2026-12-18: a 0.3 mm move of one anchor changes the
+    lower position's objective (44.01) by 1.0-1.6 mm^2 and the upper's (26.44) by 0.3-0.8: a spread of
+    6.8 / 5.9 %, 0.075 mm at the markers, one state. Each anchor's -/+ pair lies on either side of the
+    level objective, as a smooth response does."""
+    for position in POSITIONS:
+        level = solved(position, params=replace(COARSE, current=0.3))
+        spread = wire_spread(Design.uniform(), position, replace(COARSE, current=0.3), solved=level)
+        offsets, objectives = np.asarray(spread["wire_offsets_mm"]), spread["objectives"]
+        assert objectives[0] == level.objective and np.array_equal(offsets[0], np.zeros((2, 2)))
+        # every anchor moved once each way, and nothing else
+        moved = offsets[1:].reshape(-1, 4) != 0
+        assert (moved.sum(axis=1) == 1).all() and sorted(np.argmax(moved, axis=1).tolist()) == [0, 0, 1, 1, 2, 2, 3, 3]
+        assert sorted(np.abs(offsets[1:]).sum(axis=(1, 2)).tolist()) == pytest.approx([WIRE_TOLERANCE] * 8)
+        for lower, upper in zip(objectives[1::2], objectives[2::2]):  # -offset, then +offset, of one anchor
+            assert (lower - level.objective) * (upper - level.objective) < 0, objectives
+        assert 0.02 < spread["relative_spread"] < 0.15 and spread["states"] == [list(range(9))]
+    with pytest.raises(ParameterError, match="offset = 0 is invalid"):
+        wire_spread(Design.uniform(), "upper", COARSE, offset=0)
 
 
 def test_a_sampled_objective_solves_at_the_currents_it_reports_and_averages_them():
