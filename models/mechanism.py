@@ -64,10 +64,15 @@ class MechanismParams:
 
     def __post_init__(self):
         if self.wire_offsets is not None:
-            shape = np.shape(self.wire_offsets)
-            if shape != (len(self.wire_heights), 2) or not np.all(np.isfinite(self.wire_offsets)):
+            try:
+                offsets = np.asarray(self.wire_offsets, dtype=float)
+            except (TypeError, ValueError):
+                offsets = np.empty(0)
+            if offsets.shape != (len(self.wire_heights), 2) or not np.all(np.isfinite(offsets)):
                 raise ParameterError("wire_offsets", self.wire_offsets,
                                      f"{len(self.wire_heights)} finite (left, right) pairs in mm, one per wire")
+            # as tuples of floats, whatever sequence was given: the parameters stay hashable and comparable
+            object.__setattr__(self, "wire_offsets", tuple(map(tuple, offsets.tolist())))
 
 
 @dataclass(frozen=True)

@@ -257,9 +257,14 @@ def test_a_wire_offset_moves_only_that_anchor_along_the_side_and_lengthens_the_w
     assert patch.interpolate(0.5, normalized=True).distance(shapely.Point(left)) < 1e-9
     assert np.array_equal(build_mechanism(Design.uniform(), "upper",
                                           MechanismParams(wire_offsets=((0, 0), (0, 0)))).wire_ends, level.wire_ends)
+    # any sequence of pairs is taken, and kept as tuples of floats (hashable, equal to the same given as tuples)
+    assert MechanismParams(wire_offsets=[[0, 0], [0.3, 0]]) == MechanismParams(wire_offsets=((0.0, 0.0), (0.3, 0.0)))
+    assert hash(MechanismParams(wire_offsets=np.array([[0, 0], [0.3, 0]]))) == hash(
+        MechanismParams(wire_offsets=((0.0, 0.0), (0.3, 0.0))))
 
 
 @pytest.mark.parametrize("offsets, match", [(((0.3, 0.0),), "2 finite"), (((0, 0), (0, float("nan"))), "2 finite"),
+                                            (((0, 0), (0.3,)), "2 finite"), ("up", "2 finite"),
                                             (((0, 0), (30.0, 0)), "anchors within")])
 def test_bad_wire_offsets_are_rejected_with_the_input_and_its_range(offsets, match):
     with pytest.raises(ParameterError, match="wire_offsets") as err:
