@@ -407,6 +407,14 @@ def wire_spread(design: Design, position: str, params: DockingParams = DockingPa
     solve), the relative spread, (max - min) / the level objective, `marker_spread` against the level
     solve, mm, and the `states` the solves reached (indices; each None unless every solve converged).
     """
+    offsets, variants = wire_variants(params, offset)
+    objectives, spreads = _spread(design, position, variants, 0, solved)
+    return {"wire_offsets_mm": offsets, "objectives": objectives, **spreads}
+
+
+def wire_variants(params: DockingParams, offset: float = WIRE_TOLERANCE) -> tuple[list, list[DockingParams]]:
+    """`params` itself, then with each anchor of each wire moved by -/+ `offset` mm along the side, one at a
+    time (wire by wire, left then right): the offsets ((wires, 2) mm, as lists) and the parameters."""
     if not 0 < offset < 5:
         raise ParameterError("offset", offset, "(0, 5) mm")
     mech = params.mechanism
@@ -418,11 +426,8 @@ def wire_spread(design: Design, position: str, params: DockingParams = DockingPa
                 moved = base.copy()
                 moved[wire, side] += sign * offset
                 offsets.append(moved)
-    variants = [replace(params, mechanism=replace(mech, wire_offsets=tuple(map(tuple, o.tolist()))))
-                for o in offsets]
-    variants[0] = params
-    objectives, spreads = _spread(design, position, variants, 0, solved)
-    return {"wire_offsets_mm": [o.tolist() for o in offsets], "objectives": objectives, **spreads}
+    variants = [params] + [replace(params, mechanism=replace(mech, wire_offsets=o.tolist())) for o in offsets[1:]]
+    return [o.tolist() for o in offsets], variants
 
 
 def _solve_variants(design: Design, position: str, variants: list, default: int,

@@ -65,6 +65,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="docking: after the search, solve the best design and X0 again at half the element "
                              "size and report both ('half_mesh'): a search on one mesh favours the designs that "
                              "mesh errs low on (docs/docking.md)")
+    parser.add_argument("--check-wire-spread", action="store_true",
+                        help="docking: after the search, solve the best design and X0 with each wire anchor moved "
+                             "-/+ 0.3 mm along the tab's side in turn and report both ('wire_spread'), and under how "
+                             "many of the offsets the best still beats X0: whether its gain survives the wires' "
+                             "placement in a specimen (docs/docking.md)")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
     parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
                         help="local worker processes; 1 evaluates in this process (default: %(default)s)")
@@ -96,6 +101,9 @@ def run(args: argparse.Namespace) -> dict:
     if args.check_half_mesh and args.objective != "docking":
         raise ValueError(f"--check-half-mesh: objective = {args.objective!r} has no mesh; valid: objective = "
                          "'docking'")
+    if args.check_wire_spread and args.objective != "docking":
+        raise ValueError(f"--check-wire-spread: objective = {args.objective!r} has no wires; valid: objective = "
+                         "'docking'")
     docking_options, run_info = _docking_options(args)
     objective = make_objective(args.objective, position=args.position, constraints=constraints,
                                sleep=args.sleep, docking_options=docking_options)
@@ -110,6 +118,8 @@ def run(args: argparse.Namespace) -> dict:
                            run_info=run_info, progress=bar)
         half_mesh = check_half_mesh(args.position, docking_options, res.best_x, constraints.x0(), executor,
                                     args.timeout) if args.check_half_mesh else None
+        wires = check_wire_spread(args.position, docking_options, res.best_x, constraints.x0(), executor,
+                                  args.timeout) if args.check_wire_spread else None
     finally:
         executor.close()
     png = _plot(res, out / "convergence.png", f"{args.objective} ({args.position}), seed {args.seed}")
@@ -126,6 +136,8 @@ def run(args: argparse.Namespace) -> dict:
         result["docking"] = run_info["docking"]
     if half_mesh is not None:
         result["half_mesh"] = half_mesh
+    if wires is not None:
+        result["wire_spread"] = wires
     write_json_atomic(out / "result.json", result)
     log.info("best_x = %s mm", [round(float(v), 4) for v in res.best_x])
     log.info("best_by_generation = %s", [float(f"{v:.6g}") for v in res.best_by_generation])
@@ -140,16 +152,42 @@ def check_half_mesh(position: str, docking_options: dict, best_x, x0, executor, 
     from dataclasses import replace
 
     from models.docking import DockingParams
-    from optimizer.evaluation import OK
-    from optimizer.objectives import make_objective
 
     params = docking_options.get("params", DockingParams())
     fine = replace(params, mesh_size=params.mesh_size / 2)
-    objective = make_objective("docking", position=position, docking_options={**docking_options, "params": fine})
-    done = dict(executor.map_unordered(objective, [best_x, x0], timeout))
-    best, x0_value = (done[k].value if done[k].status == OK else None for k in (0, 1))
+    best, x0_value = _best_and_x0(position, docking_options, fine, best_x, x0, executor, timeout)
     log.info("at half the element size (%g mm): best %s, X0 %s", fine.mesh_size, best, x0_value)
     return {"mesh_size_mm": fine.mesh_size, "best": best, "x0": x0_value}
+
+
+def check_wire_spread(position: str, docking_options: dict, best_x, x0, executor,
+                      timeout: float | None = None) -> dict:
+    """The best design and X0 solved with a run's docking model, then with each wire anchor moved by -/+
+    `models.docking.WIRE_TOLERANCE` along the side in turn (`wire_variants`), on `executor`:
+    {'offset_mm', 'wire_offsets_mm', 'best', 'x0', 'best_wins'}, the objectives in the offsets' order (None
+    for a failed solve) and the number of offsets under which the best design's objective is below X0's.
+    A few tenths of a millimetre of wire placement move the objective by more than the mesh does
+    (docs/docking.md), so a gain smaller than that is not one a specimen would show."""
+    from models.docking import WIRE_TOLERANCE, DockingParams, wire_variants
+
+    offsets, variants = wire_variants(docking_options.get("params", DockingParams()), WIRE_TOLERANCE)
+    pairs = [_best_and_x0(position, docking_options, v, best_x, x0, executor, timeout) for v in variants]
+    best, x0_values = [b for b, _ in pairs], [x for _, x in pairs]
+    wins = sum(b is not None and x is not None and b < x for b, x in pairs)
+    log.info("with each wire anchor moved -/+ %g mm: the best beats X0 under %d of %d", WIRE_TOLERANCE, wins,
+             len(pairs))
+    return {"offset_mm": WIRE_TOLERANCE, "wire_offsets_mm": offsets, "best": best, "x0": x0_values,
+            "best_wins": wins}
+
+
+def _best_and_x0(position: str, docking_options: dict, params, best_x, x0, executor, timeout):
+    """The objectives of the best design and X0 under `params` (None for a failed solve), on `executor`."""
+    from optimizer.evaluation import OK
+    from optimizer.objectives import make_objective
+
+    objective = make_objective("docking", position=position, docking_options={**docking_options, "params": params})
+    done = dict(executor.map_unordered(objective, [best_x, x0], timeout))
+    return tuple(done[k].value if done[k].status == OK else None for k in (0, 1))
 
 
 def _docking_options(args: argparse.Namespace) -> tuple[dict, dict]:

@@ -101,6 +101,7 @@ def test_the_scheduler_option_runs_on_a_dask_cluster_with_the_same_result(tmp_pa
     (["--position", "side"], ["position = 'side'", "('upper', 'lower')"]),
     (["--timeout", "0"], ["timeout = 0.0", "(0, inf)"]),
     (["--check-half-mesh"], ["--check-half-mesh", "objective = 'quadratic' has no mesh", "'docking'"]),
+    (["--check-wire-spread"], ["--check-wire-spread", "objective = 'quadratic' has no wires", "'docking'"]),
     (["--h-lower", "5.5"], ["'h'", "lower = 5.5", "[0, 5.0]", "infeasible bounds"]),
     (["--w-lower", "3.0", "--w-upper", "4.5"], ["'w'", "upper = 4.5", "[5.0, inf)", "infeasible bounds"]),
 ])

@@ -166,3 +166,34 @@ def test_bad_model_options_are_refused_before_any_evaluation(tmp_path, capsys, a
     assert main(["optimize", *argv, "--out", str(tmp_path)]) == 2
     assert message in capsys.readouterr().err
     assert not (tmp_path / "evaluations.jsonl").exists()
+
+
+def _fake_evaluate_with_wires(x, position, params=None, samples=1):
+    # X0 is the uniform design at 0; a wire offset of the upper wire's left anchor (+ up) worsens X0 and
+    # improves every other design by 1000 x the offset: only that move lets another design beat X0.
+    params = params or DockingParams()
+    lift = 0.0 if params.mechanism.wire_offsets is None else params.mechanism.wire_offsets[1][0]
+    return {"objective": float(np.sum((x - 5.0) ** 2) + (1000 if np.allclose(x, 5.0) else -1000) * lift),
+            "status": "ok"}
+
+
+def test_the_wire_spread_check_solves_both_designs_under_every_offset_and_counts_the_best_s_wins(monkeypatch):
+    from models.docking import WIRE_TOLERANCE, wire_variants
+    from optimizer.evaluation import make_executor
+    from puzzlebot.commands.optimize import check_wire_spread
+
+    fake = types.ModuleType("models.docking")
+    fake.evaluate, fake.DockingParams, fake.check_samples, fake.REVISION = (_fake_evaluate_with_wires, DockingParams,
+                                                                           check_samples, REVISION)
+    fake.WIRE_TOLERANCE, fake.wire_variants = WIRE_TOLERANCE, wire_variants
+    monkeypatch.setitem(sys.modules, "models.docking", fake)
+    x0, best = np.full(8, 5.0), np.array([5.1, 4.9, 5.0, 5.1, 4.9, 5.0, 5.0, 5.0])
+    executor = make_executor(1)
+    check = check_wire_spread("upper", {}, best, x0, executor)
+    executor.close()
+    assert check["offset_mm"] == WIRE_TOLERANCE and len(check["wire_offsets_mm"]) == 9
+    lift = np.array([o[1][0] for o in check["wire_offsets_mm"]])
+    assert sorted(lift.tolist()) == pytest.approx([-0.3] + [0.0] * 7 + [0.3])
+    assert check["x0"] == pytest.approx(1000 * lift)
+    assert check["best"] == pytest.approx(0.04 - 1000 * lift)
+    assert check["best_wins"] == 1  # the upper wire's left anchor up, and nothing else
