@@ -418,7 +418,7 @@ def wire_variants(params: DockingParams, offset: float = WIRE_TOLERANCE) -> tupl
     if not 0 < offset < 5:
         raise ParameterError("offset", offset, "(0, 5) mm")
     mech = params.mechanism
-    base = np.zeros((len(mech.wire_heights), 2)) if mech.wire_offsets is None else np.asarray(mech.wire_offsets)
+    base = mech.anchor_offsets
     offsets = [base]
     for wire in range(len(base)):
         for side in (0, 1):

@@ -74,6 +74,11 @@ class MechanismParams:
             # as tuples of floats, whatever sequence was given: the parameters stay hashable and comparable
             object.__setattr__(self, "wire_offsets", tuple(map(tuple, offsets.tolist())))
 
+    @property
+    def anchor_offsets(self) -> np.ndarray:
+        """(wires, 2) `wire_offsets` as an array, zeros for level wires, mm."""
+        return np.zeros((len(self.wire_heights), 2)) if self.wire_offsets is None else np.array(self.wire_offsets)
+
 
 @dataclass(frozen=True)
 class Tab:
@@ -197,9 +202,8 @@ def build_mechanism(design: Design, position: str, params: MechanismParams = Mec
             why=f"the {spec.L:g} x {spec.H:g} mm lattice leaves {min(margin):.3g} mm of shell beside its lower corners "
                 f"in the {position} tab (need {params.min_side_shell:g} mm); enlarge the edge or C")
     wire_y = y_bot + np.asarray(params.wire_heights) * spec.H
-    offsets = np.zeros((len(wire_y), 2)) if params.wire_offsets is None else np.asarray(params.wire_offsets, float)
     ends, patches = [], []
-    for y, (dl, dr) in zip(wire_y, offsets):
+    for y, (dl, dr) in zip(wire_y, params.anchor_offsets):
         if not (0 < min(y + dl, y + dr) and max(y + dl, y + dr) < tab.tip[:, 1].min()):
             raise ParameterError("wire_offsets", params.wire_offsets,
                                  f"anchors within (0, {tab.tip[:, 1].min():.3g}) mm of the neck in the {position} tab")

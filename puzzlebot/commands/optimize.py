@@ -155,7 +155,7 @@ def check_half_mesh(position: str, docking_options: dict, best_x, x0, executor, 
 
     params = docking_options.get("params", DockingParams())
     fine = replace(params, mesh_size=params.mesh_size / 2)
-    best, x0_value = _best_and_x0(position, docking_options, fine, best_x, x0, executor, timeout)
+    best, x0_value = _best_and_x0(position, docking_options, [fine], best_x, x0, executor, timeout)
     log.info("at half the element size (%g mm): best %s, X0 %s", fine.mesh_size, best, x0_value)
     return {"mesh_size_mm": fine.mesh_size, "best": best, "x0": x0_value}
 
@@ -171,7 +171,8 @@ def check_wire_spread(position: str, docking_options: dict, best_x, x0, executor
     from models.docking import WIRE_TOLERANCE, DockingParams, wire_variants
 
     offsets, variants = wire_variants(docking_options.get("params", DockingParams()), WIRE_TOLERANCE)
-    pairs = [_best_and_x0(position, docking_options, v, best_x, x0, executor, timeout) for v in variants]
+    values = _best_and_x0(position, docking_options, variants, best_x, x0, executor, timeout)
+    pairs = list(zip(values[0::2], values[1::2]))
     best, x0_values = [b for b, _ in pairs], [x for _, x in pairs]
     wins = sum(b is not None and x is not None and b < x for b, x in pairs)
     log.info("with each wire anchor moved -/+ %g mm: the best beats X0 under %d of %d", WIRE_TOLERANCE, wins,
@@ -180,14 +181,31 @@ def check_wire_spread(position: str, docking_options: dict, best_x, x0, executor
             "best_wins": wins}
 
 
-def _best_and_x0(position: str, docking_options: dict, params, best_x, x0, executor, timeout):
-    """The objectives of the best design and X0 under `params` (None for a failed solve), on `executor`."""
+def _best_and_x0(position: str, docking_options: dict, variants: list, best_x, x0, executor, timeout) -> list:
+    """The objectives of the best design and X0 under each of `variants` (params), in that order (best, X0,
+    best, X0, ...; None for a failed solve), all submitted to `executor` at once."""
+    import numpy as np
+
     from optimizer.evaluation import OK
     from optimizer.objectives import make_objective
 
-    objective = make_objective("docking", position=position, docking_options={**docking_options, "params": params})
-    done = dict(executor.map_unordered(objective, [best_x, x0], timeout))
-    return tuple(done[k].value if done[k].status == OK else None for k in (0, 1))
+    each = _EachVariant([make_objective("docking", position=position, docking_options={**docking_options,
+                                                                                        "params": v})
+                         for v in variants])
+    xs = [np.concatenate([[k], x]) for k in range(len(variants)) for x in (best_x, x0)]
+    done = dict(executor.map_unordered(each, xs, timeout))
+    return [done[i].value if done[i].status == OK else None for i in range(len(xs))]
+
+
+class _EachVariant:
+    """One objective over several variants of the model, for one batch on an executor: its argument is the
+    variant's index followed by the design vector (executors pass float arrays only). Picklable."""
+
+    def __init__(self, objectives: list):
+        self.objectives = objectives
+
+    def __call__(self, x):
+        return self.objectives[int(x[0])](x[1:])
 
 
 def _docking_options(args: argparse.Namespace) -> tuple[dict, dict]:
