@@ -15,7 +15,7 @@ import sys
 
 from tqdm import tqdm
 
-from puzzlebot.commands.simulate import add_model_arguments, model_options
+from puzzlebot.commands.simulate import add_model_arguments, model_options, with_model_options
 
 HELP = "inverse design of the lattice cell sizes with the paper's random search"
 
@@ -210,8 +210,8 @@ class _EachVariant:
 
 def _docking_options(args: argparse.Namespace) -> tuple[dict, dict]:
     """The docking model's keyword arguments (`models.docking.evaluate`) from --current, --mesh-size,
-    --steps, --corner-size, --friction, --contact and --samples, and the run-log header entries that identify
-    them.
+    --steps, --corner-size, --friction, --wire-offsets, --contact and --samples, and the run-log header
+    entries that identify them.
 
     The header names the model's revision (`models.docking.REVISION`) and the options given: a log written
     by another revision of the model, or before revisions were named (2026-12-18), is refused on resume,
@@ -242,7 +242,12 @@ def _docking_options(args: argparse.Namespace) -> tuple[dict, dict]:
     from dataclasses import replace
 
     docking.check_samples(args.samples)  # a bad count fails before any evaluation
-    params = replace(docking.DockingParams(), contact_mid_nodes=not chords, **given)
+    params = with_model_options(replace(docking.DockingParams(), contact_mid_nodes=not chords), given)
+    if "wire_offsets" in given:  # an anchor off the tab is refused here, not by every evaluation
+        from models.lattice import Design
+        from models.mechanism import build_mechanism
+
+        build_mechanism(Design.uniform(params.mechanism.lattice), args.position, params.mechanism)
     return {"params": params, "samples": args.samples}, header
 
 

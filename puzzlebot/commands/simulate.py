@@ -8,12 +8,13 @@ HELP = "simulate the docking mechanism of a design at a position (objective, cle
 
 
 # The `DockingParams` fields that `simulate` and `optimize` both take from the command line, each None
-# (the model's default) unless given.
+# (the model's default) unless given; and --wire-offsets, `MechanismParams.wire_offsets`.
 MODEL_OPTIONS = ("mesh_size", "corner_size", "steps", "friction")
 
 
 def add_model_arguments(p: argparse.ArgumentParser, prefix: str = "") -> None:
-    """--mesh-size, --corner-size, --steps and --friction (`MODEL_OPTIONS`); `prefix` starts each help text."""
+    """--mesh-size, --corner-size, --steps, --friction (`MODEL_OPTIONS`) and --wire-offsets; `prefix` starts
+    each help text."""
     p.add_argument("--mesh-size", type=float, default=None,
                    help=prefix + "element size, mm (default: the model's, 0.8)")
     p.add_argument("--corner-size", type=float, default=None,
@@ -26,11 +27,28 @@ def add_model_arguments(p: argparse.ArgumentParser, prefix: str = "") -> None:
                         "the resolution: refine them with the mesh in a convergence check (docs/docking.md)")
     p.add_argument("--friction", type=float, default=None,
                    help=prefix + "self-contact friction coefficient (default: the model's, 1.0, the paper's)")
+    p.add_argument("--wire-offsets", default=None, metavar="L,R:L,R",
+                   help=prefix + "shift each wire's left and right anchor along the tab's side, mm (+ up), lower "
+                        "wire first: a wire out of its channel on one side, e.g. 0,0:0.3,0 (default: level wires)")
 
 
 def model_options(args: argparse.Namespace) -> dict:
-    """The `MODEL_OPTIONS` given on the command line, by `DockingParams` field name."""
-    return {name: getattr(args, name) for name in MODEL_OPTIONS if getattr(args, name) is not None}
+    """The `MODEL_OPTIONS` given on the command line, by `DockingParams` field name, and 'wire_offsets'
+    (pairs of floats) if --wire-offsets is given: plain values, for a run log's header."""
+    given = {name: getattr(args, name) for name in MODEL_OPTIONS if getattr(args, name) is not None}
+    if args.wire_offsets is not None:
+        given["wire_offsets"] = parse_wire_offsets(args.wire_offsets)
+    return given
+
+
+def with_model_options(params, given: dict):
+    """`params` (`DockingParams`) with the `model_options` in `given`; the wire offsets go to its mechanism."""
+    from dataclasses import replace
+
+    fields = {name: value for name, value in given.items() if name != "wire_offsets"}
+    if "wire_offsets" in given:
+        fields["mechanism"] = replace(params.mechanism, wire_offsets=given["wire_offsets"])
+    return replace(params, **fields)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -46,9 +64,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="self-contact on the polyline through every boundary node (default) or on the chords "
                         "between element corners, which bent beams cross by up to a third of their thickness "
                         "(the model before 2026-12-18; docs/docking.md)")
-    p.add_argument("--wire-offsets", default=None, metavar="L,R:L,R",
-                   help="shift each wire's left and right anchor along the tab's side, mm (+ up), lower wire first: "
-                        "a wire out of its channel on one side, e.g. 0,0:0.3,0 (default: level wires)")
     p.add_argument("--load", choices=("sma", "distributed"), default="sma",
                    help="SMA wires (default) or the same force spread along the tab's sides")
     p.add_argument("--mesh-spread", action="store_true",
@@ -86,17 +101,13 @@ def parse_wire_offsets(text: str) -> tuple[tuple[float, float], ...]:
 
 
 def params_from_args(args: argparse.Namespace):
-    from dataclasses import replace
-
     from models.docking import DockingParams
 
     given = model_options(args)
     if args.thickness is not None:
         given["thickness"] = args.thickness
-    if args.wire_offsets is not None:
-        given["mechanism"] = replace(DockingParams().mechanism, wire_offsets=parse_wire_offsets(args.wire_offsets))
-    return replace(DockingParams(current=args.current, load=args.load, contact_mid_nodes=args.contact == "mid-nodes"),
-                   **given)
+    return with_model_options(DockingParams(current=args.current, load=args.load,
+                                            contact_mid_nodes=args.contact == "mid-nodes"), given)
 
 
 def run(args: argparse.Namespace) -> dict:

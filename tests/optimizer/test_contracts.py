@@ -83,6 +83,7 @@ def test_synthetic_optimum_moves_inside_other_bounds():
 
 _CONTACTS = []  # contact_mid_nodes of each call of the fake docking model
 _STEPS = []  # (load steps, corner size, friction) of each call of the fake docking model
+_WIRES = []  # MechanismParams.wire_offsets of each call of the fake docking model
 
 
 def _fake_evaluate_with_options(x, position, params=None, samples=1):
@@ -90,6 +91,7 @@ def _fake_evaluate_with_options(x, position, params=None, samples=1):
     params = params or DockingParams()
     _CONTACTS.append(params.contact_mid_nodes)
     _STEPS.append((params.steps, params.corner_size, params.friction))
+    _WIRES.append(params.mechanism.wire_offsets)
     return {"objective": float(np.sum((x - 5.0) ** 2) + 100 * params.current + 10 * params.mesh_size + samples),
             "status": "ok"}
 
@@ -148,6 +150,18 @@ def test_the_docking_model_options_reach_evaluate_and_identify_the_run(monkeypat
     assert _STEPS[-1] == (20, 0.25, 0.0) != (DockingParams.steps, DockingParams.corner_size, DockingParams.friction)
     header = json.loads((tmp_path / "steps" / "evaluations.jsonl").read_text().splitlines()[0])
     assert header["docking"] == {"revision": REVISION, "steps": 20, "corner_size": 0.25, "friction": 0.0}
+    # A wire out of its channel: the offsets reach the model's mechanism, name the run, and a resume with
+    # level wires is refused.
+    capsys.readouterr()
+    assert main([*run, "--wire-offsets", "0,0:0.3,-0.1", "--out", str(tmp_path / "wires")]) == 0
+    assert json.loads(capsys.readouterr().out)["docking"]["wire_offsets"] == [[0.0, 0.0], [0.3, -0.1]]
+    assert _WIRES[-1] == ((0.0, 0.0), (0.3, -0.1)) and _STEPS[-1] == (DockingParams.steps, None, 1.0)
+    header = json.loads((tmp_path / "wires" / "evaluations.jsonl").read_text().splitlines()[0])
+    assert header["docking"] == {"revision": REVISION, "wire_offsets": [[0.0, 0.0], [0.3, -0.1]]}
+    assert main([*run, "--wire-offsets", "0,0:0.3,-0.1", "--resume", "--out", str(tmp_path / "wires")]) == 0
+    assert json.loads(capsys.readouterr().out)["evaluated"] == 0
+    assert main([*run, "--resume", "--out", str(tmp_path / "wires")]) == 2
+    assert "docking: log has" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("argv, message", [
@@ -161,6 +175,10 @@ def test_the_docking_model_options_reach_evaluate_and_identify_the_run(monkeypat
     (["--objective", "quadratic", "--steps", "20"], "--steps: objective = 'quadratic' takes no model options"),
     (["--objective", "docking", "--corner-size", "2"], "corner_size = 2.0 is invalid; valid range: (0, 1] or None"),
     (["--objective", "docking", "--friction", "-1"], "friction = -1.0 is invalid; valid range: [0, inf)"),
+    (["--objective", "quadratic", "--wire-offsets", "0,0:0.3,0"],
+     "--wire-offsets: objective = 'quadratic' takes no model options"),
+    (["--objective", "docking", "--wire-offsets", "0.3"], "--wire-offsets = '0.3' is invalid"),
+    (["--objective", "docking", "--wire-offsets", "0,0:9,0"], "wire_offsets = ((0.0, 0.0), (9.0, 0.0)) is invalid"),
 ])
 def test_bad_model_options_are_refused_before_any_evaluation(tmp_path, capsys, argv, message):
     assert main(["optimize", *argv, "--out", str(tmp_path)]) == 2
