@@ -348,10 +348,15 @@ class BarrierContact:
         return bool(before or len(self.friction._pairs))
 
     def begin_step(self, x: np.ndarray) -> None:
-        """Optional: start a load step at the converged state ``x``; all friction slip is measured from here.
+        """Start a load step at the converged state ``x``: all friction slip is measured from here.
 
-        Without it a node's slip runs from when it came into contact, which
-        is right while sliding keeps its direction.
+        The solver calls it before every (sub)step, so that friction resists
+        the step's slip, as IPC's lagged friction does with ``x - x^t``.
+        Without it a node's slip runs from when it came into contact: right
+        while sliding keeps its direction, but a contact slid one way and then
+        back would be pushed towards where it began (a block dragged 0.8 mm
+        and back showed no friction on the way back;
+        ``tests/fem/test_contact_solver.py``).
         """
         x = self._check(x)
         if self.friction is not None:
@@ -426,9 +431,9 @@ class Friction:
     pair's normal force and ``T_k`` its slip map (unit tangent weighted by the
     closest-point coefficients), both frozen at the last :meth:`update` (which
     the solver calls through ``BarrierContact.commit`` at each converged step).
-    ``x_ref`` holds each node's slip origin: where it was when it last came
-    into contact (or at the last :meth:`begin_step`), so a vertex sliding from
-    one edge onto the next keeps its slip. ``f0`` is IPC's C1 mollifier
+    ``x_ref`` holds each node's slip origin: where it was at the start of
+    the load step (:meth:`begin_step`), or when it came into contact during
+    it, so a vertex sliding from one edge onto the next keeps its slip. ``f0`` is IPC's C1 mollifier
     (``f0' = f1``): slips below ``eps`` stick elastically, beyond it a pair
     resists with exactly ``mu lambda_k``. Usually built through
     ``BarrierContact(..., friction=mu)``.

@@ -23,10 +23,12 @@ from models.lattice import Design, DesignError, LatticeSpec, check_design
 from models.mechanism import Mechanism, MechanismParams, TopologyParams, build_mechanism, reentrant_corners
 from models.sma import SMAParams, wire_forces
 
-REVISION = 3
+REVISION = 4
 """The forward model's revision, named in an optimisation's run log so that a resume does not mix two
 models in one search: raised whenever a change moves the objectives. 1: contact on the corner chords;
-2: contact through the mid nodes; 3: the wires' patch ends vertices of every mesh (all 2026-12-18)."""
+2: contact through the mid nodes; 3: the wires' patch ends vertices of every mesh (all 2026-12-18);
+4: friction's slip measured from the start of each load step, not from where each contact began
+(2026-12-20)."""
 
 _NODE_TOL = 1e-6  # mm: a node this close to a line lies on it
 _MAP_TOL = 1e-6  # mm: a node of one mesh this close outside another lies on its boundary

@@ -6,6 +6,7 @@ import shapely
 from shapely.geometry import LineString, Point, Polygon, box
 
 from fem import Displacement, ElasticModel, Fixed, NeoHookean, SolverOptions, mesh_polygon, solve
+from fem.loads import Path
 from fem.contact import BarrierContact, barrier_stiffness
 
 MATERIAL = NeoHookean()  # Dragon Skin 10, incompressible, plane stress
@@ -121,8 +122,9 @@ def test_lattice_sheared_shut_with_the_papers_friction_converges():
     print(f"sheared lattice mu=1: Newton {res.newton_iterations}, unsettled lags {res.stats['unsettled_lags']}")
 
 
-def _dragged_blocks(mu):
-    """A soft block pressed onto a stiff one by its top edge, then dragged sideways until it slides."""
+def _dragged_blocks(mu, back=False):
+    """A soft block pressed onto a stiff one by its top edge, then dragged sideways until it slides
+    (`back`: pressed, dragged 0.8 mm and back to where it was pressed, in 12 steps)."""
     lower, upper = box(0.0, 0.0, 4.0, 1.0), box(1.0, 1.1, 3.0, 2.1)
     mesh = mesh_polygon(lower.union(upper), 0.2, regions={"lower": lower, "upper": upper})
     p = mesh.points
@@ -131,8 +133,12 @@ def _dragged_blocks(mu):
     model = ElasticModel(mesh, {"lower": NeoHookean(c10=50 * MATERIAL.c10), "upper": MATERIAL})
     dhat = 0.05
     contact = BarrierContact.from_mesh(mesh, dhat=dhat, kappa=barrier_stiffness(MU, dhat), friction=mu)
-    res = solve(model, [Fixed(bottom), Displacement(top, (0.8, -0.25))], potentials=[contact],
-                options=SolverOptions(steps=6))
+    if back:
+        loads = [Fixed(bottom), Displacement(top, (0.0, -0.25), components=(1,), ramp=Path((1.0, 1.0, 1.0))),
+                 Displacement(top, (0.8, 0.0), components=(0,), ramp=Path((0.0, 1.0, 0.0)))]
+    else:
+        loads = [Fixed(bottom), Displacement(top, (0.8, -0.25))]
+    res = solve(model, loads, potentials=[contact], options=SolverOptions(steps=12 if back else 6))
     return mesh, res, top
 
 
@@ -148,3 +154,22 @@ def test_sliding_contact_transmits_coulomb_friction(mu):
     # stiff block stays nearly flat, so the tangential load is mu times the normal one.
     assert tangential / normal == pytest.approx(mu, abs=0.05 * 0.3)
     print(f"drag mu={mu}: Newton {res.newton_iterations}, tangential/normal {tangential / normal:.4f}")
+
+
+def test_friction_resists_the_slip_of_each_step_not_the_way_back_to_where_contact_began():
+    # Dragged 0.8 mm and back to where it was pressed: on the way back the block's shear unwinds
+    # (about 0.5 mm, twice its elastic shear under mu N) and then the interface slides back, so the
+    # drag needs mu N the other way. With slip measured from where each contact began, the interface
+    # was still 0.3 mm ahead of it at the end and friction pushed the block back instead of resisting
+    # it (tangential/normal +0.003). The tolerance is twice the forward test's: sliding back, the
+    # block's other corner leads, and its contact normal's tilt adds about 0.016 N/N either way.
+    mu = 0.3
+    mesh, res, top = _dragged_blocks(mu, back=True)
+    assert res.converged, res.reason
+    _assert_intersection_free(mesh, res)
+    r = [res.reactions[k][top].sum(axis=0) for k in range(len(res.times))]
+    ratio = np.array([x / max(-y, 1e-12) for x, y in r])
+    forward = ratio[np.isclose(res.times, 0.5)][0]  # sliding out, mid-drag
+    assert forward == pytest.approx(mu, abs=0.1 * mu)
+    assert -r[-1][1] > 0.1
+    assert ratio[-1] == pytest.approx(-mu, abs=0.1 * mu)
