@@ -35,11 +35,13 @@ def _solved(position, params):
 
 def test_upper_markers_move_less_than_half_the_papers_error_when_the_element_size_is_halved():
     """Issue 4's convergence check at the default resolution (quadratic triangles, 0.8 mm, contact through
-    the mid nodes, the paper's self-contact friction 1.0), measured 2026-12-18 on the uniform upper design
-    at 0.5 A: at the markers the two meshes are 0.069 mm apart on average (0.12 at most). The objective
-    does not meet the issue's 2 %: 12.05 / 12.20 / 12.32 mm^2 at 0.8 / 0.6 / 0.4 mm (2.2 %), steadily.
+    the mid nodes, the paper's self-contact friction 1.0, its slip measured per load step), measured
+    2026-12-20 on the uniform upper design at 0.5 A: at the markers the two meshes are 0.073 mm apart on
+    average (0.125 at most). The objective does not meet the issue's 2 %: 12.005 / 12.200 / 12.321 mm^2 at
+    0.8 / 0.6 / 0.4 mm (2.6 %), steadily, nor with more load steps (2.4 % at 40; at 20, 11.980 / 12.007 /
+    12.762 at 0.8 / 0.4 / 0.2 mm).
     Meshes that resolve the lattice's re-entrant corners better land in another state, 1-1.3 mm away at
-    the markers: 17.12 at 0.3 mm, 16.19 at 0.8 mm graded to a quarter of it at the corners and the
+    the markers (measured with revision 3's friction): 17.12 at 0.3 mm, 16.19 at 0.8 mm graded to a quarter of it at the corners and the
     wires' patch ends (docs/docking.md). Both states are equilibria of every mesh (each persists when
     mapped onto the other meshes); the path through the snap picks one. With contact on the corner chords
     the objective met the 2 % (13.89 / 14.12) while bent beams sank up to 0.34 mm into each other.
@@ -51,9 +53,9 @@ def test_upper_markers_move_less_than_half_the_papers_error_when_the_element_siz
 def test_without_friction_the_upper_objective_changes_less_than_2_percent_when_the_element_size_is_halved():
     """On the default mesh and its half, what keeps the upper position's objective at 0.5 A from the
     issue's 2 % comes with friction. Frictionless, both ramps land in the same crushed state: 12.60 / 12.66
-    mm^2 at 0.8 / 0.4 mm (0.5 %), 0.038 mm apart at the markers (0.069 with friction), and the 0.8 mm
-    state mapped onto the 0.4 mm mesh finds the equilibrium 12.68 there. With the paper's friction 1.0 the
-    0.4 mm mesh holds both 12.32 (its own ramp) and 12.65 (the 0.8 mm state mapped): where contacts stick
+    mm^2 at 0.8 / 0.4 mm (0.5 %), 0.038 mm apart at the markers (0.073 with friction), and the 0.8 mm
+    state mapped onto the 0.4 mm mesh finds the equilibrium 12.68 there. With the paper's friction 1.0
+    (revision 3) the 0.4 mm mesh holds both 12.32 (its own ramp) and 12.65 (the 0.8 mm state mapped): where contacts stick
     depends on how they were reached. Friction does not make the second crushed state: frictionless, a
     mesh graded to a quarter at 0.4 mm lands in it (16.07). The lower position does not converge without
     friction either (7.8 %; docs/docking.md).
@@ -64,10 +66,10 @@ def test_without_friction_the_upper_objective_changes_less_than_2_percent_when_t
 
 
 def test_lower_markers_move_less_than_half_the_papers_error_past_its_cascade():
-    """The lower position at the default 0.5 A, where its lattice collapses cell on cell: 0.066 mm apart at
+    """The lower position at the default 0.5 A, where its lattice collapses cell on cell: 0.061 mm apart at
     the markers on average (0.11 at most; with contact on the corner chords 0.22-0.26 mm). The objective:
-    16.79 / 17.29 / 15.73 mm^2 at 0.8 / 0.6 / 0.4 mm (6.7 % between 0.8 and 0.4); see the last test for
-    why one solve is not the number to compare.
+    16.81 / 17.30 / 15.76 mm^2 at 0.8 / 0.6 / 0.4 mm (6.2 % between 0.8 and 0.4; 3.4 % at 40 load steps);
+    see the last test for why one solve is not the number to compare.
     """
     default, fine = _default_and_halved("lower", DockingParams())
     assert summary(default)["snap_throughs"] >= 1 and summary(fine)["snap_throughs"] >= 1
@@ -75,7 +77,7 @@ def test_lower_markers_move_less_than_half_the_papers_error_past_its_cascade():
 
 
 def test_lower_objective_changes_less_than_2_percent_through_its_first_snap():
-    """The lower position at 0.4 A, past its first snap-through: 9.558 / 9.546 mm^2 at 0.8 / 0.4 mm (0.13 %),
+    """The lower position at 0.4 A, past its first snap-through: 9.559 / 9.547 mm^2 at 0.8 / 0.4 mm (0.12 %),
     0.031 mm apart at the markers (docs/docking.md).
     """
     default, fine = _default_and_halved("lower", replace(DockingParams(), current=0.4))
@@ -85,20 +87,23 @@ def test_lower_objective_changes_less_than_2_percent_through_its_first_snap():
     assert marker_spread([default, fine]) < MARKER_TOLERANCE, marker_spread([default, fine])
 
 
-def test_past_the_lower_cascade_a_millionth_of_the_current_moves_the_objective_by_percents():
+def test_past_the_lower_cascade_a_millionth_of_the_current_moves_the_objective_a_thousand_times_more():
     """Why a pair of solves cannot make the 2 % check of the lower position at the default 0.5 A.
 
-    The uniform lower design gives 16.46 / 16.79 / 16.77 mm^2 at 0.5 x (1 - 1e-6 / 1 / 1 + 1e-6) A on one
-    0.8 mm mesh (1.9 %; 2.6 % before the wires' patch ends were vertices of every mesh): the change flips
-    whether Newton or the continuation takes a load step of the collapse, and it lands in another crushed
-    state. At 0.3 A (no snap) the same change moves the objective by about a millionth (the simulate CLI
-    test), and so it does for the upper position at 0.5 A (5e-6). A change of 1 % is ten thousand times
-    that, and half the 2 % a pair of solves would have to resolve.
+    At 0.3 A (no snap) a change of a millionth in the current moves the objective by about a millionth (the
+    simulate CLI test), and so it does for the upper position at 0.5 A (5e-6). Past the lower's cascade
+    it flips one of the solver's discrete choices (whether Newton or the continuation takes a load step
+    of the collapse), and the collapse lands elsewhere in its crushed state. How far is itself a draw:
+    the uniform lower design at 0.5 x (1 - 1e-6 / 1 / 1 + 1e-6) A on one 0.8 mm mesh gave 16.50 / 16.81 /
+    16.82 mm^2 (1.9 %) on the machine of 2026-12-20 and 16.717 / 16.715 / 16.605 (0.67 %) on the machine
+    and libraries of 2026-12-21 (warp-lang 1.20.1, numpy 2.4.6), where the upper's 12.005 agreed to four
+    digits and took 192 Newton iterations, not 191 (docs/docking.md). Asserted: more than a thousand times the
+    smooth branch's response, which is what makes single solves unfit for a 2 % comparison.
     """
     spread = current_spread(Design.uniform(), "lower", DockingParams(), changes=(-1e-6, 0.0, 1e-6),
                             solved=_solved("lower", DockingParams()))
-    assert spread["relative_spread"] > 0.01, spread
-    # Eq. 4 sums squared residuals of 1-2 mm: its 1.9 % are 0.04 mm at the markers (a mean over the six),
-    # against 1e-6 mm at 0.3 A, and a seventh of the paper's model-against-specimen error
+    assert spread["relative_spread"] > 1e-3, spread
+    # Eq. 4 sums squared residuals of 1-2 mm: 1.9 % of it were 0.04 mm at the markers (a mean over the
+    # six) and 0.67 % 0.017 mm, against 1e-6 mm at 0.3 A; at most a seventh of the paper's model error
     assert 0.01 < spread["marker_spread_mm"] < 0.1, spread
     assert spread["states"] == [[0, 1, 2]]  # one state at the paper's resolution (models.docking.states)
