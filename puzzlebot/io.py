@@ -6,6 +6,7 @@ import dataclasses
 import json
 import logging
 import os
+import platform
 import sys
 import tempfile
 from pathlib import Path
@@ -23,6 +24,39 @@ def setup_logging(verbose: bool = False) -> None:
     root = logging.getLogger()
     root.handlers[:] = [handler]
     root.setLevel(logging.DEBUG if verbose else logging.INFO)
+
+
+# The packages whose arithmetic reaches the numbers: past a snap-through, a solve differs in its last bits
+# between machines and library versions, and so lands in another crushed state (docs/docking.md).
+SOFTWARE_PACKAGES = ("puzzlebot", "numpy", "scipy", "warp-lang", "qdldl", "ipctk", "triangle", "shapely", "mujoco")
+
+
+def software_record() -> dict:
+    """What made a result file: Python, the platform and CPU, and the versions of `SOFTWARE_PACKAGES`
+    (None for one not installed). A result past a snap is one machine's draw (docs/docking.md), so a
+    file that holds one says whose."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    def installed(name):
+        try:
+            return version(name)
+        except PackageNotFoundError:
+            return None
+
+    return {"python": platform.python_version(), "platform": platform.platform(), "cpu": _cpu_model(),
+            "cpu_count": os.cpu_count(), "packages": {name: installed(name) for name in SOFTWARE_PACKAGES}}
+
+
+def _cpu_model() -> str:
+    """The CPU's model name where the OS tells it (Linux' /proc/cpuinfo), else platform's processor string."""
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
 
 
 def to_jsonable(obj: Any) -> Any:

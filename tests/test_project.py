@@ -72,10 +72,31 @@ def test_demo_quick_reports_every_stage(tmp_path):
         assert best[p]["half_mesh_best"] != best[p]["best_value"]
     assert "at half the element size, best / X0: upper" in summary["paper_table"][3]["this_run"]
     assert json.loads((tmp_path / "summary.json").read_text())["paper_table"] == summary["paper_table"]
+    # ... and which machine and libraries made it, as the interpreter that ran it reports them
+    import numpy
+    import warp
+
+    assert summary["software"]["packages"]["numpy"] == numpy.__version__
+    assert summary["software"]["packages"]["warp-lang"] == warp.__version__
     report = (tmp_path / "report.md").read_text()
     figures = [line.split("(")[1].rstrip(")") for line in report.splitlines() if line.startswith("![")]
     assert any("gait_collective" in f for f in figures) and any("mechanism_upper" in f for f in figures)
     assert all((tmp_path / f).exists() for f in figures)
+
+
+def test_the_software_record_names_the_installed_versions_and_none_for_a_missing_package(monkeypatch):
+    import platform
+
+    import scipy
+
+    import puzzlebot
+    from puzzlebot import io
+
+    monkeypatch.setattr(io, "SOFTWARE_PACKAGES", ("puzzlebot", "scipy", "no-such-package-for-puzzlebot"))
+    record = io.software_record()
+    assert record["packages"] == {"puzzlebot": puzzlebot.__version__, "scipy": scipy.__version__,
+                                  "no-such-package-for-puzzlebot": None}
+    assert record["python"] == platform.python_version() and record["cpu_count"] >= 1 and record["cpu"]
 
 
 def test_every_package_directory_is_listed_for_the_wheel():

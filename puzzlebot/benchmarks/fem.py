@@ -137,7 +137,7 @@ def run(args: argparse.Namespace) -> dict:
 
     import fem.kernels
     from fem import EdgeTraction, ElasticModel, Fixed, NeoHookean, SolverOptions, map_mesh, rectangle_mesh, solve
-    from puzzlebot.io import write_json_atomic
+    from puzzlebot.io import software_record, write_json_atomic
 
     t0 = time.perf_counter()
     wp.load_module(fem.kernels, device="cpu")
@@ -224,6 +224,7 @@ def run(args: argparse.Namespace) -> dict:
         "warp_load_seconds": warp_load,
         "warp_compile_seconds": None if args.no_cold_compile else _cold_compile_seconds(),
         "targets": {"block-5k_seconds_max": 0.3, "skfem_ratio_min": 5.0},
+        "software": software_record(),
     }
     path = write_json_atomic(args.out / "bench-fem.json", result)
     result["files"] = [str(path)]

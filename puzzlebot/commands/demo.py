@@ -232,7 +232,8 @@ def write_report(out: Path, stages: list[dict], table: list[dict]) -> Path:
               "pick a design that mesh errs low on, and only a finer mesh shows whether it beats X0.",
               "Through the lower position's cascade at 0.5 A one solve is one sample of the crushed",
               "states its path can reach (a millionth of the current moves the uniform design's objective",
-              "by 1.9 %), so a lower ranking worth trusting takes means over currents within 0.1 %:",
+              "by 0.7-1.9 %, and one machine's solve differs from another's: `software` in summary.json",
+              "names this one), so a lower ranking worth trusting takes means over currents within 0.1 %:",
               "`puzzlebot optimize --position lower --samples 4`.",
               "The gait rows: two docked cube modules in MuJoCo, the uniform design's tab stiffness",
               "(lattice FEM), the default rotation gait (4 s period, 0.5 A); `--quick` runs "
@@ -260,7 +261,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> dict:
-    from puzzlebot.io import write_json_atomic
+    from puzzlebot.io import software_record, write_json_atomic
 
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
@@ -288,7 +289,8 @@ def run(args: argparse.Namespace) -> dict:
         log.info("stage %s: %s in %.1f s", stage.name, "ok" if entry["ok"] else "FAILED", entry["seconds"])
         stages.append(entry)
     table = paper_table(done)
-    summary = {"stages": stages, "paper_table": table, "ok": all(s["ok"] for s in stages)}
+    summary = {"stages": stages, "paper_table": table, "ok": all(s["ok"] for s in stages),
+               "software": software_record()}
     report = write_report(out, stages, table)
     write_json_atomic(out / "summary.json", summary)
     summary["files"] = [str(out / "summary.json"), str(report)]

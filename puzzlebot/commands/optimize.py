@@ -88,7 +88,7 @@ def run(args: argparse.Namespace) -> dict:
     from optimizer.evaluation import make_executor
     from optimizer.objectives import make_objective
     from optimizer.random_search import RandomSearchConfig, minimize
-    from puzzlebot.io import write_json_atomic
+    from puzzlebot.io import software_record, write_json_atomic
 
     config = RandomSearchConfig(generations=args.generations, children=args.children,
                                 population=args.population, max_pivots=args.max_pivots, decay=args.decay,
@@ -130,6 +130,7 @@ def run(args: argparse.Namespace) -> dict:
         "seconds": res.seconds, "best_by_generation": res.best_by_generation,
         "failures": res.failures, "config": dataclasses.asdict(config),
         "executor": f"dask {args.scheduler}" if args.scheduler else f"{args.workers} local workers",
+        "software": software_record(),
         "files": [out / LOG_NAME, out / "result.json", png],
     }
     if "docking" in run_info:

@@ -116,13 +116,13 @@ def run(args: argparse.Namespace) -> dict:
                                 wire_spread)
     from models.figures import plot_mechanism
     from models.lattice import Design
-    from puzzlebot.io import write_json_atomic
+    from puzzlebot.io import software_record, write_json_atomic
 
     design, params = Design.parse(args.design), params_from_args(args)
     check_samples(args.samples)  # a bad count fails before any solve
     sim = simulate(design, args.position, params)
     out = args.out
-    result = summary(sim) | {"model": model_record(params)}
+    result = summary(sim) | {"model": model_record(params), "software": software_record()}
     # each spread: the flag, its name (the JSON keys' prefix), the function, and its axis' key there and here
     for flag, name, spread_of, axis, label in (
             (args.mesh_spread, "mesh_spread", mesh_spread, "mesh_sizes_mm", "sizes_mm"),

@@ -328,6 +328,10 @@ def test_simulate_cli_contract_and_its_spreads(tmp_path, capsys):
     # the result file names the model that made it, and rebuilds it
     saved = json.loads((out / "simulate_upper.json").read_text())
     assert saved["model"]["revision"] == REVISION and params_from_record(saved["model"]) == DockingParams()
+    # ... and the machine and libraries: past a snap, one solve is one machine's draw (docs/docking.md)
+    import warp
+
+    assert saved["software"]["packages"]["warp-lang"] == warp.__version__ and saved["software"]["cpu"]
     # Short of any snap-through the objective is smooth in the element size: 40.976 / 40.980 / 40.993 mm^2
     # at 0.78 / 0.80 / 0.82 mm for the lower position at 0.3 A (0.04 %; 2.3 % at 0.5 A, through a cascade),
     # and in the current: a millionth of it moves the objective by about a millionth (percents at 0.5 A).

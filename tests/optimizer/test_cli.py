@@ -41,6 +41,10 @@ def test_optimize_prints_the_contract_and_writes_its_files(tmp_path):
     assert (tmp_path / "convergence.png").stat().st_size > 1000
     assert len(_evals(tmp_path / "evaluations.jsonl")) == out["evaluations"]
     assert "optimize" in proc.stderr  # the progress bar
+    # result.json says which libraries made it, as the interpreter that ran it reports them
+    import scipy
+
+    assert json.loads((tmp_path / "result.json").read_text())["software"]["packages"]["scipy"] == scipy.__version__
 
 
 def test_resume_after_sigkill_mid_generation_gives_the_same_run(tmp_path):
