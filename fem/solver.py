@@ -248,6 +248,11 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
     size = np.sqrt(np.abs(model.area).sum())
     # Residuals below this (N) are round-off for this mesh and material.
     atol = 1e3 * np.finfo(np.float64).eps * model.shear_modulus * model.thickness * size
+    # The energy's round-off is that of its terms, not of their sum: each element's strain energy density
+    # sums terms of the shear modulus' size that cancel near the rest state (I1 - 2, ln J), so its last
+    # bits are of mu times the volume (N mm) however small the energy itself. A potential this close to
+    # rest (e.g. under gravity alone) otherwise ranked trial states by round-off and stalled at |g| 1e-8 N.
+    energy_scale = model.shear_modulus * model.thickness * np.abs(model.area).sum()
     stats = {"assembly_seconds": 0.0, "linear_solve_seconds": 0.0, "line_search_seconds": 0.0,
              "cuts": 0, "projected_steps": 0, "stabilized_steps": 0, "unsettled_lags": 0,
              "linear_solver": options.linear_solver}
@@ -356,7 +361,7 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
         # trial state had finite energy).
         t0 = time.perf_counter()
         pi0, _ = potential(q, t, inertia)
-        roundoff = _TOLERANCE * max(abs(pi0), abs(e_el))
+        roundoff = _TOLERANCE * max(abs(pi0), abs(e_el), energy_scale)
         # When the predicted decrease is below the round-off of the energy,
         # the energy cannot rank trial states: Newton is in its quadratic
         # range, so take the step unless it inverts an element.

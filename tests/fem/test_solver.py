@@ -77,6 +77,22 @@ def test_gravity_reaction_equals_weight():
     assert res.reactions[-1][left, 1].sum() == pytest.approx(weight, rel=1e-9)
 
 
+def test_a_tiny_dead_load_converges_to_the_linear_response():
+    """Near the rest state the energy is tiny while each element's terms are of the shear modulus' size and
+    cancel, so the line search must take the energy's round-off from those terms: with it taken from the
+    energy itself, the solve under a thousandth of a mm/s^2 failed ('line search', no iteration). Far below
+    any nonlinearity, the displacement scales with the load (to 1e-6, the quadratic terms' share)."""
+    mesh = rectangle_mesh(25.0, 15.0, 50, 30)
+    bottom = mesh.nodes_where(lambda x, y: np.isclose(y, 0))
+    model = ElasticModel(mesh, NeoHookean(), 10.0)
+    small, tiny = (solve(model, [Fixed(bottom), Gravity((g, 0.0))], options=SolverOptions(steps=1))
+                   for g in (0.981, 1e-3))
+    assert small.converged and tiny.converged, (small.reason, tiny.reason)
+    u_small, u_tiny = small.displacement, tiny.displacement
+    assert np.abs(u_small).max() > 1e-9  # a real response
+    assert np.abs(u_tiny * (0.981 / 1e-3) - u_small).max() <= 1e-6 * np.abs(u_small).max()
+
+
 def test_load_beyond_the_limit_point_is_a_failed_result_not_an_exception():
     # A softening Yeoh strip (C20 < 0) has a largest nominal stress; a dead load above it has no equilibrium.
     mesh = rectangle_mesh(4.0, 1.0, 4, 1)
