@@ -57,10 +57,14 @@ def barycentric_derivatives(order: int, lam: np.ndarray) -> np.ndarray:
 def barycentric_gradients(mesh: Mesh) -> tuple[np.ndarray, np.ndarray]:
     """Spatial gradients of the corners' barycentric coordinates (m, 3, 2), 1/mm, and the areas (m,), mm^2."""
     p = mesh.points[mesh.corners]
-    dm = np.stack([p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]], axis=2)  # columns: the two edge vectors
-    inv = np.linalg.inv(dm)  # rows: gradients of l_1 and l_2
+    (a, c), (b, d) = (p[:, 1] - p[:, 0]).T, (p[:, 2] - p[:, 0]).T  # the two edge vectors: columns of [[a, b], [c, d]]
+    # Its inverse in closed form, whose rows are the gradients of l_1 and l_2: elementwise IEEE arithmetic,
+    # the same bits on every CPU. LAPACK's inverse took OpenBLAS' kernels for the CPU, whose last bits
+    # differ, and past a snap-through that moved the docking objectives by up to 0.6 % between machines.
+    det = a * d - b * c
+    inv = np.stack([np.stack([d, -b], axis=1), np.stack([-c, a], axis=1)], axis=1) / det[:, None, None]
     grad = np.concatenate([-(inv[:, 0] + inv[:, 1])[:, None], inv], axis=1)
-    return grad, 0.5 * np.linalg.det(dm)
+    return grad, 0.5 * det
 
 
 def shape_gradients(mesh: Mesh) -> tuple[np.ndarray, np.ndarray]:

@@ -28,7 +28,8 @@ REVISION = 4
 models in one search: raised whenever a change moves the objectives. 1: contact on the corner chords;
 2: contact through the mid nodes; 3: the wires' patch ends vertices of every mesh (all 2026-12-18);
 4: friction's slip measured from the start of each load step, not from where each contact began
-(2026-12-20)."""
+(2026-12-20). Not raised for a change of the arithmetic's last bits, which moves a snapped objective as
+much as another machine does (the closed-form element inverses of 2026-12-21, docs/docking.md)."""
 
 _NODE_TOL = 1e-6  # mm: a node this close to a line lies on it
 _MAP_TOL = 1e-6  # mm: a node of one mesh this close outside another lies on its boundary
@@ -370,8 +371,8 @@ def current_spread(design: Design, position: str, params: DockingParams = Dockin
 
     A millionth of the current moves a smooth objective by about a millionth (uniform lower design at
     0.3 A; upper at 0.5 A, 5e-6). Past the lower's cascade it can move it by percents (lower at 0.5 A:
-    16.50 / 16.81 / 16.82 mm^2 at -1e-6 / 0 / +1e-6, 1.9 %, on one machine; 16.717 / 16.715 / 16.605, 0.67 %,
-    on another): the change flips one of the solver's discrete
+    16.741 / 16.715 / 16.822 mm^2 at -1e-6 / 0 / +1e-6, 0.64 %; 1.9 % and 0.67 % with the element gradients
+    of two BLAS kernels before they were computed in closed form): the change flips one of the solver's discrete
     choices (whether Newton takes a load step or the continuation does), and the collapse lands in another
     crushed state. Such an objective is one sample of a spread that no finer mesh removes; its mean over
     samples converges where single solves do not (`sampled`; docs/docking.md).

@@ -32,10 +32,17 @@ SOFTWARE_PACKAGES = ("puzzlebot", "numpy", "scipy", "warp-lang", "qdldl", "ipctk
 
 
 def software_record() -> dict:
-    """What made a result file: Python, the platform and CPU, and the versions of `SOFTWARE_PACKAGES`
-    (None for one not installed). A result past a snap is one machine's draw (docs/docking.md), so a
-    file that holds one says whose."""
+    """What made a result file: Python, the platform and CPU, the versions of `SOFTWARE_PACKAGES` (None for
+    one not installed), and the BLAS libraries loaded with the kernels each picked for this CPU.
+
+    A result past a snap is one machine's draw, and what told the machines apart was OpenBLAS' choice of
+    kernels: the uniform lower design at 0.5 A gave 16.812 with its Haswell or Zen kernels and 16.715 with
+    its SkylakeX ones, on one machine (`OPENBLAS_CORETYPE` sets the choice), until the element gradients
+    were computed without LAPACK; kernels without FMA still move it (docs/docking.md). So a file that
+    holds such a number says whose it is."""
     from importlib.metadata import PackageNotFoundError, version
+
+    from threadpoolctl import threadpool_info
 
     def installed(name):
         try:
@@ -44,7 +51,11 @@ def software_record() -> dict:
             return None
 
     return {"python": platform.python_version(), "platform": platform.platform(), "cpu": _cpu_model(),
-            "cpu_count": os.cpu_count(), "packages": {name: installed(name) for name in SOFTWARE_PACKAGES}}
+            "cpu_count": os.cpu_count(), "packages": {name: installed(name) for name in SOFTWARE_PACKAGES},
+            "blas": [{"library": Path(lib["filepath"]).name, "api": lib["internal_api"], "version": lib["version"],
+                      "kernels": lib.get("architecture"), "threads": lib["num_threads"]}
+                     for lib in threadpool_info() if lib["user_api"] == "blas"],
+            "openblas_coretype": os.environ.get("OPENBLAS_CORETYPE")}
 
 
 def _cpu_model() -> str:

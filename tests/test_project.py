@@ -99,6 +99,22 @@ def test_the_software_record_names_the_installed_versions_and_none_for_a_missing
     assert record["python"] == platform.python_version() and record["cpu_count"] >= 1 and record["cpu"]
 
 
+def test_the_software_record_names_the_blas_kernels_the_environment_forced():
+    """OpenBLAS picks its kernels per CPU, and past a snap-through they decide a solve (docs/docking.md):
+    forced to those of an older CPU (Nehalem: SSE4.2), the record must say so."""
+    import json
+    import os
+    import platform
+
+    forced = {"x86_64": "Nehalem", "aarch64": "ARMV8"}[platform.machine()]
+    code = "import json, numpy; from puzzlebot.io import software_record; print(json.dumps(software_record()))"
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT,
+                          env={**os.environ, "OPENBLAS_CORETYPE": forced})
+    record = json.loads(proc.stdout)
+    assert record["openblas_coretype"] == forced
+    assert [lib["kernels"] for lib in record["blas"] if lib["api"] == "openblas"][0] == forced, record["blas"]
+
+
 def test_every_package_directory_is_listed_for_the_wheel():
     import tomllib
 

@@ -232,8 +232,8 @@ def write_report(out: Path, stages: list[dict], table: list[dict]) -> Path:
               "pick a design that mesh errs low on, and only a finer mesh shows whether it beats X0.",
               "Through the lower position's cascade at 0.5 A one solve is one sample of the crushed",
               "states its path can reach (a millionth of the current moves the uniform design's objective",
-              "by 0.7-1.9 %, and one machine's solve differs from another's: `software` in summary.json",
-              "names this one), so a lower ranking worth trusting takes means over currents within 0.1 %:",
+              "by 0.6-1.9 %; `software` in summary.json names this machine and its BLAS kernels), so a",
+              "lower ranking worth trusting takes means over currents within 0.1 %:",
               "`puzzlebot optimize --position lower --samples 4`.",
               "The gait rows: two docked cube modules in MuJoCo, the uniform design's tab stiffness",
               "(lattice FEM), the default rotation gait (4 s period, 0.5 A); `--quick` runs "

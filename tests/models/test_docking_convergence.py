@@ -95,15 +95,15 @@ def test_past_the_lower_cascade_a_millionth_of_the_current_moves_the_objective_a
     it flips one of the solver's discrete choices (whether Newton or the continuation takes a load step
     of the collapse), and the collapse lands elsewhere in its crushed state. How far is itself a draw:
     the uniform lower design at 0.5 x (1 - 1e-6 / 1 / 1 + 1e-6) A on one 0.8 mm mesh gave 16.50 / 16.81 /
-    16.82 mm^2 (1.9 %) on the machine of 2026-12-20 and 16.717 / 16.715 / 16.605 (0.67 %) on the machine
-    and libraries of 2026-12-21 (warp-lang 1.20.1, numpy 2.4.6), where the upper's 12.005 agreed to four
-    digits and took 192 Newton iterations, not 191 (docs/docking.md). Asserted: more than a thousand times the
+    16.82 mm^2 (1.9 %) and 16.717 / 16.715 / 16.605 (0.67 %) with the element gradients of OpenBLAS'
+    Haswell and SkylakeX kernels, and 16.741 / 16.715 / 16.822 (0.64 %) with them in closed form, the
+    same on both (docs/docking.md). Asserted: more than a thousand times the
     smooth branch's response, which is what makes single solves unfit for a 2 % comparison.
     """
     spread = current_spread(Design.uniform(), "lower", DockingParams(), changes=(-1e-6, 0.0, 1e-6),
                             solved=_solved("lower", DockingParams()))
     assert spread["relative_spread"] > 1e-3, spread
     # Eq. 4 sums squared residuals of 1-2 mm: 1.9 % of it were 0.04 mm at the markers (a mean over the
-    # six) and 0.67 % 0.017 mm, against 1e-6 mm at 0.3 A; at most a seventh of the paper's model error
+    # six) and 0.64 % 0.019 mm, against 1e-6 mm at 0.3 A; at most a seventh of the paper's model error
     assert 0.01 < spread["marker_spread_mm"] < 0.1, spread
     assert spread["states"] == [[0, 1, 2]]  # one state at the paper's resolution (models.docking.states)
