@@ -54,15 +54,22 @@ def barycentric_derivatives(order: int, lam: np.ndarray) -> np.ndarray:
     return d
 
 
-def barycentric_gradients(mesh: Mesh) -> tuple[np.ndarray, np.ndarray]:
-    """Spatial gradients of the corners' barycentric coordinates (m, 3, 2), 1/mm, and the areas (m,), mm^2."""
-    p = mesh.points[mesh.corners]
-    (a, c), (b, d) = (p[:, 1] - p[:, 0]).T, (p[:, 2] - p[:, 0]).T  # the two edge vectors: columns of [[a, b], [c, d]]
-    # Its inverse in closed form, whose rows are the gradients of l_1 and l_2: elementwise IEEE arithmetic,
-    # the same bits on every CPU. LAPACK's inverse took OpenBLAS' kernels for the CPU, whose last bits
-    # differ, and past a snap-through that moved the docking objectives by up to 0.6 % between machines.
+def _edge_inverse(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For triangles with corners p (k, 3, 2): the inverse (k, 2, 2) of the matrix whose columns are the two
+    edge vectors from corner 0, its rows the gradients of l_1 and l_2, and its determinant (k,).
+
+    In closed form, elementwise IEEE arithmetic: the same bits on every CPU. LAPACK's inverse took OpenBLAS'
+    kernels for the CPU, whose last bits differ, and past a snap-through that moved the docking objectives
+    by up to 0.6 % between machines (docs/docking.md)."""
+    (a, c), (b, d) = (p[:, 1] - p[:, 0]).T, (p[:, 2] - p[:, 0]).T  # the matrix [[a, b], [c, d]]
     det = a * d - b * c
     inv = np.stack([np.stack([d, -b], axis=1), np.stack([-c, a], axis=1)], axis=1) / det[:, None, None]
+    return inv, det
+
+
+def barycentric_gradients(mesh: Mesh) -> tuple[np.ndarray, np.ndarray]:
+    """Spatial gradients of the corners' barycentric coordinates (m, 3, 2), 1/mm, and the areas (m,), mm^2."""
+    inv, det = _edge_inverse(mesh.points[mesh.corners])
     grad = np.concatenate([-(inv[:, 0] + inv[:, 1])[:, None], inv], axis=1)
     return grad, 0.5 * det
 
@@ -102,8 +109,7 @@ def locate(mesh: Mesh, points: np.ndarray, tolerance: float = 0.0) -> tuple[np.n
 
 def _barycentric(mesh: Mesh, k: np.ndarray, points: np.ndarray) -> np.ndarray:
     p = mesh.points[mesh.corners[k]]
-    m = np.stack([p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]], axis=2)
-    lam = np.linalg.solve(m, (points - p[:, 0])[..., None])[..., 0]
+    lam = np.einsum("kij,kj->ki", _edge_inverse(p)[0], points - p[:, 0])
     return np.column_stack([1 - lam.sum(axis=1), lam])
 
 

@@ -245,14 +245,15 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
     mass = np.repeat(model.lumped_mass, 2)
     mass_free = red.restrict(mass)
     x0 = mesh.points
-    size = np.sqrt(np.abs(model.area).sum())
+    area = np.abs(model.area).sum()
+    size = np.sqrt(area)
     # Residuals below this (N) are round-off for this mesh and material.
     atol = 1e3 * np.finfo(np.float64).eps * model.shear_modulus * model.thickness * size
     # The energy's round-off is that of its terms, not of their sum: each element's strain energy density
     # sums terms of the shear modulus' size that cancel near the rest state (I1 - 2, ln J), so its last
     # bits are of mu times the volume (N mm) however small the energy itself. A potential this close to
     # rest (e.g. under gravity alone) otherwise ranked trial states by round-off and stalled at |g| 1e-8 N.
-    energy_scale = model.shear_modulus * model.thickness * np.abs(model.area).sum()
+    energy_scale = model.shear_modulus * model.thickness * area
     stats = {"assembly_seconds": 0.0, "linear_solve_seconds": 0.0, "line_search_seconds": 0.0,
              "cuts": 0, "projected_steps": 0, "stabilized_steps": 0, "unsettled_lags": 0,
              "linear_solver": options.linear_solver}

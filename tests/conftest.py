@@ -1,9 +1,21 @@
-"""Suite-wide test ordering.
+"""Suite-wide test ordering, and the fixtures several test directories share.
 
 Under the README's `-n auto --dist loadfile` a test file is one unit of work for a worker. Files marked
 `heavy` (minutes of FEM each) are collected first, so that the light files fill the other worker's time
 instead of one heavy file running alone at the end of the run.
 """
+
+
+import platform
+
+import pytest
+
+
+@pytest.fixture
+def older_blas_kernels() -> str:
+    """An `OPENBLAS_CORETYPE` that any CPU of this architecture runs, older than most pick for themselves
+    (Nehalem: SSE4.2): a process forced to it rounds BLAS products as another machine would."""
+    return {"x86_64": "Nehalem", "aarch64": "ARMV8"}[platform.machine()]
 
 
 def pytest_collection_modifyitems(items):

@@ -99,14 +99,13 @@ def test_the_software_record_names_the_installed_versions_and_none_for_a_missing
     assert record["python"] == platform.python_version() and record["cpu_count"] >= 1 and record["cpu"]
 
 
-def test_the_software_record_names_the_blas_kernels_the_environment_forced():
+def test_the_software_record_names_the_blas_kernels_the_environment_forced(older_blas_kernels):
     """OpenBLAS picks its kernels per CPU, and past a snap-through they decide a solve (docs/docking.md):
-    forced to those of an older CPU (Nehalem: SSE4.2), the record must say so."""
+    forced to those of an older CPU, the record must say so."""
     import json
     import os
-    import platform
 
-    forced = {"x86_64": "Nehalem", "aarch64": "ARMV8"}[platform.machine()]
+    forced = older_blas_kernels
     code = "import json, numpy; from puzzlebot.io import software_record; print(json.dumps(software_record()))"
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT,
                           env={**os.environ, "OPENBLAS_CORETYPE": forced})
