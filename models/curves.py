@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from models import portable as pf
 from models.errors import ParameterError, check_range
 
 CONSTRUCTIONS = ("consistent", "printed")
@@ -57,7 +58,7 @@ def _subdivide(vertices: list[np.ndarray], ds: float) -> tuple[np.ndarray, list[
     pts = [vertices[0]]
     index = [0]
     for p, q in zip(vertices[:-1], vertices[1:]):
-        m = max(1, math.ceil(np.linalg.norm(q - p) / ds - 1e-12))
+        m = max(1, math.ceil(pf.norm(q - p) / ds - 1e-12))
         t = np.arange(1, m + 1) / m
         pts.extend(p + t[:, None] * (q - p))
         index.append(len(pts) - 1)
@@ -223,7 +224,7 @@ class JigsawCurve:
         right = -left[::-1]
         cphi, sphi = math.cos(self.phi), math.sin(self.phi)
         rot = np.array([[cphi, -sphi], [sphi, cphi]])
-        lock = self.lock_points() @ rot.T
+        lock = pf.transform(self.lock_points(), rot)
         # Consecutive half-locks share an end point (p4_i = p1_{i+1}): keep one.
         keep = [0] + [j for j in range(1, len(lock)) if j % 4 != 0]
         return left, right, [lock[j] for j in keep]

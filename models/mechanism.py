@@ -17,6 +17,7 @@ from shapely.geometry.polygon import orient
 from shapely import affinity
 from shapely.ops import substring, unary_union
 
+from models import portable as pf
 from models.curves import JigsawCurve
 from models.errors import ParameterError
 from models.lattice import Design, LatticeSpec, lattice_region, row_edges
@@ -102,8 +103,8 @@ class Tab:
     def side_angles(self) -> tuple[float, float]:
         """Angle (degrees) of the left and right sides to the neck line, inside the tab."""
         (l0, r0), (l1, r1) = self.neck, self.tip
-        left = np.degrees(np.arctan2(l1[1] - l0[1], l0[0] - l1[0]))
-        right = np.degrees(np.arctan2(r1[1] - r0[1], r1[0] - r0[0]))
+        left = np.degrees(pf.arctan2(l1[1] - l0[1], l0[0] - l1[0]))
+        right = np.degrees(pf.arctan2(r1[1] - r0[1], r1[0] - r0[0]))
         return float(left), float(right)
 
     def side(self, which: str) -> np.ndarray:
@@ -123,10 +124,9 @@ class Tab:
 
 def _frame(feature: DockFeature) -> tuple[np.ndarray, np.ndarray]:
     origin = feature.neck.mean(axis=0)
-    ex = feature.neck[1] - feature.neck[0]
-    ex /= np.linalg.norm(ex)
+    ex = pf.unit(feature.neck[1] - feature.neck[0])
     ey = np.array([-ex[1], ex[0]])
-    if (feature.bottom.mean(axis=0) - origin) @ ey < 0:
+    if pf.dot(feature.bottom.mean(axis=0) - origin, ey) < 0:
         ey = -ey
     return origin, np.stack([ex, ey])
 
@@ -145,7 +145,7 @@ def male_tab(position: str, topology: TopologyParams = TopologyParams()) -> Tab:
     origin, basis = _frame(male)
 
     def local(p):
-        return (np.asarray(p) - origin) @ basis.T
+        return pf.transform(np.asarray(p) - origin, basis)
 
     return Tab(position=position, outline=local(male.outline), neck=local(male.neck),
                tip=local(male.bottom), female_neck_width=female.neck_width)
@@ -218,7 +218,7 @@ def build_mechanism(design: Design, position: str, params: MechanismParams = Mec
     left_deg, right_deg = tab.side_angles
     markers = np.array([(x_left, y) for y in ys] + [(x_left + spec.L, y) for y in ys])
     # Eq. 4: u_des = h cot(theta) inward, h the undeformed height above the neck.
-    u_des = np.concatenate([ys / np.tan(np.radians(left_deg)), -ys / np.tan(np.radians(right_deg))])
+    u_des = np.concatenate([ys / pf.tan(np.radians(left_deg)), -ys / pf.tan(np.radians(right_deg))])
     return Mechanism(tab=tab, design=design, region=region, lattice_box=frame, markers=markers, u_des=u_des,
                      wire_y=wire_y, wire_ends=np.array(ends), patches=tuple(patches))
 
@@ -234,7 +234,7 @@ def reentrant_corners(poly: Polygon, min_angle: float = 200.0) -> np.ndarray:
     for ring in (poly.exterior, *poly.interiors):
         c = np.asarray(ring.coords)[:-1]
         a, b = c - np.roll(c, 1, axis=0), np.roll(c, -1, axis=0) - c
-        turn = np.degrees(np.arctan2(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0], np.sum(a * b, axis=1)))
+        turn = np.degrees(pf.arctan2(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0], pf.dot(a, b)))
         out.append(c[180.0 - turn > min_angle])
     return np.concatenate(out)
 

@@ -14,6 +14,7 @@ from functools import cache
 import numpy as np
 from scipy.spatial import ConvexHull
 
+from models import portable as pf
 from models.errors import ParameterError, check_range
 
 _GOLDEN = (1.0 + np.sqrt(5.0)) / 2.0
@@ -69,7 +70,7 @@ class Solid:
     @property
     def radius(self) -> float:
         """Circumradius R (mm)."""
-        return float(np.linalg.norm(self.vertices[0]))
+        return pf.norm(self.vertices[0])
 
     @property
     def n_faces(self) -> int:
@@ -113,16 +114,15 @@ def _unit_solid(name: str) -> tuple[np.ndarray, tuple[tuple[int, ...], ...]]:
         normal = planes[i][:3]
         idx = np.array(sorted(idx))
         c = v[idx].mean(axis=0)
-        u = v[idx[0]] - c
-        u /= np.linalg.norm(u)
+        u = pf.unit(v[idx[0]] - c)
         w = np.cross(normal, u)
-        ang = np.arctan2((v[idx] - c) @ w, (v[idx] - c) @ u)
+        ang = pf.arctan2(pf.dot(v[idx] - c, w), pf.dot(v[idx] - c, u))
         faces.append(tuple(int(j) for j in idx[np.argsort(ang)]))
     # Deterministic face order: by the face centre's direction.
     centres = np.array([v[list(f)].mean(axis=0) for f in faces])
     order = np.lexsort(np.round(centres, 9).T[::-1])
     faces = [faces[i] for i in order]
-    edge_len = min(np.linalg.norm(v[f[0]] - v[f[1]]) for f in faces)
+    edge_len = min(pf.norm(v[f[0]] - v[f[1]]) for f in faces)
     return v / edge_len, tuple(faces)
 
 

@@ -19,6 +19,7 @@ from shapely.geometry import Polygon
 from shapely.validation import explain_validity
 
 from models.curves import JigsawCurve, LockSite, SinusoidalCurve
+from models import portable as pf
 from models.errors import ParameterError
 from models.solids import Solid
 
@@ -43,11 +44,11 @@ def edge_frame(solid: Solid, face: int, slot: int) -> EdgeFrame:
     idx = solid.faces[face]
     p, q = solid.vertices[idx[slot]], solid.vertices[idx[(slot + 1) % len(idx)]]
     mid = (p + q) / 2
-    m = mid / np.linalg.norm(mid)
-    e = (q - p) / np.linalg.norm(q - p)
+    m = pf.unit(mid)
+    e = pf.unit(q - p)
     to_centre = solid.face_centre(face) - mid
-    s = to_centre - (to_centre @ m) * m - (to_centre @ e) * e
-    return EdgeFrame(midpoint=mid, e=e, s=s / np.linalg.norm(s), m=m)
+    s = to_centre - pf.dot(to_centre, m) * m - pf.dot(to_centre, e) * e
+    return EdgeFrame(midpoint=mid, e=e, s=pf.unit(s), m=m)
 
 
 def to_sphere(frame: EdgeFrame, xy: np.ndarray, radius: float) -> np.ndarray:
@@ -76,17 +77,17 @@ class PlaneChart:
     def forward(self, p: np.ndarray) -> np.ndarray:
         """Sphere points (N, 3) -> plane (N, 2): r = R acos(P.f / R) along the tangent direction of P."""
         p = np.asarray(p, dtype=float)
-        cosang = np.clip(p @ self.f / np.linalg.norm(p, axis=1), -1.0, 1.0)
-        r = self.radius * np.arccos(cosang)
-        t = p - np.outer(p @ self.f, self.f)
-        tn = np.linalg.norm(t, axis=1)
+        cosang = np.clip(pf.dot(p, self.f) / pf.norm(p), -1.0, 1.0)
+        r = self.radius * pf.arccos(cosang)
+        t = p - np.outer(pf.dot(p, self.f), self.f)
+        tn = pf.norm(t)
         safe = np.where(tn > _TOL * self.radius, tn, 1.0)
-        return np.column_stack([t @ self.u1, t @ self.u2]) * (r / safe)[:, None]
+        return np.column_stack([pf.dot(t, self.u1), pf.dot(t, self.u2)]) * (r / safe)[:, None]
 
     def inverse(self, q: np.ndarray) -> np.ndarray:
         """Plane (N, 2) -> sphere points (N, 3) of radius R."""
         q = np.asarray(q, dtype=float)
-        r = np.linalg.norm(q, axis=1)
+        r = pf.norm(q)
         safe = np.where(r > 0, r, 1.0)
         d = (q[:, :1] * self.u1 + q[:, 1:] * self.u2) / safe[:, None]
         ang = r / self.radius
@@ -96,10 +97,9 @@ class PlaneChart:
 def face_chart(solid: Solid, face: int) -> PlaneChart:
     """The planar chart of a face: centred at its centre, x axis toward its first vertex."""
     f = solid.face_centre(face)
-    f = f / np.linalg.norm(f)
+    f = pf.unit(f)
     v0 = solid.vertices[solid.faces[face][0]]
-    u1 = v0 - (v0 @ f) * f
-    u1 /= np.linalg.norm(u1)
+    u1 = pf.unit(v0 - pf.dot(v0, f) * f)
     return PlaneChart(f=f, u1=u1, u2=np.cross(f, u1), radius=solid.radius)
 
 
@@ -126,11 +126,11 @@ class DockFeature:
 
     @property
     def neck_width(self) -> float:
-        return float(np.linalg.norm(self.neck[1] - self.neck[0]))
+        return pf.norm(self.neck[1] - self.neck[0])
 
     @property
     def bottom_width(self) -> float:
-        return float(np.linalg.norm(self.bottom[1] - self.bottom[0]))
+        return pf.norm(self.bottom[1] - self.bottom[0])
 
 
 @dataclass(frozen=True)
@@ -237,12 +237,12 @@ def spherical_area(points: np.ndarray, centre: np.ndarray, radius: float) -> flo
     Signed solid angles of the fan triangles (Van Oosterom and Strackee), so
     a boundary that doubles back is counted correctly.
     """
-    a = centre / np.linalg.norm(centre)
-    b = points / np.linalg.norm(points, axis=1)[:, None]
+    a = pf.unit(centre)
+    b = pf.unit(points)
     c = np.roll(b, -1, axis=0)
-    num = np.einsum("j,ij->i", a, np.cross(b, c))
-    den = 1.0 + b @ a + c @ a + np.einsum("ij,ij->i", b, c)
-    return float(2.0 * np.arctan2(num, den).sum() * radius**2)
+    num = pf.dot(a, np.cross(b, c))
+    den = 1.0 + pf.dot(b, a) + pf.dot(c, a) + pf.dot(b, c)
+    return float(2.0 * pf.arctan2(num, den).sum() * radius**2)
 
 
 def point_polyline_distance(points: np.ndarray, polyline: np.ndarray, k: int = 8) -> np.ndarray:
