@@ -33,13 +33,15 @@ SOFTWARE_PACKAGES = ("puzzlebot", "numpy", "scipy", "warp-lang", "qdldl", "ipctk
 
 def software_record() -> dict:
     """What made a result file: Python, the platform and CPU, the versions of `SOFTWARE_PACKAGES` (None for
-    one not installed), and the BLAS libraries loaded with the kernels each picked for this CPU.
+    one not installed), the BLAS libraries loaded with the kernels each picked for this CPU, and the SIMD
+    code numpy picked for its ufuncs.
 
     A result past a snap is one machine's draw, and what told the machines apart was OpenBLAS' choice of
     kernels: the uniform lower design at 0.5 A gave 16.812 with its Haswell or Zen kernels and 16.715 with
     its SkylakeX ones, on one machine (`OPENBLAS_CORETYPE` sets the choice), until the element gradients
-    were computed without LAPACK; kernels without FMA still move it (docs/docking.md). So a file that
-    holds such a number says whose it is."""
+    were computed without LAPACK; then the geometry's BLAS products and numpy's per-CPU arccos, arctan2
+    and tan still moved it, until `models.portable` (docs/docking.md). The docking model no longer
+    depends on either choice; a file that holds such a number still says whose it is."""
     from importlib.metadata import PackageNotFoundError, version
 
     from threadpoolctl import threadpool_info
@@ -55,7 +57,17 @@ def software_record() -> dict:
             "blas": [{"library": Path(lib["filepath"]).name, "api": lib["internal_api"], "version": lib["version"],
                       "kernels": lib.get("architecture"), "threads": lib["num_threads"]}
                      for lib in threadpool_info() if lib["user_api"] == "blas"],
-            "openblas_coretype": os.environ.get("OPENBLAS_CORETYPE")}
+            "openblas_coretype": os.environ.get("OPENBLAS_CORETYPE"), "numpy_simd": _numpy_simd(),
+            "npy_disable_cpu_features": os.environ.get("NPY_DISABLE_CPU_FEATURES")}
+
+
+def _numpy_simd() -> list[str]:
+    """The targets of numpy's per-CPU SIMD code that this CPU runs and the environment left enabled."""
+    try:
+        from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
+    except ImportError:  # numpy 1.x
+        from numpy.core._multiarray_umath import __cpu_dispatch__, __cpu_features__
+    return [name for name in __cpu_dispatch__ if __cpu_features__.get(name)]
 
 
 def _cpu_model() -> str:

@@ -23,12 +23,10 @@ def older_cpu_environment(older_blas_kernels) -> dict[str, str]:
     """Environment variables under which a process computes as an older CPU of this architecture would:
     OpenBLAS on `older_blas_kernels`, and numpy on its baseline code, without the SIMD code (AVX2, AVX-512
     SVML) it picks per CPU for its ufuncs."""
-    try:
-        from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
-    except ImportError:  # numpy 1.x
-        from numpy.core._multiarray_umath import __cpu_dispatch__, __cpu_features__
+    from puzzlebot.io import software_record
+
     return {"OPENBLAS_CORETYPE": older_blas_kernels,
-            "NPY_DISABLE_CPU_FEATURES": " ".join(f for f in __cpu_dispatch__ if __cpu_features__.get(f))}
+            "NPY_DISABLE_CPU_FEATURES": " ".join(software_record()["numpy_simd"])}
 
 
 def pytest_collection_modifyitems(items):
