@@ -438,6 +438,13 @@ class Friction:
     resists with exactly ``mu lambda_k``. Usually built through
     ``BarrierContact(..., friction=mu)``.
 
+    Known limit: a node that comes into contact during a step slips from where the lag first finds it in
+    contact (the converged state), so the slip it made in that step goes unresisted. A belt over a
+    pulley holds the capstan ratio to 1-2 % at mu = 0.3, but at mu = 1 its held end carries twice the
+    closed form's tension with 10 load steps (0.094 against 0.047, a 0.15 mm belt; 0.052 with 40): the
+    first step, in which the belt came into contact, slid it unresisted (docs/docking.md, "Friction on
+    a pulley").
+
     Args:
         contact: the barrier whose pairs and normal forces are lagged.
         mu: Coulomb coefficient (> 0).

@@ -5,7 +5,7 @@ import pytest
 import shapely
 from shapely.geometry import LineString, Point, Polygon, box
 
-from fem import Displacement, ElasticModel, Fixed, NeoHookean, SolverOptions, mesh_polygon, solve
+from fem import Displacement, ElasticModel, Fixed, NeoHookean, NodalForce, SolverOptions, mesh_polygon, solve
 from fem.loads import Path
 from fem.contact import BarrierContact, barrier_stiffness
 
@@ -173,3 +173,41 @@ def test_friction_resists_the_slip_of_each_step_not_the_way_back_to_where_contac
     assert forward == pytest.approx(mu, abs=0.1 * mu)
     assert -r[-1][1] > 0.1
     assert ratio[-1] == pytest.approx(-mu, abs=0.1 * mu)
+
+
+def _belt_over_a_pulley(mu, h=0.3, radius=3.0, gap=0.05, belt=0.3, leg=1.5, strain=0.1, steps=10):
+    """A soft belt laid over a fixed pulley (a ring of `radius`), `gap` mm off it: half a turn of
+    contact and two straight legs hanging down. The left leg's end is pulled down by a force that
+    stretches the belt by about `strain`; the right leg's end is held. Returns (result, pull, held
+    end's reaction down, the tension's radius over the contact's)."""
+    ring = Point(0, 0).buffer(radius, quad_segs=int(np.ceil(np.pi * radius / 2 / h))).difference(
+        Point(0, 0).buffer(radius - 0.4, quad_segs=64))
+    inner, outer = radius + gap, radius + gap + belt
+    arc = Point(0, 0).buffer(outer, quad_segs=128).difference(
+        Point(0, 0).buffer(inner, quad_segs=int(np.ceil(np.pi * inner / 2 / h)))).intersection(box(-outer, 0, outer, outer))
+    strap = shapely.union_all([arc, box(inner, -leg, outer, 0), box(-outer, -leg, -inner, 0)])
+    mesh = mesh_polygon(shapely.MultiPolygon([ring, strap]), h, regions={"ring": ring, "belt": strap})
+    p, nodes = mesh.points, mesh.node_sets["belt"]
+    ends = nodes[p[nodes, 1] < -leg + 1e-9]
+    pulled, held = ends[p[ends, 0] < 0], ends[p[ends, 0] > 0]
+    pull = strain * 6 * MATERIAL.c10 * belt  # N, on a belt 1 mm thick: E = 6 C10 for Neo-Hookean
+    dhat = 0.03
+    contact = BarrierContact.from_mesh(mesh, dhat=dhat, kappa=barrier_stiffness(MU, dhat), friction=mu)
+    res = solve(ElasticModel(mesh, MATERIAL),
+                [Fixed(mesh.node_sets["ring"]), Fixed(held), NodalForce(pulled, (0.0, -pull / len(pulled)))],
+                potentials=[contact], options=SolverOptions(steps=steps))
+    return res, pull, -res.reactions[-1][held].sum(axis=0)[1], (inner + belt / 2) / inner
+
+
+@pytest.mark.parametrize("mu", [0.0, 0.3])
+def test_a_belt_over_a_pulley_holds_the_capstan_ratio(mu):
+    """Euler-Eytelwein: a belt slipping over half a turn of a pulley holds T_held = T_pulled exp(-mu pi).
+    A belt of finite thickness carries its tension at its mid-line, radius rho, against friction at the
+    contact, radius R: rho dT = mu T R dtheta, so exp(-mu pi R / rho) (0.407 at mu = 0.3). The contact is
+    a polygon of 0.3 mm sides, each vertex of the belt sliding over the ring's kinks; the ratio is within
+    2 % of the closed form (and was at 0.6, 0.3 and 0.15 mm, with linear and quadratic triangles,
+    docs/docking.md). At the paper's mu = 1 it is not: see docs/docking.md, "Friction on a pulley"."""
+    res, pull, held, stretch = _belt_over_a_pulley(mu)
+    assert res.converged, res.reason
+    assert held > 0.2 * pull
+    assert held / pull == pytest.approx(np.exp(-mu * np.pi / stretch), rel=0.02), (held / pull, mu)
