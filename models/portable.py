@@ -58,7 +58,6 @@ def _libm(function):
 
 arccos = _libm(math.acos)
 tan = _libm(math.tan)
-exp = _libm(math.exp)
 _atan2 = np.frompyfunc(math.atan2, 2, 1)
 
 

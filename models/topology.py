@@ -18,8 +18,8 @@ from scipy.spatial import cKDTree
 from shapely.geometry import Polygon
 from shapely.validation import explain_validity
 
-from models.curves import JigsawCurve, LockSite, SinusoidalCurve
 from models import portable as pf
+from models.curves import JigsawCurve, LockSite, SinusoidalCurve
 from models.errors import ParameterError
 from models.solids import Solid
 

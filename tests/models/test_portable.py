@@ -58,7 +58,6 @@ def test_angles_are_the_c_librarys_elementwise_with_the_input_shape():
     x = np.linspace(-0.99, 0.99, 12).reshape(3, 4)
     np.testing.assert_allclose(pf.arccos(x), np.arccos(x), rtol=1e-15)
     np.testing.assert_allclose(pf.tan(x), np.tan(x), rtol=1e-15)
-    np.testing.assert_allclose(pf.exp(x), np.exp(x), rtol=1e-15)
     np.testing.assert_allclose(pf.arctan2(x, x[::-1]), np.arctan2(x, x[::-1]), rtol=1e-15)
     assert pf.arccos(x).shape == (3, 4) and pf.arccos(x).dtype == float
     # Quadrants and the closed forms: atan2(1, -1) = 3 pi / 4, acos(-1) = pi.
