@@ -45,11 +45,12 @@ def transform(points, matrix) -> np.ndarray:
     return np.sum(points[..., None, :] * matrix, axis=-1)
 
 
-def _libm(function):
-    scalar = np.frompyfunc(function, 1, 1)
+def _libm(function, arguments: int = 1):
+    elementwise = np.frompyfunc(function, arguments, 1)
 
-    def apply(x) -> np.ndarray:
-        return _floats(scalar(np.asarray(x, dtype=float)))
+    def apply(*x) -> np.ndarray:
+        out = np.asarray(elementwise(*(np.asarray(a, dtype=float) for a in x)), dtype=float)
+        return out[()] if out.ndim == 0 else out
 
     apply.__name__ = function.__name__
     apply.__doc__ = f"`math.{function.__name__}` of each element (numpy's own picks its code per CPU)."
@@ -58,14 +59,4 @@ def _libm(function):
 
 arccos = _libm(math.acos)
 tan = _libm(math.tan)
-_atan2 = np.frompyfunc(math.atan2, 2, 1)
-
-
-def arctan2(y, x) -> np.ndarray:
-    """`math.atan2` of each pair of elements (numpy's own picks its code per CPU)."""
-    return _floats(_atan2(np.asarray(y, dtype=float), np.asarray(x, dtype=float)))
-
-
-def _floats(out) -> np.ndarray:
-    out = np.asarray(out, dtype=float)
-    return out[()] if out.ndim == 0 else out
+arctan2 = _libm(math.atan2, 2)

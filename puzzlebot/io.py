@@ -57,11 +57,11 @@ def software_record() -> dict:
             "blas": [{"library": Path(lib["filepath"]).name, "api": lib["internal_api"], "version": lib["version"],
                       "kernels": lib.get("architecture"), "threads": lib["num_threads"]}
                      for lib in threadpool_info() if lib["user_api"] == "blas"],
-            "openblas_coretype": os.environ.get("OPENBLAS_CORETYPE"), "numpy_simd": _numpy_simd(),
+            "openblas_coretype": os.environ.get("OPENBLAS_CORETYPE"), "numpy_simd": numpy_simd(),
             "npy_disable_cpu_features": os.environ.get("NPY_DISABLE_CPU_FEATURES")}
 
 
-def _numpy_simd() -> list[str]:
+def numpy_simd() -> list[str]:
     """The targets of numpy's per-CPU SIMD code that this CPU runs and the environment left enabled."""
     try:
         from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__

@@ -6,7 +6,11 @@ instead of one heavy file running alone at the end of the run.
 """
 
 
+import os
 import platform
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
@@ -23,10 +27,19 @@ def older_cpu_environment(older_blas_kernels) -> dict[str, str]:
     """Environment variables under which a process computes as an older CPU of this architecture would:
     OpenBLAS on `older_blas_kernels`, and numpy on its baseline code, without the SIMD code (AVX2, AVX-512
     SVML) it picks per CPU for its ufuncs."""
-    from puzzlebot.io import software_record
+    from puzzlebot.io import numpy_simd
 
-    return {"OPENBLAS_CORETYPE": older_blas_kernels,
-            "NPY_DISABLE_CPU_FEATURES": " ".join(software_record()["numpy_simd"])}
+    return {"OPENBLAS_CORETYPE": older_blas_kernels, "NPY_DISABLE_CPU_FEATURES": " ".join(numpy_simd())}
+
+
+@pytest.fixture
+def python_output():
+    """Run Python `code` in a fresh interpreter with `env` added to this one's environment (a CPU's kernels
+    are picked at start-up): its stdout, stripped. A failing run fails the test."""
+    def run(code: str, env: dict[str, str] | None = None) -> str:
+        return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                              cwd=Path(__file__).resolve().parents[1], env={**os.environ, **(env or {})}).stdout.strip()
+    return run
 
 
 def pytest_collection_modifyitems(items):

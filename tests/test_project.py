@@ -99,24 +99,19 @@ def test_the_software_record_names_the_installed_versions_and_none_for_a_missing
     assert record["python"] == platform.python_version() and record["cpu_count"] >= 1 and record["cpu"]
 
 
-def test_the_software_record_names_the_blas_kernels_and_numpy_simd_the_environment_forced(older_cpu_environment):
+def test_the_software_record_names_the_blas_kernels_and_numpy_simd_the_environment_forced(older_cpu_environment,
+                                                                                         python_output):
     """OpenBLAS picks its kernels per CPU and numpy its ufuncs' SIMD code, and past a snap-through they
     decided a solve (docs/docking.md): forced to an older CPU's, the record must say so."""
     import json
-    import os
 
-    from puzzlebot.io import software_record
-
-    forced = older_cpu_environment["OPENBLAS_CORETYPE"]
-    own = software_record()["numpy_simd"]
+    forced, disabled = older_cpu_environment["OPENBLAS_CORETYPE"], older_cpu_environment["NPY_DISABLE_CPU_FEATURES"]
     code = "import json, numpy; from puzzlebot.io import software_record; print(json.dumps(software_record()))"
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT,
-                          env={**os.environ, **older_cpu_environment})
-    record = json.loads(proc.stdout)
+    record = json.loads(python_output(code, older_cpu_environment))
     assert record["openblas_coretype"] == forced
     assert [lib["kernels"] for lib in record["blas"] if lib["api"] == "openblas"][0] == forced, record["blas"]
-    assert record["npy_disable_cpu_features"] == " ".join(own)
-    assert record["numpy_simd"] == [], (own, record["numpy_simd"])
+    assert record["npy_disable_cpu_features"] == disabled
+    assert record["numpy_simd"] == [], (disabled, record["numpy_simd"])
 
 
 def test_every_package_directory_is_listed_for_the_wheel():

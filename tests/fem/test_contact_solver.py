@@ -180,11 +180,12 @@ def _belt_over_a_pulley(mu, h=0.3, radius=3.0, gap=0.05, belt=0.3, leg=1.5, stra
     contact and two straight legs hanging down. The left leg's end is pulled down by a force that
     stretches the belt by about `strain`; the right leg's end is held. Returns (result, pull, held
     end's reaction down, the tension's radius over the contact's)."""
-    ring = Point(0, 0).buffer(radius, quad_segs=int(np.ceil(np.pi * radius / 2 / h))).difference(
-        Point(0, 0).buffer(radius - 0.4, quad_segs=64))
+    def disc(r):  # a polygon of sides about h
+        return Point(0, 0).buffer(r, quad_segs=int(np.ceil(np.pi * r / 2 / h)))
+
     inner, outer = radius + gap, radius + gap + belt
-    arc = Point(0, 0).buffer(outer, quad_segs=128).difference(
-        Point(0, 0).buffer(inner, quad_segs=int(np.ceil(np.pi * inner / 2 / h)))).intersection(box(-outer, 0, outer, outer))
+    ring = disc(radius).difference(Point(0, 0).buffer(radius - 0.4, quad_segs=64))
+    arc = Point(0, 0).buffer(outer, quad_segs=128).difference(disc(inner)).intersection(box(-outer, 0, outer, outer))
     strap = shapely.union_all([arc, box(inner, -leg, outer, 0), box(-outer, -leg, -inner, 0)])
     mesh = mesh_polygon(shapely.MultiPolygon([ring, strap]), h, regions={"ring": ring, "belt": strap})
     p, nodes = mesh.points, mesh.node_sets["belt"]

@@ -128,21 +128,15 @@ def test_vtu_holds_quadratic_cells(tmp_path, plate):
     assert np.array_equal(back.cells[0].data, q.triangles)
 
 
-def test_element_gradients_have_the_same_bits_whatever_blas_kernels_the_cpu_gets(older_blas_kernels):
+def test_element_gradients_have_the_same_bits_whatever_blas_kernels_the_cpu_gets(older_blas_kernels, python_output):
     """OpenBLAS picks its kernels per CPU (`OPENBLAS_CORETYPE` overrides the pick). LAPACK's 2 x 2 inverses
     differed in their last bits between the SkylakeX kernels and the others, and past a snap-through that
     moved the uniform lower design's objective from 16.812 to 16.715 mm^2 between two machines
     (docs/docking.md). The gradients of a distorted mesh, computed with the machine's own kernels and with
     an old CPU's (Nehalem), must agree bit for bit."""
-    import os
-    import subprocess
-    import sys
-
     code = ("import hashlib, numpy as np; from fem import Mesh, rectangle_mesh; "
             "from fem.elements import barycentric_gradients; m = rectangle_mesh(10.0, 3.0, 40, 12); "
             "m = Mesh(m.points + np.random.default_rng(0).uniform(-0.05, 0.05, m.points.shape), m.triangles); "
             "g, a = barycentric_gradients(m); print(hashlib.sha1(g.tobytes() + a.tobytes()).hexdigest())")
-    digests = [subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
-                              env={**os.environ, **extra}).stdout.strip()
-               for extra in ({}, {"OPENBLAS_CORETYPE": older_blas_kernels})]
+    digests = [python_output(code, extra) for extra in ({}, {"OPENBLAS_CORETYPE": older_blas_kernels})]
     assert len(digests[0]) == 40 and digests[0] == digests[1], digests

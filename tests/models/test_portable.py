@@ -1,9 +1,6 @@
 """The geometry rounds the same on every CPU (models.portable)."""
 
 import math
-import os
-import subprocess
-import sys
 
 import numpy as np
 
@@ -32,15 +29,14 @@ print(hashlib.sha1(b"".join(np.ascontiguousarray(a, dtype=float).tobytes() for a
 """
 
 
-def test_the_docking_geometry_has_the_same_bits_under_an_older_cpus_blas_and_simd(older_cpu_environment):
+def test_the_docking_geometry_has_the_same_bits_under_an_older_cpus_blas_and_simd(older_cpu_environment,
+                                                                                   python_output):
     """Past a snap-through a last bit decides the crushed state (docs/docking.md). The tabs, the lattice's
     region, the markers, u_des, the wires, the mesh, and a spherical module outline, computed with this
     machine's BLAS kernels and numpy SIMD code and with an older CPU's, must agree bit for bit. With numpy's
     `@` and per-CPU `arccos` / `arctan2` / `tan` they did not on this machine (an AVX-512 EPYC): the region
     changed under Nehalem's BLAS kernels, and the tab's tips under numpy's baseline code."""
-    digests = [subprocess.run([sys.executable, "-c", _GEOMETRY_DIGEST], capture_output=True, text=True,
-                              check=True, env={**os.environ, **extra}).stdout.strip()
-               for extra in ({}, older_cpu_environment)]
+    digests = [python_output(_GEOMETRY_DIGEST, extra) for extra in ({}, older_cpu_environment)]
     assert len(digests[0]) == 40 and digests[0] == digests[1], (digests, older_cpu_environment)
 
 
