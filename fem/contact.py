@@ -22,6 +22,7 @@ import contextlib
 import ipctk
 import numpy as np
 import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 import warp as wp
 from scipy.spatial import cKDTree
 
@@ -336,9 +337,9 @@ class BarrierContact:
     def commit(self, x: np.ndarray) -> bool:
         """A converged (sub)step at ``x``: lag the friction's normal forces and tangents there.
 
-        Nodes that stay in contact keep their slip origin; the others move it to ``x``.
-        Returns whether the lagged friction acts on any pair (before or now), so that its refresh
-        may have moved the equilibrium.
+        Nodes that stay in contact keep their slip origin; one that came into contact in the step slips
+        from where it did (`Friction.update`). Returns whether the lagged friction acts on any pair
+        (before or now), so that its refresh may have moved the equilibrium.
         """
         x = self._check(x)
         if self.friction is None:
@@ -348,15 +349,15 @@ class BarrierContact:
         return bool(before or len(self.friction._pairs))
 
     def begin_step(self, x: np.ndarray) -> None:
-        """Start a load step at the converged state ``x``: all friction slip is measured from here.
+        """Start a load step at the converged state ``x``: carry each contact's slip into it.
 
-        The solver calls it before every (sub)step, so that friction resists
-        the step's slip, as IPC's lagged friction does with ``x - x^t``.
-        Without it a node's slip runs from when it came into contact: right
-        while sliding keeps its direction, but a contact slid one way and then
-        back would be pushed towards where it began (a block dragged 0.8 mm
-        and back showed no friction on the way back;
-        ``tests/fem/test_contact_solver.py``).
+        The solver calls it before every (sub)step. The friction return-maps its slip origins there
+        (`Friction.begin_step`): a contact keeps the stick it had, and one that slid keeps resisting
+        with mu lambda in the direction it slid. Two rules it replaces, each of which a test here
+        catches: slip from where each contact began pushed a contact slid one way and back towards
+        where it began (a block dragged 0.8 mm and back showed no friction on the way back), and slip
+        from each step's start (IPC's ``x - x^t``) let a contact held below mu N creep a little in every
+        step (``tests/fem/test_contact_solver.py``).
         """
         x = self._check(x)
         if self.friction is not None:
@@ -431,19 +432,26 @@ class Friction:
     pair's normal force and ``T_k`` its slip map (unit tangent weighted by the
     closest-point coefficients), both frozen at the last :meth:`update` (which
     the solver calls through ``BarrierContact.commit`` at each converged step).
-    ``x_ref`` holds each node's slip origin: where it was at the start of
-    the load step (:meth:`begin_step`), or when it came into contact during
-    it, so a vertex sliding from one edge onto the next keeps its slip. ``f0`` is IPC's C1 mollifier
-    (``f0' = f1``): slips below ``eps`` stick elastically, beyond it a pair
-    resists with exactly ``mu lambda_k``. Usually built through
-    ``BarrierContact(..., friction=mu)``.
+    ``f0`` is IPC's C1 mollifier (``f0' = f1``): slips below ``eps`` stick
+    elastically, beyond it a pair resists with exactly ``mu lambda_k``.
+    Usually built through ``BarrierContact(..., friction=mu)``.
 
-    Known limit: a node that comes into contact during a step slips from where the lag first finds it in
-    contact (the converged state), so the slip it made in that step goes unresisted. A belt over a
-    pulley holds the capstan ratio to 1-2 % at mu = 0.3, but at mu = 1 its held end carries twice the
-    closed form's tension with 10 load steps (0.094 against 0.047, a 0.15 mm belt; 0.052 with 40): the
-    first step, in which the belt came into contact, slid it unresisted (docs/docking.md, "Friction on
-    a pulley").
+    ``x_ref`` holds each node's slip origin, carried from step to step as an
+    elastic-slip (penalty) friction law does, Abaqus' among them: at the start
+    of each step (:meth:`begin_step`) it is return-mapped so that no pair's
+    slip exceeds ``eps`` and none keeps a normal part. A contact held below mu N
+    therefore sticks however many steps it is held, and one that slides keeps
+    resisting with mu lambda from the first iterate of the next step. A node
+    that comes into contact during a step slips from where it came within
+    ``dhat`` on the straight path from the step's start (:func:`_onset`). The
+    origins are per node, so a vertex sliding from one edge onto the next keeps
+    its slip.
+
+    Known limit: a load step is a jump, and where within it a contact formed is
+    an estimate: the straight path puts it late when a gap closes early (a belt
+    pulled onto a pulley 0.02 mm outside ``dhat``: 0.089-0.095 of the pull held
+    at mu = 1 with 10 steps, closed form 0.050; 0.058-0.065 with the gap just
+    outside ``dhat``). docs/docking.md, "Friction carried from step to step".
 
     Args:
         contact: the barrier whose pairs and normal forces are lagged.
@@ -463,17 +471,33 @@ class Friction:
         self._weight = np.zeros(0)
         self._basis = np.zeros((0, 6))
         self._x_ref = contact._rest.copy()
+        self._x_start = contact._rest.copy()
+        self._mapped_at = None
         self._touching = np.zeros(contact._n, dtype=bool)
 
     def begin_step(self, x: np.ndarray) -> None:
-        """Measure all slip from ``x`` (the start of a load step) and lag there."""
-        self._touching[:] = False
-        self.update(x)
+        """Start a load step at the converged state ``x``: lag there, and return-map the slip origins.
 
-    def update(self, x: np.ndarray) -> None:
-        """Lag normal forces and tangents at ``x``; nodes not in contact until now slip from ``x``."""
+        A pair in contact at ``x`` keeps what it slid: its origin moves along the tangent only as far as
+        leaves a slip of at most ``eps`` (Coulomb's slip, the part beyond the elastic stick), and its
+        normal part is dropped, so that a tangent turning later does not read an approach as slip. A node
+        out of contact forgets. Called again at the same ``x`` (a step retried after a cut), it starts
+        from the same origins.
+        """
+        if self._mapped_at is not None and np.array_equal(x, self._mapped_at[0]):
+            self._x_ref[:] = self._mapped_at[1]
+        self._x_start = x.copy()
+        self._lag(x)
+        touching = np.zeros(self._contact._n, dtype=bool)
+        touching[self._pairs.ravel()] = True
+        self._x_ref[~touching] = x[~touching]
+        if len(self._pairs):
+            self._x_ref += _return_map(x - self._x_ref, self._pairs, self._basis, self.eps)
+        self._touching = touching
+        self._mapped_at = (self._x_start, self._x_ref.copy())
+
+    def _lag(self, x: np.ndarray) -> None:
         c = self._contact
-        self._x_ref[~self._touching] = x[~self._touching]
         pairs = c._active(x)
         weight = wp.zeros(len(pairs), dtype=wp.float64, device=_DEVICE)
         basis = wp.zeros(len(pairs), dtype=_k.vec6d, device=_DEVICE)
@@ -487,6 +511,20 @@ class Friction:
         self._pairs = pairs[keep]
         self._weight = weight.numpy()[keep]
         self._basis = basis.numpy()[keep]
+
+    def update(self, x: np.ndarray) -> None:
+        """Lag normal forces and tangents at ``x``; a node not in contact until now slips from where
+        it came into contact on the straight path from the step's start to ``x`` (:func:`_onset`)."""
+        c = self._contact
+        self._lag(x)
+        new = ~self._touching
+        self._x_ref[new] = x[new]
+        formed = self._pairs[new[self._pairs].any(axis=1)]
+        if len(formed):
+            s = np.ones(c._n)
+            np.minimum.at(s, formed.ravel(), np.repeat(_onset(self._x_start, x, formed, c.dhat), 3))
+            moved = new & (s < 1.0)
+            self._x_ref[moved] = self._x_start[moved] + s[moved, None] * (x[moved] - self._x_start[moved])
         self._touching[:] = False
         self._touching[self._pairs.ravel()] = True
 
@@ -520,6 +558,70 @@ class Friction:
     def hessian(self, x: np.ndarray) -> sp.coo_matrix:
         """Friction Hessian (PSD by construction in 2D), N/mm, COO with duplicates."""
         return _assemble(self._pairs, self._eval(x)[2], self._contact._n)
+
+
+def _return_map(d: np.ndarray, pairs: np.ndarray, basis: np.ndarray, eps: float, ridge: float = 1e-8) -> np.ndarray:
+    """The least change ``Delta`` of the slip origins (n_nodes, 2) that leaves each pair's relative motion
+    ``r = d_v - wa d_a - wb d_b`` (``d = x - x_ref``) tangential and at most ``eps`` long: ``r - P Delta =
+    clip(t . r, -eps, eps) t``, with ``P`` the pairs' relative-motion rows and ``t`` their tangents.
+
+    ``Delta = P^T (P P^T + ridge I)^-1 (r - r')``, a sparse solve over two rows per pair; pairs sharing
+    nodes are met exactly where their rows are independent, and in the least-squares sense where not.
+    """
+    t = basis[:, 0:2]
+    wa = -(basis[:, 2] * t[:, 0] + basis[:, 3] * t[:, 1])
+    wb = -(basis[:, 4] * t[:, 0] + basis[:, 5] * t[:, 1])
+    v, a, b = pairs[:, 0], pairs[:, 1], pairs[:, 2]
+    r = d[v] - wa[:, None] * d[a] - wb[:, None] * d[b]
+    s = r[:, 0] * t[:, 0] + r[:, 1] * t[:, 1]
+    excess = (r - np.clip(s, -eps, eps)[:, None] * t).ravel()
+    m, n = len(pairs), len(d)
+    rows = np.broadcast_to(np.arange(2 * m).reshape(m, 2, 1), (m, 2, 3))
+    cols = 2 * np.stack([v, a, b], axis=1)[:, None, :] + np.arange(2)[None, :, None]
+    vals = np.broadcast_to(np.stack([np.ones(m), -wa, -wb], axis=1)[:, None, :], (m, 2, 3))
+    p = sp.csr_matrix((vals.ravel(), (rows.ravel(), cols.ravel())), shape=(2 * m, 2 * n))
+    gram = (p @ p.T + ridge * sp.identity(2 * m)).tocsc()
+    return (p.T @ spla.spsolve(gram, excess)).reshape(n, 2)
+
+
+def _onset(x0: np.ndarray, x1: np.ndarray, pairs: np.ndarray, dhat: float, grid: int = 16,
+           bisections: int = 30) -> np.ndarray:
+    """Per pair [vertex, a, b], the first fraction s in [0, 1] of the straight path ``x0 + s (x1 - x0)`` at which
+    the vertex comes within ``dhat`` of the segment a-b: 0 if it is at ``x0``, 1 if only at ``x1`` (or never).
+
+    The first crossing on a grid of ``grid`` intervals, then bisection within it: a contact that forms and
+    opens again between two grid points is missed (it then counts as forming at its crossing on the grid).
+    Elementwise arithmetic only, so the result is the same bits on any CPU (models.portable)."""
+    p0, a0, b0 = (x0[pairs[:, i]] for i in range(3))
+    p1, a1, b1 = (x1[pairs[:, i]] for i in range(3))
+
+    def within(s):
+        s = s[:, None]
+        p, a, b = p0 + s * (p1 - p0), a0 + s * (a1 - a0), b0 + s * (b1 - b0)
+        e, w = b - a, p - a
+        ee = e[:, 0] * e[:, 0] + e[:, 1] * e[:, 1]
+        alpha = np.clip((w[:, 0] * e[:, 0] + w[:, 1] * e[:, 1]) / np.where(ee > 0, ee, 1.0), 0.0, 1.0)
+        d = w - alpha[:, None] * e
+        return d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] <= dhat * dhat
+
+    m = len(pairs)
+    lo, hi = np.zeros(m), np.ones(m)
+    found = np.zeros(m, dtype=bool)
+    if m:
+        found = within(lo)
+        hi[found] = 0.0
+        for k in range(1, grid + 1):
+            s = np.full(m, k / grid)
+            hit = ~found & within(s)
+            lo[hit], hi[hit] = (k - 1) / grid, s[hit]
+            found |= hit
+        todo = found & (hi > 0.0)
+        for _ in range(bisections):
+            mid = 0.5 * (lo + hi)
+            inside = within(mid)
+            hi = np.where(todo & inside, mid, hi)
+            lo = np.where(todo & ~inside, mid, lo)
+    return hi
 
 
 def _neighbour_pairs(edges: np.ndarray, n_nodes: int) -> np.ndarray:

@@ -61,8 +61,8 @@ class Potential(Protocol):
         equilibrium (IPC's lagged friction); the solver then checks the
         residual and solves the same load again (`lag_iterations`).
     begin_step (optional): called with the converged state each (sub)step starts
-        from, before its first iterate: history measured per step (a friction's
-        slip, IPC's x - x^t) starts there.
+        from, before its first iterate: history is carried into the step there
+        (a friction's slip origins are return-mapped to it).
     `hessian` returns a PSD matrix, or takes a keyword `project` and returns
     its PSD projection when `project=True`: the solver asks for that in its
     non-descent fallback, together with the projected elastic blocks.
@@ -614,8 +614,8 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
         while t_cur < t_target - 1e-14 and reason is None:
             t_next = min(t_cur + sub, t_target)
             x_prev, _ = state(q, t_cur)
-            # Friction's slip is the step's (IPC's x - x^t), so that it resists the motion of this step,
-            # not the whole way back to where a contact began.
+            # Friction carries each contact's slip into the step, return-mapped to at most its slip
+            # length, so that it resists this step's motion with the stick it had, not from zero.
             for p in potentials:
                 if hasattr(p, "begin_step"):
                     p.begin_step(x_prev)

@@ -23,12 +23,13 @@ from models.lattice import Design, DesignError, LatticeSpec, check_design
 from models.mechanism import Mechanism, MechanismParams, TopologyParams, build_mechanism, reentrant_corners
 from models.sma import SMAParams, wire_forces
 
-REVISION = 4
+REVISION = 5
 """The forward model's revision, named in an optimisation's run log so that a resume does not mix two
 models in one search: raised whenever a change moves the objectives. 1: contact on the corner chords;
 2: contact through the mid nodes; 3: the wires' patch ends vertices of every mesh (all 2026-12-18);
 4: friction's slip measured from the start of each load step, not from where each contact began
-(2026-12-20). Not raised for a change of the arithmetic's last bits, which moves a snapped objective as
+(2026-12-20); 5: friction's slip carried from step to step, return-mapped to its slip length, and a
+contact formed within a step slipping from where it formed (2026-12-21, `fem.contact.Friction`). Not raised for a change of the arithmetic's last bits, which moves a snapped objective as
 much as another machine does (the closed-form element inverses of 2026-12-21, docs/docking.md)."""
 
 _NODE_TOL = 1e-6  # mm: a node this close to a line lies on it

@@ -4,7 +4,7 @@ import ipctk
 import numpy as np
 import pytest
 
-from fem.contact import BarrierContact, barrier_stiffness
+from fem.contact import BarrierContact, _onset, barrier_stiffness
 
 # Relative agreement with ipctk: round-off of float64 sums of O(100) barrier terms (seen: 1e-13).
 _MATCH = 1e-10
@@ -365,6 +365,48 @@ def test_friction_resists_sliding_with_exactly_mu_times_the_normal_force():
     work = np.array([c.friction.energy(x0 + u * shift) for u in slips])
     # Beyond the stick zone the dissipation grows as mu N |u| (+ eps / 3 - eps).
     assert np.allclose(np.diff(work) / np.diff(slips), mu * N, rtol=1e-9)
+
+
+def test_a_new_step_carries_each_contacts_stick_and_its_slide():
+    """Return mapping (`Friction.begin_step`): a stuck contact keeps its stick force into the next step, so
+    the state stays in balance under the same push; one slid far past ``eps`` starts the next step resisting
+    with mu N in the direction it slid, not from zero (IPC's per-step slip started both from zero)."""
+    mu, eps, N, F = 1.0, 1e-3, 0.5, 0.3
+    x, slip, c = _press_and_push(N, F, mu, eps)
+    assert 0 < slip[0] < eps
+    moving = np.array([2, 3, 4])
+    held = -c.friction.gradient(x)[moving].sum(axis=0)  # the friction force
+    assert held[0] == pytest.approx(-F, rel=1e-6)  # balances the push
+    c.begin_step(x)
+    assert -c.friction.gradient(x)[moving].sum(axis=0) == pytest.approx(held, rel=1e-9, abs=1e-12)
+    slid = x.copy()
+    slid[moving, 0] += 0.1
+    c.begin_step(slid)
+    resisting = -c.friction.gradient(slid)[moving].sum(axis=0)
+    assert resisting[0] == pytest.approx(-mu * N, rel=1e-3)
+    back = slid.copy()
+    back[moving, 0] -= 2.5 * eps  # the way back: the stick unwinds over 2 eps, then resists the other way
+    assert -c.friction.gradient(back)[moving].sum(axis=0)[0] == pytest.approx(mu * N, rel=1e-3)
+
+
+def test_a_contact_formed_while_sliding_slips_from_where_it_formed():
+    """A triangle moved in one step from 0.1 mm above an edge to 0.01 mm, 0.3 mm sideways: its vertex comes
+    within dhat = 0.03 mm at 7/9 of the straight path (`_onset`), and slides 0.3 * 2/9 = 0.067 mm after, far
+    past eps, so the lag finds it resisting with mu lambda at once. Slipping from where the lag first found it
+    (the end of the step), it did not resist at all."""
+    pts = np.array([[-5.0, 0.0], [5.0, 0.0], [0.0, 0.1], [0.0, 1.0], [-1.0, 1.0]])
+    edges = np.array([[0, 1], [2, 3], [3, 4], [4, 2]])
+    moving = np.array([2, 3, 4])
+    c = BarrierContact(pts, edges, dhat=0.03, kappa=100.0, friction=0.5, slip_eps=1e-3)
+    c.begin_step(pts)
+    assert len(c.friction._pairs) == 0
+    x = pts.copy()
+    x[moving] += [0.3, -0.09]
+    assert _onset(pts, x, np.array([[2, 0, 1]]), 0.03) == pytest.approx([7 / 9], abs=1e-9)
+    c.commit(x)
+    force = -c.friction.gradient(x)[moving].sum(axis=0)
+    assert force[0] == pytest.approx(-c.friction._weight.sum(), rel=1e-9)  # -mu lambda: full slip
+    assert force[0] < 0
 
 
 def test_from_mesh_restricts_contact_to_named_parts():

@@ -175,6 +175,47 @@ def test_friction_resists_the_slip_of_each_step_not_the_way_back_to_where_contac
     assert ratio[-1] == pytest.approx(-mu, abs=0.1 * mu)
 
 
+def _block_sheared_and_held(mu, steps, share=0.5):
+    """The soft block of `_dragged_blocks` pressed 0.25 mm onto the stiff one (reached at t = 1/4, then held),
+    then pushed sideways by `share` of mu times the normal force it was pressed with (reached at t = 1/2,
+    then held to t = 1). Returns (result, the slip of the contact's middle: the soft block's bottom node
+    at x = 2 less the stiff block's top node below it, mm, per recorded step)."""
+    lower, upper = box(0.0, 0.0, 4.0, 1.0), box(1.0, 1.1, 3.0, 2.1)
+    mesh = mesh_polygon(lower.union(upper), 0.2, regions={"lower": lower, "upper": upper})
+    p = mesh.points
+    bottom = np.flatnonzero(p[:, 1] < 1e-9)
+    top = np.flatnonzero(p[:, 1] > p[:, 1].max() - 1e-9)
+    model = ElasticModel(mesh, {"lower": NeoHookean(c10=50 * MATERIAL.c10), "upper": MATERIAL})
+    dhat = 0.05
+    press = [Fixed(bottom), Displacement(top, (0.0, -0.25), components=(1,), ramp=Path((1.0, 1.0, 1.0, 1.0)))]
+
+    def run(loads, steps):
+        contact = BarrierContact.from_mesh(mesh, dhat=dhat, kappa=barrier_stiffness(MU, dhat), friction=mu)
+        return solve(model, loads, potentials=[contact], options=SolverOptions(steps=steps))
+
+    pressed = run(press, 4)
+    normal = -pressed.reactions[-1][top].sum(axis=0)[1]
+    res = run(press + [NodalForce(top, (share * mu * normal / len(top), 0.0), ramp=Path((0.0, 1.0, 1.0, 1.0)))], steps)
+    middle = np.flatnonzero(np.isclose(p[:, 1], 1.1) & np.isclose(p[:, 0], 2.0))
+    below = np.flatnonzero(np.isclose(p[:, 1], 1.0) & np.isclose(p[:, 0], 2.0))
+    assert len(middle) == len(below) == 1
+    return res, res.displacements[:, middle[0], 0] - res.displacements[:, below[0], 0]
+
+
+@pytest.mark.parametrize("steps", [8, 32])
+def test_friction_holds_a_block_under_a_constant_push_below_mu_n_without_creep(steps):
+    """Coulomb: a contact pushed sideways by less than mu N sticks, however long the push is held. Held from
+    t = 1/2 to 1 in 4 or 16 load steps, the contact's middle slides less than the friction's slip length eps
+    (0.5 um). With each step's slip measured afresh from the step's start (IPC's x - x^t), every step had to
+    mobilise the friction again and the block crept 0.2 um per held step: 0.8 um in 4, 4.2 um in 16."""
+    res, slip = _block_sheared_and_held(0.3, steps)
+    assert res.converged, res.reason
+    held = np.flatnonzero(res.times >= 0.5 - 1e-12)
+    eps = 0.01 * 0.05  # BarrierContact's default slip length: 1 % of dhat
+    assert abs(slip[held[0]]) > 10 * eps  # the push moved the contact: its middle slid 22-50 um until it stuck
+    assert np.abs(slip[held] - slip[held[0]]).max() < eps, (slip[held] - slip[held[0]])
+
+
 def _belt_over_a_pulley(mu, h=0.3, radius=3.0, gap=0.05, belt=0.3, leg=1.5, strain=0.1, steps=10):
     """A soft belt laid over a fixed pulley (a ring of `radius`), `gap` mm off it: half a turn of
     contact and two straight legs hanging down. The left leg's end is pulled down by a force that
@@ -207,7 +248,8 @@ def test_a_belt_over_a_pulley_holds_the_capstan_ratio(mu):
     contact, radius R: rho dT = mu T R dtheta, so exp(-mu pi R / rho) (0.407 at mu = 0.3). The contact is
     a polygon of 0.3 mm sides, each vertex of the belt sliding over the ring's kinks; the ratio is within
     2 % of the closed form (and was at 0.6, 0.3 and 0.15 mm, with linear and quadratic triangles,
-    docs/docking.md). At the paper's mu = 1 it is not: see docs/docking.md, "Friction on a pulley"."""
+    docs/docking.md). At the paper's mu = 1 it is not, on any slip rule tried: see docs/docking.md, "Friction
+    carried from step to step"."""
     res, pull, held, stretch = _belt_over_a_pulley(mu)
     assert res.converged, res.reason
     assert held > 0.2 * pull
