@@ -83,10 +83,10 @@ class DockingParams:
     """Self-contact friction coefficient, the paper's (Table II); 0 = frictionless."""
     steps: int = 10
     """Load steps of the smooth-step ramp. With friction they are part of the resolution: the friction is
-    lagged once per step, and the uniform upper design at 0.5 A gives 12.031 / 11.980 / 11.829 mm^2 at 10 / 20
-    / 40 steps on the 0.8 mm mesh. More steps do not make the objective converge with the mesh: halving the
-    element size changes it by 2.4 / 0.73 / 2.5 %, and at 20 steps the 0.2 mm mesh gave 12.76 (with other last
-    bits of the arithmetic, docs/docking.md)."""
+    lagged at each step's converged state, and the uniform upper design at 0.5 A gives 12.011 / 11.949 / 11.801
+    mm^2 at 10 / 20 / 40 steps on the 0.8 mm mesh. More steps do not make the objective converge with the mesh:
+    halving the element size changes it by 3.7 / 0.24 / 2.4 %, and at 20 steps the 0.2 mm mesh gave 12.76
+    (revision 4, with other last bits of the arithmetic, docs/docking.md)."""
     stabilize: bool = True
     """Reach a load step Newton cannot converge (the lattice snapping through) by viscous continuation
     (`fem.SolverOptions.stabilize`)."""
@@ -351,8 +351,8 @@ def mesh_spread(design: Design, position: str, params: DockingParams = DockingPa
 
     Away from an instability the objective is smooth in the element size (uniform lower design at 0.3 A:
     40.976 / 40.980 / 40.993 mm^2 at 0.78 / 0.80 / 0.82 mm, spread 0.04 %). Where the lattice has snapped
-    through, each mesh may land in its own crushed state (uniform upper at 0.5 A: 12.030 / 12.031 / 12.014,
-    0.14 %; lower: 16.740 / 16.767 / 16.719, 0.28 %), and two designs whose objectives differ by less than the
+    through, each mesh may land in its own crushed state (uniform upper at 0.5 A, revision 4: 12.030 / 12.031
+    / 12.014, 0.14 %; lower: 16.740 / 16.767 / 16.719, 0.28 %), and two designs whose objectives differ by less than the
     spread are not ranked by the model (docs/docking.md).
     solved: the simulation at `params` if there is one already (it is not solved again).
     Returns the element sizes, their objectives (None for a failed solve), the relative spread,
@@ -373,8 +373,8 @@ def current_spread(design: Design, position: str, params: DockingParams = Dockin
 
     A millionth of the current moves a smooth objective by about a millionth (uniform lower design at
     0.3 A; upper at 0.5 A, 6e-6). Past the lower's cascade it can move it by percents (lower at 0.5 A:
-    16.580 / 16.767 / 16.810 mm^2 at -1e-6 / 0 / +1e-6, 1.4 %; with earlier bits of the same model 1.9 %,
-    0.67 % and 0.64 %, docs/docking.md): the change flips one of the solver's discrete
+    16.561 / 16.749 / 16.778 mm^2 at -1e-6 / 0 / +1e-6, 1.3 %; with revision 4's friction 1.4 %, and with its
+    earlier bits 1.9 %, 0.67 % and 0.64 %, docs/docking.md): the change flips one of the solver's discrete
     choices (whether Newton takes a load step or the continuation does), and the collapse lands in another
     crushed state. Such an objective is one sample of a spread that no finer mesh removes; its mean over
     samples converges where single solves do not (`sampled`; docs/docking.md).
@@ -404,7 +404,7 @@ def wire_spread(design: Design, position: str, params: DockingParams = DockingPa
     a time (1 + 4 x wires solves).
 
     The paper traced a reversed buckling of its upper specimens' top edge to wires out of their channels.
-    The uniform upper design at 0.5 A on the default mesh: 12.031 level; 11.92-12.48 for the lower wire's
+    The uniform upper design at 0.5 A on the default mesh (revision 4): 12.031 level; 11.92-12.48 for the lower wire's
     four moves; 14.44 with the upper wire's left anchor 0.3 mm up, where the top swayed the other way
     (1.3-1.8 mm at the top markers), 11.93-12.78 for its other three: a spread of 21 %, 0.78 mm at the
     markers, two states. Below the snap the objective is smooth in the offsets, and still moves by
@@ -532,11 +532,11 @@ def sampled(design: Design, position: str, params: DockingParams = DockingParams
     """The design's numbers as means over a supply current known to +-`tolerance`, `samples` solves.
 
     Where the lattice snaps through a cascade, one solve is one draw from the crushed states its path can
-    reach (uniform lower design at 0.5 A: 16.40 to 16.85 mm^2 over 8 currents on the 0.8 mm mesh, 15.68 to
-    17.54 over 5 at 0.4 mm), and the mean over draws converges with the mesh where one solve does not
-    (16.67 +- 0.06 at 0.8 mm, 16.49 +- 0.32 at 0.4 mm: 1.1 %, within the standard error; single solves
-    16.77 / 16.28, 2.9 %, and with earlier last bits 6.2-6.7 %; docs/docking.md). The upper's mean moves
-    by 2.5 % (12.038 +- 0.005 / 12.34 +- 0.04): a mesh error, not a draw. Short of any snap the mean is
+    reach (uniform lower design at 0.5 A: 16.39 to 16.81 mm^2 over 8 currents on the 0.8 mm mesh, 15.40 to
+    17.53 over 5 at 0.4 mm), and the mean over draws converges with the mesh where one solve does not
+    (16.69 +- 0.05 at 0.8 mm, 16.45 +- 0.41 at 0.4 mm: 1.4 %, within the standard error; single solves
+    16.75 / 17.29, 3.2 %; with revision 4's friction 1.1 % and 2.9 %; docs/docking.md). The upper's mean
+    moves by 2.8 % (12.011 +- 0.007 / 12.35 +- 0.04; revision 4 2.5 %): a mesh error, not a draw. Short of any snap the mean is
     the nominal objective to within the current's small effect. The currents are
     `params.current` x (1 + `current_changes(samples, tolerance, seed)`); the first is the nominal one,
     for which `solved` stands in if given.

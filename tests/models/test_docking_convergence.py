@@ -35,10 +35,11 @@ def _solved(position, params):
 
 def test_upper_markers_move_less_than_half_the_papers_error_when_the_element_size_is_halved():
     """Issue 4's convergence check at the default resolution (quadratic triangles, 0.8 mm, contact through
-    the mid nodes, the paper's self-contact friction 1.0, its slip measured per load step), measured
-    2026-12-21 on the uniform upper design at 0.5 A: at the markers the two meshes are 0.065 mm apart on
-    average. The objective does not meet the issue's 2 %: 12.031 / 12.321 mm^2 at 0.8 / 0.4 mm (2.4 %;
-    on 2026-12-20, with other last bits, 12.005 / 12.200 / 12.321 at 0.8 / 0.6 / 0.4 mm, 2.6 %), nor with
+    the mid nodes, the paper's self-contact friction 1.0, its slip carried from step to step: revision 5),
+    measured 2026-12-21 on the uniform upper design at 0.5 A: at the markers the two meshes are 0.055 mm
+    apart on average (revision 4, slip per load step: 0.065). The objective does not meet the issue's 2 %:
+    12.011 / 12.456 mm^2 at 0.8 / 0.4 mm (3.7 %; revision 4 12.031 / 12.321, 2.4 %, and on 2026-12-20,
+    with other last bits, 12.005 / 12.200 / 12.321 at 0.8 / 0.6 / 0.4 mm, 2.6 %), nor, in revision 4, with
     more load steps (2.4 % at 40; at 20, 11.980 / 12.007 / 12.762 at 0.8 / 0.4 / 0.2 mm).
     Meshes that resolve the lattice's re-entrant corners better land in another state, 1-1.3 mm away at
     the markers (measured with revision 3's friction): 17.12 at 0.3 mm, 16.19 at 0.8 mm graded to a quarter of it at the corners and the
@@ -53,7 +54,7 @@ def test_upper_markers_move_less_than_half_the_papers_error_when_the_element_siz
 def test_without_friction_the_upper_objective_changes_less_than_2_percent_when_the_element_size_is_halved():
     """On the default mesh and its half, what keeps the upper position's objective at 0.5 A from the
     issue's 2 % comes with friction. Frictionless, both ramps land in the same crushed state: 12.61 / 12.66
-    mm^2 at 0.8 / 0.4 mm (0.4 %), 0.028 mm apart at the markers (0.065 with friction), and the 0.8 mm
+    mm^2 at 0.8 / 0.4 mm (0.4 %), 0.028 mm apart at the markers (0.055 with friction), and the 0.8 mm
     state mapped onto the 0.4 mm mesh finds the equilibrium 12.68 there. With the paper's friction 1.0
     (revision 3) the 0.4 mm mesh holds both 12.32 (its own ramp) and 12.65 (the 0.8 mm state mapped): where contacts stick
     depends on how they were reached. Friction does not make the second crushed state: frictionless, a
@@ -66,11 +67,11 @@ def test_without_friction_the_upper_objective_changes_less_than_2_percent_when_t
 
 
 def test_lower_markers_move_less_than_half_the_papers_error_past_its_cascade():
-    """The lower position at the default 0.5 A, where its lattice collapses cell on cell: 0.058 mm apart at
-    the markers on average (with contact on the corner chords 0.22-0.26 mm). The objective: 16.767 / 16.279
-    mm^2 at 0.8 / 0.4 mm (2.9 %; with other last bits of the same model 16.81 / 17.30 / 15.76 at 0.8 / 0.6 /
-    0.4 mm, 6.2 %, and 16.715 / 17.834, 6.7 %); see the last test for why one solve is not the number to
-    compare.
+    """The lower position at the default 0.5 A, where its lattice collapses cell on cell: 0.094 mm apart at
+    the markers on average (revision 4: 0.058; with contact on the corner chords 0.22-0.26 mm). The
+    objective: 16.749 / 17.288 mm^2 at 0.8 / 0.4 mm (3.2 %; revision 4 16.767 / 16.279, 2.9 %, and with
+    other last bits 16.81 / 17.30 / 15.76 at 0.8 / 0.6 / 0.4 mm, 6.2 %, and 16.715 / 17.834, 6.7 %); see
+    the last test for why one solve is not the number to compare.
     """
     default, fine = _default_and_halved("lower", DockingParams())
     assert summary(default)["snap_throughs"] >= 1 and summary(fine)["snap_throughs"] >= 1
@@ -78,8 +79,8 @@ def test_lower_markers_move_less_than_half_the_papers_error_past_its_cascade():
 
 
 def test_lower_objective_changes_less_than_2_percent_through_its_first_snap():
-    """The lower position at 0.4 A, past its first snap-through: 9.559 / 9.547 mm^2 at 0.8 / 0.4 mm (0.12 %),
-    0.031 mm apart at the markers (docs/docking.md).
+    """The lower position at 0.4 A, past its first snap-through: 9.603 / 9.577 mm^2 at 0.8 / 0.4 mm (0.27 %;
+    revision 4 9.559 / 9.547, 0.12 %), 0.030 mm apart at the markers (docs/docking.md).
     """
     default, fine = _default_and_halved("lower", replace(DockingParams(), current=0.4))
     # past a snap-through (Newton could not take a load step, continuation did), and the JSON says so
@@ -99,7 +100,7 @@ def test_past_the_lower_cascade_a_millionth_of_the_current_moves_the_objective_a
     16.82 mm^2 (1.9 %) and 16.717 / 16.715 / 16.605 (0.67 %) with the element gradients of OpenBLAS'
     Haswell and SkylakeX kernels, 16.741 / 16.715 / 16.822 (0.64 %) with them in closed form, and
     16.580 / 16.767 / 16.810 (1.4 %, markers 0.018 mm) with the geometry's arithmetic the same on every
-    CPU too (docs/docking.md). Asserted: more than a thousand times the
+    CPU too, and 16.561 / 16.749 / 16.778 (1.3 %, 0.019 mm) with revision 5's friction (docs/docking.md). Asserted: more than a thousand times the
     smooth branch's response, which is what makes single solves unfit for a 2 % comparison.
     """
     spread = current_spread(Design.uniform(), "lower", DockingParams(), changes=(-1e-6, 0.0, 1e-6),
