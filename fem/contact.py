@@ -481,20 +481,24 @@ class Friction:
         A pair in contact at ``x`` keeps what it slid: its origin moves along the tangent only as far as
         leaves a slip of at most ``eps`` (Coulomb's slip, the part beyond the elastic stick), and its
         normal part is dropped, so that a tangent turning later does not read an approach as slip. A node
-        out of contact forgets. Called again at the same ``x`` (a step retried after a cut), it starts
-        from the same origins.
+        out of contact forgets, and so does one not in contact at the last lag (the state a solve starts
+        from). Called again at the same ``x`` (a step retried after a cut), it starts from the same origins.
         """
-        if self._mapped_at is not None and np.array_equal(x, self._mapped_at[0]):
-            self._x_ref[:] = self._mapped_at[1]
         self._x_start = x.copy()
         self._lag(x)
+        if self._mapped_at is not None and np.array_equal(x, self._mapped_at[0]):
+            self._x_ref[:], self._touching[:] = self._mapped_at[1], self._mapped_at[2]
+            return
         touching = np.zeros(self._contact._n, dtype=bool)
         touching[self._pairs.ravel()] = True
-        self._x_ref[~touching] = x[~touching]
-        if len(self._pairs):
+        # Slip goes on for nodes in contact at the last lag too (at x, unless x is a start the solver
+        # was handed); the others start here.
+        carried = touching & self._touching
+        self._x_ref[~carried] = x[~carried]
+        if carried.any():
             self._x_ref += _return_map(x - self._x_ref, self._pairs, self._basis, self.eps)
         self._touching = touching
-        self._mapped_at = (self._x_start, self._x_ref.copy())
+        self._mapped_at = (self._x_start, self._x_ref.copy(), touching.copy())
 
     def _lag(self, x: np.ndarray) -> None:
         c = self._contact

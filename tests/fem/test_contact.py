@@ -389,6 +389,23 @@ def test_a_new_step_carries_each_contacts_stick_and_its_slide():
     assert -c.friction.gradient(back)[moving].sum(axis=0)[0] == pytest.approx(mu * N, rel=1e-3)
 
 
+def test_a_state_handed_in_contact_starts_without_a_slip_history():
+    """A solve handed a state already in contact (`fem.solve(initial=...)`, a state mapped from another mesh)
+    starts its friction from that state: slid 0.1 mm from rest, the triangle is not pushed back towards it."""
+    pts = np.array([[-5.0, 0.0], [5.0, 0.0], [0.0, 0.04], [0.0, 1.0], [-1.0, 1.0]])
+    edges = np.array([[0, 1], [2, 3], [3, 4], [4, 2]])
+    moving = np.array([2, 3, 4])
+    x = pts.copy()
+    x[moving] += [0.1, -0.02]
+    c = BarrierContact(pts, edges, dhat=0.03, kappa=100.0, friction=1.0, slip_eps=1e-3)
+    c.begin_step(x)
+    assert len(c.friction._pairs) > 0
+    assert np.abs(c.friction.gradient(x)).max() == 0.0
+    c.commit(x)
+    c.begin_step(x)  # in contact at its last lag now: carried, and still unstressed
+    assert np.abs(c.friction.gradient(x)).max() == 0.0
+
+
 def test_a_contact_formed_while_sliding_slips_from_where_it_formed():
     """A triangle moved in one step from 0.1 mm above an edge to 0.01 mm, 0.3 mm sideways: its vertex comes
     within dhat = 0.03 mm at 7/9 of the straight path (`_onset`), and slides 0.3 * 2/9 = 0.067 mm after, far
