@@ -122,9 +122,9 @@ def test_lattice_sheared_shut_with_the_papers_friction_converges():
     print(f"sheared lattice mu=1: Newton {res.newton_iterations}, unsettled lags {res.stats['unsettled_lags']}")
 
 
-def _dragged_blocks(mu, back=False):
-    """A soft block pressed onto a stiff one by its top edge, then dragged sideways until it slides
-    (`back`: pressed, dragged 0.8 mm and back to where it was pressed, in 12 steps)."""
+def _soft_block_over_a_stiff_one(mu):
+    """A soft 2 x 1 mm block 0.1 mm above a stiff 4 x 1 mm one (50 x its C10), friction `mu`, dhat 0.05 mm.
+    Returns (mesh, model, a fresh contact factory, the stiff block's bottom nodes, the soft block's top ones)."""
     lower, upper = box(0.0, 0.0, 4.0, 1.0), box(1.0, 1.1, 3.0, 2.1)
     mesh = mesh_polygon(lower.union(upper), 0.2, regions={"lower": lower, "upper": upper})
     p = mesh.points
@@ -132,7 +132,18 @@ def _dragged_blocks(mu, back=False):
     top = np.flatnonzero(p[:, 1] > p[:, 1].max() - 1e-9)
     model = ElasticModel(mesh, {"lower": NeoHookean(c10=50 * MATERIAL.c10), "upper": MATERIAL})
     dhat = 0.05
-    contact = BarrierContact.from_mesh(mesh, dhat=dhat, kappa=barrier_stiffness(MU, dhat), friction=mu)
+
+    def contact():
+        return BarrierContact.from_mesh(mesh, dhat=dhat, kappa=barrier_stiffness(MU, dhat), friction=mu)
+
+    return mesh, model, contact, bottom, top
+
+
+def _dragged_blocks(mu, back=False):
+    """A soft block pressed onto a stiff one by its top edge, then dragged sideways until it slides
+    (`back`: pressed, dragged 0.8 mm and back to where it was pressed, in 12 steps)."""
+    mesh, model, make_contact, bottom, top = _soft_block_over_a_stiff_one(mu)
+    contact = make_contact()
     if back:
         loads = [Fixed(bottom), Displacement(top, (0.0, -0.25), components=(1,), ramp=Path((1.0, 1.0, 1.0))),
                  Displacement(top, (0.8, 0.0), components=(0,), ramp=Path((0.0, 1.0, 0.0)))]
@@ -180,18 +191,12 @@ def _block_sheared_and_held(mu, steps, share=0.5):
     then pushed sideways by `share` of mu times the normal force it was pressed with (reached at t = 1/2,
     then held to t = 1). Returns (result, the slip of the contact's middle: the soft block's bottom node
     at x = 2 less the stiff block's top node below it, mm, per recorded step)."""
-    lower, upper = box(0.0, 0.0, 4.0, 1.0), box(1.0, 1.1, 3.0, 2.1)
-    mesh = mesh_polygon(lower.union(upper), 0.2, regions={"lower": lower, "upper": upper})
+    mesh, model, contact, bottom, top = _soft_block_over_a_stiff_one(mu)
     p = mesh.points
-    bottom = np.flatnonzero(p[:, 1] < 1e-9)
-    top = np.flatnonzero(p[:, 1] > p[:, 1].max() - 1e-9)
-    model = ElasticModel(mesh, {"lower": NeoHookean(c10=50 * MATERIAL.c10), "upper": MATERIAL})
-    dhat = 0.05
     press = [Fixed(bottom), Displacement(top, (0.0, -0.25), components=(1,), ramp=Path((1.0, 1.0, 1.0, 1.0)))]
 
     def run(loads, steps):
-        contact = BarrierContact.from_mesh(mesh, dhat=dhat, kappa=barrier_stiffness(MU, dhat), friction=mu)
-        return solve(model, loads, potentials=[contact], options=SolverOptions(steps=steps))
+        return solve(model, loads, potentials=[contact()], options=SolverOptions(steps=steps))
 
     pressed = run(press, 4)
     normal = -pressed.reactions[-1][top].sum(axis=0)[1]
