@@ -484,10 +484,11 @@ class Friction:
         out of contact forgets, and so does one not in contact at the last lag (the state a solve starts
         from). Called again at the same ``x`` (a step retried after a cut), it starts from the same origins.
         """
+        retry = self._mapped_at is not None and np.array_equal(x, self._x_start)
         self._x_start = x.copy()
         self._lag(x)
-        if self._mapped_at is not None and np.array_equal(x, self._mapped_at[0]):
-            self._x_ref[:], self._touching[:] = self._mapped_at[1], self._mapped_at[2]
+        if retry:
+            self._x_ref[:], self._touching[:] = self._mapped_at
             return
         touching = np.zeros(self._contact._n, dtype=bool)
         touching[self._pairs.ravel()] = True
@@ -498,7 +499,7 @@ class Friction:
         if carried.any():
             self._x_ref += _return_map(x - self._x_ref, self._pairs, self._basis, self.eps)
         self._touching = touching
-        self._mapped_at = (self._x_start, self._x_ref.copy(), touching.copy())
+        self._mapped_at = (self._x_ref.copy(), touching.copy())
 
     def _lag(self, x: np.ndarray) -> None:
         c = self._contact
