@@ -88,6 +88,9 @@ class BarrierContact:
             quadratic sides: at a sharp corner a short side's mid node sits
             closer to the next side's first segment than any real gap, and
             only a fold of the boundary there could close that gap.
+        sweep: longest nodal move along x or y, mm, that :meth:`max_step`
+            checks in one piece; ``None`` = a quarter of the larger side of the boundary's
+            rest bounding box; ``inf`` checks every step in one piece.
     """
 
     def __init__(
@@ -100,6 +103,7 @@ class BarrierContact:
         slip_eps: float | None = None,
         project: bool = False,
         skip_neighbours: bool = False,
+        sweep: float | None = None,
     ):
         points = np.ascontiguousarray(rest_points, dtype=np.float64)
         edges = np.ascontiguousarray(boundary_edges, dtype=np.int64)
@@ -117,6 +121,8 @@ class BarrierContact:
             raise ValueError(f"kappa={kappa!r} must be > 0 (N/mm^3)")
         if not friction >= 0:
             raise ValueError(f"friction={friction!r} must be >= 0")
+        if sweep is not None and not sweep > 0:
+            raise ValueError(f"sweep={sweep!r} mm must be > 0 (or None for a quarter of the boundary's extent)")
         self._n = len(points)
         self._edges = edges
         self._verts = np.unique(edges)
@@ -142,6 +148,7 @@ class BarrierContact:
         self._skip = neighbours[near] if skip_neighbours else None
         self._kappa = float(barrier_stiffness(2 * DRAGON_SKIN_10_C10, self._dhat) if kappa is None else kappa)
         self._rest = points
+        self._sweep = 0.25 * float(np.ptp(points[self._verts], axis=0).max()) if sweep is None else float(sweep)
         self._ipc_mesh = ipctk.CollisionMesh.build_from_full_mesh(
             np.asfortranarray(points), np.asfortranarray(edges.astype(np.int32))
         )
@@ -158,7 +165,7 @@ class BarrierContact:
 
     @classmethod
     def from_mesh(cls, mesh, dhat=None, kappa=None, friction=0.0, slip_eps=None, project=False, parts=None,
-                  mid_nodes=False):
+                  mid_nodes=False, sweep=None):
         """Contact on a :class:`fem.mesh.Mesh`'s boundary.
 
         By default the boundary is the polygon of the element corners
@@ -186,7 +193,7 @@ class BarrierContact:
             nodes = np.unique(np.concatenate([np.asarray(mesh.node_sets[p]) for p in parts]))
             edges = edges[np.isin(edges, nodes).all(axis=1)]
         return cls(mesh.points, edges, dhat=dhat, kappa=kappa, friction=friction, slip_eps=slip_eps, project=project,
-                   skip_neighbours=curved)
+                   skip_neighbours=curved, sweep=sweep)
 
     # -- parameters --------------------------------------------------------
 
@@ -199,6 +206,12 @@ class BarrierContact:
     def kappa(self) -> float:
         """Barrier stiffness, N/mm^3."""
         return self._kappa
+
+    @property
+    def sweep(self) -> float:
+        """Longest nodal move along x or y (mm) that :meth:`max_step` checks in one piece (the constructor's
+        ``sweep``)."""
+        return self._sweep
 
     @property
     def boundary_edges(self) -> np.ndarray:
@@ -313,17 +326,34 @@ class BarrierContact:
 
         Conservative continuous collision detection of the linear trajectory
         ``x + t dx`` (ipctk's Tight-Inclusion CCD); ``x`` must be intersection-free.
+
+        A step that moves a node further than :attr:`sweep` along x or y is checked in pieces of
+        at most that length, in order, up to the first piece that is not collision-free. The
+        fraction is the same (to the CCD's tolerance), but ipctk's broad phase then pairs each
+        vertex only with the edges within one piece's reach. Newton steps can be long: one of
+        332 mm came in the lower docking solve at 0.999999 times the default current. On the
+        lower docking mesh a 300 mm step in one piece paired 2.0 million vertex-edge candidates
+        and took 6 s; in 9 mm pieces it took 0.095 s.
         """
         x = self._check(x)
         dx = self._check(dx, "dx")
+        reach = float(np.abs(dx).max())
+        pieces = max(1, int(np.ceil(reach / self._sweep)))
         m = self._ipc_mesh
+        start, v0 = 0.0, np.asfortranarray(m.vertices(x))
         with self._ipc_threads():
-            t = ipctk.compute_collision_free_stepsize(
-                m, np.asfortranarray(m.vertices(x)), np.asfortranarray(m.vertices(x + dx))
-            )
+            for k in range(1, pieces + 1):
+                end = k / pieces
+                v1 = np.asfortranarray(m.vertices(x + end * dx))
+                t = ipctk.compute_collision_free_stepsize(m, v0, v1)
+                if t < 1.0:
+                    break
+                start, v0 = end, v1
+            else:
+                return 1.0
         # A zero step would stall the solver silently; the smallest positive
         # double tells it the step is blocked while staying in (0, 1].
-        return float(max(t, np.finfo(np.float64).tiny))
+        return float(max(start + t * (end - start), np.finfo(np.float64).tiny))
 
     def update(self, x: np.ndarray) -> None:
         """An accepted iterate: nothing to refresh, the friction stays lagged at the last converged state.

@@ -8,7 +8,11 @@ Cases (all Warp CPU kernels, float64, warm: the kernel module is loaded before t
 - block-5k-splu: the same with scipy `splu` (symmetric mode) instead of qdldl;
 - cook: Cook's membrane in the linear-elastic limit, error against 23.96;
 - cantilever: the large-deflection cantilever (L/t = 20) to alpha = 5, errors
-  against the elastica at alpha = 1 and 5.
+  against the elastica at alpha = 1 and 5;
+- max_step_300mm: the collision-free step of a 300 mm random step on the lower
+  docking mesh at rest, checked in pieces (`BarrierContact.sweep`) and in one
+  piece, with the ratio of their times;
+- docking_*: one docking evaluation (issue 4), at the default and other settings.
 Warp's first-use compile of the kernels is measured apart, in a subprocess
 with an empty kernel cache.
 """
@@ -111,6 +115,31 @@ def _contact_lattice_case(repeats: int) -> dict:
     return case
 
 
+def _long_step_case(repeats: int, length: float = 300.0) -> dict:
+    """BarrierContact.max_step of a step `length` mm long (Gaussian per node, its largest component
+    scaled to `length`) on the lower docking mesh at rest, in pieces and in one piece, timed in turns."""
+    from fem.contact import BarrierContact
+    from models.docking import DockingParams, contact_potentials, mesh_mechanism
+    from models.lattice import Design
+    from models.mechanism import build_mechanism
+    from puzzlebot.timing import interleaved_medians
+
+    params = DockingParams()
+    mech = build_mechanism(Design.uniform(), "lower", params.mechanism)
+    mesh = mesh_mechanism(mech, params.mesh_size, params.element_order, params.corner_size, params.corner_growth)
+    pieces, = contact_potentials(mesh, params)
+    whole = BarrierContact.from_mesh(mesh, dhat=pieces.dhat, kappa=pieces.kappa, mid_nodes=params.contact_mid_nodes,
+                                     sweep=np.inf)
+    dx = np.random.default_rng(0).normal(size=mesh.points.shape)
+    dx *= length / np.abs(dx).max()
+    medians = interleaved_medians({"pieces": lambda: pieces.max_step(mesh.points, dx),
+                                   "whole": lambda: whole.max_step(mesh.points, dx)}, max(1, repeats // 2), warmup=0)
+    return {"name": "max_step_300mm", "seconds": medians["pieces"], "one_piece_seconds": medians["whole"],
+            "one_piece_over_pieces": medians["whole"] / medians["pieces"], "sweep_mm": pieces.sweep,
+            "step_mm": length, "fraction": pieces.max_step(mesh.points, dx),
+            "one_piece_fraction": whole.max_step(mesh.points, dx), "dofs": 2 * mesh.n_nodes}
+
+
 def _docking_case(name: str, position: str, repeats: int, **changes) -> dict:
     """One docking evaluation at the model's default resolution (issue 4's target: under 0.5 s warm),
     or with `changes` to its DockingParams."""
@@ -207,6 +236,7 @@ def run(args: argparse.Namespace) -> dict:
     cases.append(cant)
 
     cases.append(_contact_lattice_case(args.repeats))
+    cases.append(_long_step_case(args.repeats))
     cases.append(_docking_case("docking_upper", "upper", max(1, args.repeats // 2)))
     # What the paper's self-contact friction (the default, mu = 1) costs.
     cases.append(_docking_case("docking_upper_frictionless", "upper", max(1, args.repeats // 2), friction=0.0))

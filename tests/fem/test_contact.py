@@ -257,6 +257,29 @@ def test_max_step_is_one_for_a_free_step():
     assert c.max_step(pts, dx) == 1.0
 
 
+def test_a_long_step_is_checked_in_pieces_and_stops_where_the_first_crossing_is():
+    # The upper square falls 8 mm onto the lower one from 5 mm above it, turned and drifting sideways: its
+    # lowest corner meets the lower square's top at 5 / 8 of the step, in the fourth of five 1.75 mm pieces.
+    pts, edges, n1 = _boxes(5.0)
+    c = BarrierContact(pts, edges, dhat=0.05, kappa=1.0)
+    assert c.sweep == pytest.approx(0.25 * 7.0)  # a quarter of the 7 mm height of the two
+    dx = np.zeros_like(pts)
+    dx[n1:] = [0.4, -8.0]
+    verts = np.unique(edges)
+    hit = _first_crossing(pts, pts + dx, edges, verts, 1.0)
+    assert hit == pytest.approx(5.0 / 8.0)
+    t = c.max_step(pts, dx)
+    whole = BarrierContact(pts, edges, dhat=0.05, kappa=1.0, sweep=np.inf).max_step(pts, dx)
+    # ipctk stops a vertex 1e-4 mm short of an edge (its CCD's minimum separation) over the 8 mm fall.
+    assert hit - 2e-4 / 8.0 < t < hit
+    assert t == pytest.approx(whole, rel=1e-6)
+    assert _first_crossing(pts, pts + dx, edges, verts, t) is None
+    # Moving away as far: every piece is free.
+    assert c.max_step(pts, -dx) == 1.0
+    with pytest.raises(ValueError, match="sweep=0"):
+        BarrierContact(pts, edges, dhat=0.05, sweep=0)
+
+
 def test_default_dhat_and_stiffness():
     pts, edges, _ = _boxes(0.5, n=10)
     c = BarrierContact(pts, edges, kappa=barrier_stiffness(mu=0.1556, dhat=0.05))
