@@ -202,8 +202,9 @@ def _first_crossing(x0, x1, edges, verts, t_max):
     first = None
     for t in roots:
         ok = real & np.isfinite(t) & (t >= 0) & (t <= t_max)
-        u, w = u0 + t[:, None] * du, w0 + t[:, None] * dw
-        alpha = np.sum(u * w, axis=1) / np.sum(u * u, axis=1)
+        with np.errstate(invalid="ignore"):  # where there is no root (t inf or nan) `ok` is already False
+            u, w = u0 + t[:, None] * du, w0 + t[:, None] * dw
+            alpha = np.sum(u * w, axis=1) / np.sum(u * u, axis=1)
         ok &= (alpha >= -1e-12) & (alpha <= 1 + 1e-12)
         if ok.any():
             first = min(t[ok].min(), first if first is not None else np.inf)
