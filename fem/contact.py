@@ -338,6 +338,8 @@ class BarrierContact:
         x = self._check(x)
         dx = self._check(dx, "dx")
         reach = float(np.abs(dx).max())
+        if not np.isfinite(reach):
+            raise ValueError(f"dx: largest component {reach}, expected a finite step (mm)")
         pieces = max(1, int(np.ceil(reach / self._sweep)))
         m = self._ipc_mesh
         start, v0 = 0.0, np.asfortranarray(m.vertices(x))

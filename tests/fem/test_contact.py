@@ -303,6 +303,8 @@ def test_bad_input_names_the_argument():
     c = BarrierContact(pts, edges)
     with pytest.raises(ValueError, match="x: shape"):
         c.energy(pts[:-1])
+    with pytest.raises(ValueError, match="dx: largest component nan"):
+        c.max_step(pts, np.full_like(pts, np.nan))
     with pytest.raises(ValueError, match="mu"):
         barrier_stiffness(mu=0.0, dhat=0.1)
 
