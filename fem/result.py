@@ -19,6 +19,7 @@ REASONS = (
     "iteration limit",    # Newton did not reach the tolerance within the allowed iterations
     "singular matrix",    # the (projected) tangent could not be factorised: a mechanism
     "contact",            # a contact potential allowed no collision-free step
+    "time budget",        # the solve used up `SolverOptions.max_seconds`
 )
 
 

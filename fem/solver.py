@@ -102,6 +102,11 @@ class SolverOptions:
     lag_rtol: the refreshed lag is settled when it leaves a residual below
         lag_rtol times the force scale (the lag converges linearly, so rtol
         would take many re-solves for digits no one reads).
+    max_seconds: wall-clock budget of the solve, s (None: none). Past it the
+        solve stops at its next Newton or continuation iteration and returns
+        the steps converged so far with `converged = False` and the reason
+        "time budget": a caller that stopped waiting (an
+        optimizer's timeout) does not leave the solve running.
     """
 
     steps: int = 10
@@ -119,6 +124,7 @@ class SolverOptions:
     collision_safety: float = 0.9
     lag_iterations: int = 4
     lag_rtol: float = 1e-4
+    max_seconds: float | None = None
 
     def __post_init__(self):
         checks = [
@@ -134,6 +140,8 @@ class SolverOptions:
             ("collision_safety", self.collision_safety, 0 < self.collision_safety <= 1, "(0, 1]"),
             ("lag_iterations", self.lag_iterations, self.lag_iterations >= 0, "[0, inf)"),
             ("lag_rtol", self.lag_rtol, 0 < self.lag_rtol < 1, "(0, 1)"),
+            ("max_seconds", self.max_seconds, self.max_seconds is None or self.max_seconds > 0,
+             "None or (0, inf) s"),
         ]
         for name, value, ok, rng in checks:
             if not ok:
@@ -230,6 +238,11 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
     carry gives `converged = False` with the reason, never an exception.
     Raises `LoadError` (a ValueError) for loads that do not fit the mesh.
     """
+    t_begin = time.perf_counter()
+
+    def out_of_time():
+        return options.max_seconds is not None and time.perf_counter() - t_begin > options.max_seconds
+
     mesh = model.mesh
     ls = build_loads(mesh, loads, model.thickness, model.lumped_mass, model.area * model.thickness)
     red = ls.reduction
@@ -387,6 +400,8 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
                 else "inverted element"
         q = q_start
         for it in range(1, limit + 1):
+            if out_of_time():
+                return q, spent + it - 1, "time budget"
             x, u = state(q, t)
             e_el, g, k = full_gradient(x, u, t, inertia, options.projection == "always")
             gr, gnorm, done = residual(g, t)
@@ -433,6 +448,8 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
             return None, spent, "contact"
         rho = None
         for it in range(1, options.stabilize_iterations + 1):
+            if out_of_time():
+                return q, spent + it - 1, "time budget"
             x, u = state(q, t)
             e_el, g, k = full_gradient(x, u, t, None, False)
             gr, gnorm, done = residual(g, t)
@@ -635,7 +652,9 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
                 # Back to the last converged state (history changes only in `commit`).
                 for p in potentials:
                     p.update(x_prev)
-                if cuts < options.max_cuts:
+                if why == "time budget":
+                    reason, failed_time = why, t_next
+                elif cuts < options.max_cuts:
                     cuts += 1
                     stats["cuts"] += 1
                     sub = 0.5 * (t_next - t_cur)

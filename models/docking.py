@@ -243,7 +243,7 @@ def _check_same_case(name: str, sim: Simulation, design: Design, position: str) 
 
 
 def simulate(design: Design, position: str, params: DockingParams = DockingParams(),
-             start: Simulation | None = None) -> Simulation:
+             start: Simulation | None = None, max_seconds: float | None = None) -> Simulation:
     """Solve one docking position. Bad input raises (DesignError, ParameterError); a failed solve does not.
 
     start: a solved simulation of the same design and position, e.g. on another mesh. Its last state
@@ -253,8 +253,12 @@ def simulate(design: Design, position: str, params: DockingParams = DockingParam
     the mapped state puts them. Where the lattice has snapped through a cascade the equilibrium next to
     the mapped state may lie far from it: from the uniform lower design's state at 0.5 A on the default
     0.8 mm mesh, meshes of 0.78 and 0.82 mm move by up to 1 mm and land 10-12 % higher (docs/docking.md).
+
+    max_seconds: wall-clock budget of the whole simulation, s (None: none); past it the solve stops
+    with `result.reason` "time budget" (`fem.SolverOptions.max_seconds`).
     """
     t0 = time.perf_counter()
+    _check_budget(max_seconds)
     check_design(design, params.mechanism.lattice)
     mech = build_mechanism(design, position, params.mechanism)
     mesh = mesh_mechanism(mech, params.mesh_size, params.element_order, params.corner_size, params.corner_growth)
@@ -268,8 +272,9 @@ def simulate(design: Design, position: str, params: DockingParams = DockingParam
         initial = (float(start.result.times[-1]),
                    fem.transfer(start.mesh, start.result.displacement, mesh.points, _MAP_TOL))
     t1 = time.perf_counter()
+    budget = None if max_seconds is None else max(max_seconds - (t1 - t0), _NO_TIME)
     result = fem.solve(model, _loads(mech, mesh, params, forces), potentials,
-                       fem.SolverOptions(steps=params.steps, stabilize=params.stabilize), initial)
+                       fem.SolverOptions(steps=params.steps, stabilize=params.stabilize, max_seconds=budget), initial)
     t_solve = time.perf_counter() - t1
     u = result.displacement
     left, right = (int(np.argmin(np.linalg.norm(mesh.points - c, axis=1))) for c in mech.tab.tip)
@@ -438,12 +443,26 @@ def wire_variants(params: DockingParams, offset: float = WIRE_TOLERANCE) -> tupl
 
 
 def _solve_variants(design: Design, position: str, variants: list, default: int,
-                    solved: Simulation | None) -> list[Simulation]:
-    """The design solved under each of `variants` (params); `solved` stands in for the one at index `default`."""
+                    solved: Simulation | None, deadline: float | None = None) -> list[Simulation]:
+    """The design solved under each of `variants` (params); `solved` stands in for the one at index `default`.
+    deadline: a `time.perf_counter()` value the solves share as their budget (None: none)."""
     if solved is not None:
         _check_same_case("solved", solved, design, position)
-    return [solved if i == default and solved is not None else simulate(design, position, params)
+
+    def left():
+        return None if deadline is None else max(deadline - time.perf_counter(), _NO_TIME)
+
+    return [solved if i == default and solved is not None else simulate(design, position, params, max_seconds=left())
             for i, params in enumerate(variants)]
+
+
+# The budget given to a solve whose share of the time is used up: it stops at its first iteration.
+_NO_TIME = 1e-9
+
+
+def _check_budget(max_seconds) -> None:
+    if max_seconds is not None and not max_seconds > 0:
+        raise ParameterError("max_seconds", max_seconds, "None or (0, inf) s")
 
 
 def _spread(design: Design, position: str, variants: list, default: int, solved: Simulation | None):
@@ -528,7 +547,8 @@ def current_changes(samples: int, tolerance: float = CURRENT_TOLERANCE, seed: in
 
 
 def sampled(design: Design, position: str, params: DockingParams = DockingParams(), samples: int = 8,
-            tolerance: float = CURRENT_TOLERANCE, seed: int = 0, solved: Simulation | None = None) -> dict:
+            tolerance: float = CURRENT_TOLERANCE, seed: int = 0, solved: Simulation | None = None,
+            max_seconds: float | None = None) -> dict:
     """The design's numbers as means over a supply current known to +-`tolerance`, `samples` solves.
 
     Where the lattice snaps through a cascade, one solve is one draw from the crushed states its path can
@@ -546,11 +566,14 @@ def sampled(design: Design, position: str, params: DockingParams = DockingParams
     'marker_spread_mm' (the samples' `marker_spread` from the nominal one) and 'states' (`states` of the
     samples: their indices, share and mean objective, the most frequent first).
     A sample that fails fails the whole evaluation (status and objective None): the mean of the others
-    would lean toward the currents that converge.
+    would lean toward the currents that converge. max_seconds: the budget of all the samples' solves
+    together (see `simulate`).
     """
+    _check_budget(max_seconds)
+    deadline = None if max_seconds is None else time.perf_counter() + max_seconds
     changes = current_changes(samples, tolerance, seed)
     currents = [float(params.current * (1.0 + d)) for d in changes]
-    sims = _solve_variants(design, position, [replace(params, current=c) for c in currents], 0, solved)
+    sims = _solve_variants(design, position, [replace(params, current=c) for c in currents], 0, solved, deadline)
     out = summary(sims[0])
     objectives = [sim.objective if sim.result.converged else None for sim in sims]
     out.update({"samples": len(sims), "currents_a": currents, "objective_samples": objectives,
@@ -574,7 +597,8 @@ def sampled(design: Design, position: str, params: DockingParams = DockingParams
     return out
 
 
-def evaluate(x, position: str, params: DockingParams | None = None, samples: int = 1, seed: int = 0) -> dict:
+def evaluate(x, position: str, params: DockingParams | None = None, samples: int = 1, seed: int = 0,
+             max_seconds: float | None = None) -> dict:
     """Objective of a design vector [h1, h2, h3, w1..w5] (mm) at a position, for the optimizer.
 
     samples: 1 solves at the nominal current; more returns `sampled`'s means (over the current known to
@@ -583,13 +607,16 @@ def evaluate(x, position: str, params: DockingParams | None = None, samples: int
     Returns a dict with 'objective' (None when the solve failed), 'status'
     ('ok', 'failed: <reason>' or 'invalid: <constraint>'), 'clearance_mm' and timings.
     Never raises for an infeasible design or a failed solve.
+    max_seconds: the evaluation's wall-clock budget (see `simulate`): an optimizer that stops waiting at
+    its timeout passes it, so that the solve it gave up on stops too ('failed: time budget ...').
     """
     params = params or DockingParams()
-    check_samples(samples)  # a bad sample count is the caller's error, not the design's
+    check_samples(samples)  # a bad sample count or budget is the caller's error, not the design's
+    _check_budget(max_seconds)
     try:
         design = Design.from_vector(x, params.mechanism.lattice)
         if samples > 1:
-            return sampled(design, position, params, samples, seed=seed)
-        return summary(simulate(design, position, params))
+            return sampled(design, position, params, samples, seed=seed, max_seconds=max_seconds)
+        return summary(simulate(design, position, params, max_seconds=max_seconds))
     except DesignError as exc:
         return {"objective": None, "status": f"invalid: {exc}", "converged": False}

@@ -52,7 +52,10 @@ def evaluate_one(objective: Callable, x: np.ndarray, timeout: float | None = Non
 
     A timeout runs the objective in a thread and stops waiting after `timeout`
     seconds; Python cannot kill a thread, so a hung objective keeps its thread
-    until it returns (objectives should bound their own solvers too).
+    until it returns, and slows what the process does next (a docking solve left
+    running beside another slowed it by 1.24x; a busy pure-Python loop, by 6x).
+    Objectives should bound their own solvers: the docking objective of
+    `make_objective(..., timeout=...)` stops its solve at the same timeout.
     """
     t0 = time.perf_counter()
     if timeout is None:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import functools
 import importlib
+import inspect
 import time
 from dataclasses import dataclass, field
 
@@ -80,7 +81,7 @@ DOCKING_MISSING = "the docking objective needs models.docking, which is not avai
 
 
 def make_objective(name: str, position: str = "upper", constraints: Constraints | None = None,
-                   sleep: float = 0.0, docking_options: dict | None = None):
+                   sleep: float = 0.0, docking_options: dict | None = None, timeout: float | None = None):
     """The objective callable registered under `name`.
 
     `position` ("upper" or "lower") selects the docking position; the synthetic
@@ -89,7 +90,9 @@ def make_objective(name: str, position: str = "upper", constraints: Constraints 
     here, and expects a module-level
     `models.docking.evaluate(x: np.ndarray, position: str) -> float | dict`
     (a dict with `"objective"` and `"status"`); `docking_options` are passed to it as keywords (the
-    model's `params`, `samples`).
+    model's `params`, `samples`). `timeout` (s), the evaluations' timeout, is passed to it as `max_seconds`
+    when it takes one, so that a solve the timeout gives up on stops too instead of running on in its
+    thread (`optimizer.evaluation.evaluate_one`).
     """
     if name not in OBJECTIVES:
         raise ValueError(f"objective = {name!r} is not one of {OBJECTIVES}")
@@ -101,7 +104,10 @@ def make_objective(name: str, position: str = "upper", constraints: Constraints 
             docking = importlib.import_module("models.docking")
         except ImportError as exc:
             raise ValueError(DOCKING_MISSING) from exc
-        return functools.partial(docking.evaluate, position=position, **(docking_options or {}))
+        options = dict(docking_options or {})
+        if timeout is not None and "max_seconds" in inspect.signature(docking.evaluate).parameters:
+            options["max_seconds"] = timeout
+        return functools.partial(docking.evaluate, position=position, **options)
     x_opt = np.array(PAPER_OPTIMUM)
     if not constraints.contains(x_opt):
         # Other bounds: the projection of the default optimum, pulled 20 % toward X0 to be inside.

@@ -76,7 +76,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scheduler", default=None,
                         help="Dask scheduler address (tcp://host:8786): evaluate on that cluster instead")
     parser.add_argument("--timeout", type=float, default=None,
-                        help="seconds per evaluation before it counts as failed (default: none)")
+                        help="seconds per evaluation before it counts as failed; the docking model's solve "
+                             "stops there too (default: none)")
     parser.add_argument("--sleep", type=float, default=0.0,
                         help="synthetic objectives sleep this long per evaluation (s), to test parallel runs")
     parser.add_argument("--resume", action="store_true", help="continue the run logged in --out")
@@ -106,7 +107,7 @@ def run(args: argparse.Namespace) -> dict:
                          "'docking'")
     docking_options, run_info = _docking_options(args)
     objective = make_objective(args.objective, position=args.position, constraints=constraints,
-                               sleep=args.sleep, docking_options=docking_options)
+                               sleep=args.sleep, docking_options=docking_options, timeout=args.timeout)
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     run_info = {"objective": args.objective, "position": args.position, "sleep": args.sleep, **run_info}
@@ -191,7 +192,8 @@ def _best_and_x0(position: str, docking_options: dict, variants: list, best_x, x
     from optimizer.objectives import make_objective
 
     each = _EachVariant([make_objective("docking", position=position, docking_options={**docking_options,
-                                                                                        "params": v})
+                                                                                        "params": v},
+                                        timeout=timeout)
                          for v in variants])
     xs = [np.concatenate([[k], x]) for k in range(len(variants)) for x in (best_x, x0)]
     done = dict(executor.map_unordered(each, xs, timeout))

@@ -111,6 +111,23 @@ def test_load_beyond_the_limit_point_is_a_failed_result_not_an_exception():
     assert len(res.displacements) == len(res.times) and np.all(np.isfinite(res.displacements))
 
 
+def test_a_solve_past_its_time_budget_stops_and_keeps_the_steps_it_converged():
+    # Two runs of the same softening strip's ramp to below its limit point: without a budget all 4 steps
+    # converge; with one that the first Newton iteration already uses up, the solve stops there.
+    mesh = rectangle_mesh(4.0, 1.0, 8, 2)
+    left = mesh.nodes_where(lambda x, y: np.isclose(x, 0))
+    right = mesh.nodes_where(lambda x, y: np.isclose(x, 4.0))
+    loads = [Fixed(left), EdgeTraction(right, (0.05, 0.0))]
+    model = ElasticModel(mesh, NeoHookean())
+    free = solve(model, loads, options=SolverOptions(steps=4))
+    assert free.converged and len(free.times) == 5
+    stopped = solve(model, loads, options=SolverOptions(steps=4, max_seconds=1e-9))
+    assert not stopped.converged and stopped.reason == "time budget" and stopped.reason in REASONS
+    assert list(stopped.times) == [0.0] and stopped.failed_time == 0.25
+    with pytest.raises(ValueError, match=r"SolverOptions.max_seconds = 0 .*None or \(0, inf\) s"):
+        SolverOptions(max_seconds=0)
+
+
 def test_unsupported_body_is_a_failed_result():
     mesh = rectangle_mesh(2.0, 1.0, 2, 1)
     res = solve(ElasticModel(mesh, NeoHookean()), [NodalForce([0], (0.01, 0.0))],

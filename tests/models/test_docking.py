@@ -447,8 +447,8 @@ def test_a_sampled_objective_fails_when_any_sample_fails(monkeypatch):
 
     real = docking.simulate
 
-    def fail_off_nominal(design, position, params, start=None):
-        sim = real(design, position, params, start)
+    def fail_off_nominal(design, position, params, start=None, max_seconds=None):
+        sim = real(design, position, params, start, max_seconds)
         if params.current == 0.3:
             return sim
         return dataclasses.replace(sim, result=dataclasses.replace(sim.result, converged=False,
@@ -459,6 +459,16 @@ def test_a_sampled_objective_fails_when_any_sample_fails(monkeypatch):
     assert out["objective"] is None and out["converged"] is False
     assert out["status"].startswith("failed: 2 of 3 samples") and "line search at t = 0.7" in out["status"]
     assert out["nominal_objective"] > 0  # the nominal solve is kept and reported
+
+
+def test_an_evaluation_past_its_time_budget_fails_with_the_reason_and_does_not_raise():
+    # A budget the meshing alone uses up: the solve stops at its first iteration, one solve or several.
+    for samples in (1, 3):
+        out = evaluate(Design.uniform().vector, "upper", COARSE, samples=samples, max_seconds=1e-6)
+        assert out["objective"] is None and out["converged"] is False
+        assert "time budget at t = 0.1" in out["status"], out["status"]
+    with pytest.raises(ParameterError, match=r"max_seconds = 0 .*None or \(0, inf\) s"):
+        evaluate(Design.uniform().vector, "upper", COARSE, max_seconds=0)
 
 
 @pytest.mark.parametrize("kwargs, match", [

@@ -56,6 +56,31 @@ def test_a_models_docking_with_evaluate_plugs_in_without_changes(monkeypatch, tm
     assert all("solver diverged" in f["reason"] for f in out["failures"])
 
 
+def test_the_timeout_reaches_a_docking_model_that_takes_a_budget_and_spares_one_that_does_not(
+        monkeypatch, tmp_path, capsys):
+    budgets = []
+
+    def with_budget(x, position, max_seconds=None):
+        budgets.append(max_seconds)
+        return _fake_evaluate(x, position)
+
+    for evaluate in (with_budget, _fake_evaluate):
+        fake = types.ModuleType("models.docking")
+        fake.evaluate = evaluate
+        monkeypatch.setitem(sys.modules, "models.docking", fake)
+        argv = ["optimize", "--objective", "docking", "--position", "upper", "--generations", "1", "--children", "4",
+                "--population", "2", "--workers", "1", "--timeout", "30", "--json",
+                "--out", str(tmp_path / evaluate.__name__)]
+        assert main(argv) == 0
+        out = json.loads(capsys.readouterr().out)
+        assert out["evaluations"] == 5 and not any(f["status"] == "failed" and "TypeError" in f["reason"]
+                                                   for f in out["failures"])
+    assert budgets == [30.0] * 5
+    monkeypatch.setitem(sys.modules, "models.docking", types.SimpleNamespace(evaluate=with_budget))
+    make_objective("docking", position="lower")(np.full(8, 5.0))
+    assert budgets[-1] is None  # no timeout, no budget
+
+
 def test_bench_runs_a_docking_model_when_there_is_one(monkeypatch, tmp_path, capsys):
     fake = types.ModuleType("models.docking")
     fake.evaluate = _fake_evaluate
