@@ -105,8 +105,8 @@ class SolverOptions:
     max_seconds: wall-clock budget of the solve, s (None: none). Past it the
         solve stops at its next Newton or continuation iteration and returns
         the steps converged so far with `converged = False` and the reason
-        "time budget": a caller that stopped waiting (an
-        optimizer's timeout) does not leave the solve running.
+        "time budget", so that a caller that stopped waiting (an optimizer's
+        timeout) does not leave the solve running.
     """
 
     steps: int = 10
