@@ -132,7 +132,8 @@ class BarrierContact:
         lengths = np.linalg.norm(points[edges[:, 1]] - points[edges[:, 0]], axis=1)
         if lengths.min() <= 0:
             raise ValueError("boundary_edges: an edge has zero length at rest")
-        gap = self._min_rest_gap(points, lengths, neighbours)
+        extent = float(np.ptp(points[self._verts], axis=0).max())  # the boundary's larger side at rest
+        gap = self._min_rest_gap(points, lengths, neighbours, extent)
         if dhat is None:
             dhat = min(0.5 * float(np.median(lengths)), 0.5 * gap)
         elif not 0 < dhat < gap:
@@ -148,7 +149,7 @@ class BarrierContact:
         self._skip = neighbours[near] if skip_neighbours else None
         self._kappa = float(barrier_stiffness(2 * DRAGON_SKIN_10_C10, self._dhat) if kappa is None else kappa)
         self._rest = points
-        self._sweep = 0.25 * float(np.ptp(points[self._verts], axis=0).max()) if sweep is None else float(sweep)
+        self._sweep = 0.25 * extent if sweep is None else float(sweep)
         self._ipc_mesh = ipctk.CollisionMesh.build_from_full_mesh(
             np.asfortranarray(points), np.asfortranarray(edges.astype(np.int32))
         )
@@ -238,10 +239,10 @@ class BarrierContact:
             keep &= skip[np.minimum(np.searchsorted(skip, keys), len(skip) - 1)] != keys
         return np.column_stack([v[keep], self._edges[e[keep]]]).astype(np.int32)
 
-    def _min_rest_gap(self, points: np.ndarray, lengths: np.ndarray, skip: np.ndarray | None) -> float:
-        # Grow the search radius until some non-incident pair (not in `skip`) is found.
+    def _min_rest_gap(self, points: np.ndarray, lengths: np.ndarray, skip: np.ndarray | None, span: float) -> float:
+        # Grow the search radius until some non-incident pair (not in `skip`) is found, or it passes twice
+        # `span`, the boundary's larger side.
         radius = float(np.median(lengths))
-        span = float(np.ptp(points[self._verts], axis=0).max())
         while True:
             pairs = self._candidates(points, radius, skip)
             if len(pairs):

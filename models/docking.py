@@ -611,8 +611,7 @@ def evaluate(x, position: str, params: DockingParams | None = None, samples: int
     its timeout passes it, so that the solve it gave up on stops too ('failed: time budget ...').
     """
     params = params or DockingParams()
-    check_samples(samples)  # a bad sample count or budget is the caller's error, not the design's
-    _check_budget(max_seconds)
+    check_samples(samples)  # a bad sample count is the caller's error, not the design's
     try:
         design = Design.from_vector(x, params.mechanism.lattice)
         if samples > 1:

@@ -132,12 +132,18 @@ def _long_step_case(repeats: int, length: float = 300.0) -> dict:
                                      sweep=np.inf)
     dx = np.random.default_rng(0).normal(size=mesh.points.shape)
     dx *= length / np.abs(dx).max()
-    medians = interleaved_medians({"pieces": lambda: pieces.max_step(mesh.points, dx),
-                                   "whole": lambda: whole.max_step(mesh.points, dx)}, max(1, repeats // 2), warmup=0)
+    fractions = {}
+
+    def query(name, contact):
+        # The fraction is kept from the timed calls: one more call in one piece would cost seconds.
+        return lambda: fractions.__setitem__(name, contact.max_step(mesh.points, dx))
+
+    medians = interleaved_medians({"pieces": query("pieces", pieces), "whole": query("whole", whole)},
+                                  max(1, repeats // 2), warmup=0)
     return {"name": "max_step_300mm", "seconds": medians["pieces"], "one_piece_seconds": medians["whole"],
             "one_piece_over_pieces": medians["whole"] / medians["pieces"], "sweep_mm": pieces.sweep,
-            "step_mm": length, "fraction": pieces.max_step(mesh.points, dx),
-            "one_piece_fraction": whole.max_step(mesh.points, dx), "dofs": 2 * mesh.n_nodes}
+            "step_mm": length, "fraction": fractions["pieces"], "one_piece_fraction": fractions["whole"],
+            "dofs": 2 * mesh.n_nodes}
 
 
 def _docking_case(name: str, position: str, repeats: int, **changes) -> dict:
