@@ -53,7 +53,10 @@ class Potential(Protocol):
     energy (N mm), gradient (n, 2) N, hessian (2n, 2n) in DOF order [x0, y0, x1, ...];
     max_step: the largest collision-free fraction in (0, 1] of a step dx (n, 2);
     update: called after each accepted iterate and each converged step, and
-        with the last converged state when a failed step is cut.
+        with the last converged state when a failed step is cut. It must not
+        change `energy`: the solver reuses the potential of an accepted trial
+        state as the next line search's reference (history that moves the
+        energy belongs in `commit` or `begin_step`).
     commit (optional): called with the state of each converged (sub)step, for
         history that only a converged step may change (a friction's stuck
         force); iterates of a step see the history of the step before. It
@@ -370,11 +373,14 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
         a_max = min(float(p.max_step(x, (red.prolongation @ dq).reshape(-1, 2))) for p in potentials)
         return options.collision_safety * a_max if a_max < 1 else 1.0
 
-    def line_search(q, dq, slope, t, inertia, alpha, e_el):
+    def line_search(q, dq, slope, t, inertia, alpha, e_el, pi0=None):
         # Backtracking from `alpha` on the total potential: (the fraction taken or None, whether any
-        # trial state had finite energy).
+        # trial state had finite energy, the potential where the search ends: at q + alpha dq when a
+        # fraction was taken, else at q). pi0: the potential at q when known (the last search's
+        # accepted trial, since no potential's `update` changes its energy).
         t0 = time.perf_counter()
-        pi0, _ = potential(q, t, inertia)
+        if pi0 is None:
+            pi0, _ = potential(q, t, inertia)
         roundoff = _TOLERANCE * max(abs(pi0), abs(e_el), energy_scale)
         # When the predicted decrease is below the round-off of the energy,
         # the energy cannot rank trial states: Newton is in its quadratic
@@ -389,7 +395,9 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
                     break
             alpha *= 0.5
         stats["line_search_seconds"] += time.perf_counter() - t0
-        return (alpha if alpha >= options.line_search_min else None), any_finite
+        if alpha < options.line_search_min:
+            return None, any_finite, pi0
+        return alpha, any_finite, pi
 
     def newton(q, t, inertia, t_prev, history, limit=None):
         # Returns (q, iterations, reason or None); at most `limit` iterations (default max_iterations).
@@ -399,6 +407,7 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
             return q, spent, "contact" if potentials and np.isfinite(model.energy(state(q, t)[0])) \
                 else "inverted element"
         q = q_start
+        pi_q = None  # the potential at q, once a line search has found it
         for it in range(1, limit + 1):
             if out_of_time():
                 return q, spent + it - 1, "time budget"
@@ -421,7 +430,7 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
             cap = collision_cap(x, dq)
             if cap <= 0:
                 return q, spent + it, "contact"
-            alpha, any_finite = line_search(q, dq, slope, t, inertia, cap, e_el)
+            alpha, any_finite, pi_q = line_search(q, dq, slope, t, inertia, cap, e_el, pi_q)
             if alpha is None:
                 return q, spent + it, "line search" if any_finite else "inverted element"
             log.debug("t %.4f it %d |g| %.3e slope %.3e alpha %.3g", t, it, gnorm, slope, alpha)
@@ -447,6 +456,7 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
         if q is None:
             return None, spent, "contact"
         rho = None
+        pi_q = None
         for it in range(1, options.stabilize_iterations + 1):
             if out_of_time():
                 return q, spent + it - 1, "time budget"
@@ -468,7 +478,9 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
                 if not np.isfinite(rho):
                     return q, spent + it, "no descent"
             cap = collision_cap(x, dq)
-            alpha = None if cap <= 0 else line_search(q, dq, slope, t, None, cap, e_el)[0]
+            alpha = None
+            if cap > 0:
+                alpha, _, pi_q = line_search(q, dq, slope, t, None, cap, e_el, pi_q)
             if alpha is None:
                 rho *= 10.0
                 continue

@@ -29,6 +29,35 @@ def test_extra_potential_hook_stops_the_body_at_a_wall_and_balances_forces():
     assert wall.updates >= res.newton_iterations
 
 
+class _LoggedWall(Wall):
+    """The wall, logging the state of each energy evaluation."""
+
+    def __init__(self, *args):
+        super().__init__(*args)
+        self.states = []
+
+    def energy(self, x):
+        self.states.append(np.array(x, copy=True))
+        return super().energy(x)
+
+
+def test_a_line_search_starts_from_the_potential_the_last_one_accepted():
+    """An accepted trial's potential is the next line search's reference, not evaluated again: a
+    potential's energy is asked twice in a row for one state only where a converged step is recorded.
+    Without the reuse every Newton iteration after the first would ask twice."""
+    mesh = rectangle_mesh(4.0, 1.0, 16, 4)
+    top = mesh.nodes_where(lambda x, y: np.isclose(y, 1.0))
+    wall = _LoggedWall(-0.3, 0.1, 0.05)
+    res = solve(ElasticModel(mesh, NeoHookean()), [Displacement(top, (0.0, -0.6))], potentials=[wall],
+                options=SolverOptions(steps=6))
+    assert res.converged, res.reason
+    repeats = sum(np.array_equal(a, b) for a, b in zip(wall.states, wall.states[1:]))
+    assert res.newton_iterations > 2 * len(res.times)
+    assert repeats <= len(res.times), (repeats, res.newton_iterations, len(res.times))
+    # Every line search still had its reference: the energies of the ramp are those of the states found.
+    assert res.energies[-1] == pytest.approx(res.strain_energies[-1] + Wall.energy(wall, res.positions), rel=1e-12)
+
+
 def test_sma_wire_between_rigid_patches_is_balanced_rigid_and_smoothly_ramped():
     length, height = 10.0, 2.0
     mesh = rectangle_mesh(length, height, 20, 4)
