@@ -81,6 +81,13 @@ class DockingParams:
     bent beams cross by up to 0.34 mm at 0.8 mm, so that touching beams sink into each other (docs/docking.md)."""
     friction: float = 1.0
     """Self-contact friction coefficient, the paper's (Table II); 0 = frictionless."""
+    slip_length: float | None = None
+    """The friction's stick, mm, as Abaqus' ELASTIC SLIP: a contact resists with up to mu lambda after
+    slipping this far (`fem.BarrierContact(slip_eps=)`). None: 0.01 `dhat`, 0.5 um at the default 0.05 mm.
+    It is a regularisation, not a material property. 8 times the default (0.004 mm, Abaqus' default for a
+    0.8 mm contact face) took 30 % fewer Newton iterations on the uniform upper design at 0.5 A and moved
+    its objective by 0.2 %, but the lower's by 2.2 %, another draw of its crushed state; it did not make
+    either converge with the mesh (docs/docking.md)."""
     steps: int = 10
     """Load steps of the smooth-step ramp. With friction they are part of the resolution: the friction is
     lagged at each step's converged state, and the uniform upper design at 0.5 A gives 12.011 / 11.949 / 11.801
@@ -109,6 +116,8 @@ class DockingParams:
             raise ParameterError("load", self.load, "'sma' or 'distributed'")
         if self.friction < 0:
             raise ParameterError("friction", self.friction, "[0, inf)")
+        if self.slip_length is not None and not self.slip_length > 0:
+            raise ParameterError("slip_length", self.slip_length, "(0, inf) mm or None")
         if isinstance(self.steps, bool) or not isinstance(self.steps, (int, np.integer)) or self.steps < 1:
             raise ParameterError("steps", self.steps, "an integer in [1, inf)")
 
@@ -232,7 +241,7 @@ def contact_potentials(mesh: fem.Mesh, params: DockingParams) -> list:
     dhat = auto.dhat if params.dhat is None or 2 * auto.dhat < params.dhat else params.dhat
     kappa = barrier_stiffness(params.material.mu, dhat, params.thickness, params.contact_scale)
     return [BarrierContact.from_mesh(mesh, dhat=dhat, kappa=kappa, friction=params.friction,
-                                     mid_nodes=params.contact_mid_nodes)]
+                                     slip_eps=params.slip_length, mid_nodes=params.contact_mid_nodes)]
 
 
 def _check_same_case(name: str, sim: Simulation, design: Design, position: str) -> None:

@@ -213,7 +213,7 @@ class _EachVariant:
 
 def _docking_options(args: argparse.Namespace) -> tuple[dict, dict]:
     """The docking model's keyword arguments (`models.docking.evaluate`) from --current, --mesh-size,
-    --steps, --corner-size, --friction, --wire-offsets, --contact and --samples, and the run-log header
+    --steps, --corner-size, --friction, --slip-length, --wire-offsets, --contact and --samples, and the run-log header
     entries that identify them.
 
     The header names the model's revision (`models.docking.REVISION`) and the options given: a log written

@@ -9,12 +9,12 @@ HELP = "simulate the docking mechanism of a design at a position (objective, cle
 
 # The `DockingParams` fields that `simulate` and `optimize` both take from the command line, each None
 # (the model's default) unless given; and --wire-offsets, `MechanismParams.wire_offsets`.
-MODEL_OPTIONS = ("mesh_size", "corner_size", "steps", "friction")
+MODEL_OPTIONS = ("mesh_size", "corner_size", "steps", "friction", "slip_length")
 
 
 def add_model_arguments(p: argparse.ArgumentParser, prefix: str = "") -> None:
-    """--mesh-size, --corner-size, --steps, --friction (`MODEL_OPTIONS`) and --wire-offsets; `prefix` starts
-    each help text."""
+    """--mesh-size, --corner-size, --steps, --friction, --slip-length (`MODEL_OPTIONS`) and --wire-offsets;
+    `prefix` starts each help text."""
     p.add_argument("--mesh-size", type=float, default=None,
                    help=prefix + "element size, mm (default: the model's, 0.8)")
     p.add_argument("--corner-size", type=float, default=None,
@@ -27,6 +27,9 @@ def add_model_arguments(p: argparse.ArgumentParser, prefix: str = "") -> None:
                         "the resolution: refine them with the mesh in a convergence check (docs/docking.md)")
     p.add_argument("--friction", type=float, default=None,
                    help=prefix + "self-contact friction coefficient (default: the model's, 1.0, the paper's)")
+    p.add_argument("--slip-length", type=float, default=None, metavar="MM",
+                   help=prefix + "the friction's stick, mm, as Abaqus' elastic slip (default: the model's, 0.0005). "
+                        "0.004 took 30 %% fewer Newton iterations on the upper position (docs/docking.md)")
     p.add_argument("--wire-offsets", default=None, metavar="L,R:L,R",
                    help=prefix + "shift each wire's left and right anchor along the tab's side, mm (+ up), lower "
                         "wire first: a wire out of its channel on one side, e.g. 0,0:0.3,0 (default: level wires)")

@@ -275,7 +275,8 @@ def test_bad_wire_offsets_are_rejected_with_the_input_and_its_range(offsets, mat
 def test_a_model_record_read_back_from_json_rebuilds_the_parameters_and_refuses_another_revision():
     import json
 
-    params = DockingParams(current=0.3, steps=20, corner_size=0.25, friction=0.5, wire_gains=(1.1, 0.9),
+    params = DockingParams(current=0.3, steps=20, corner_size=0.25, friction=0.5, slip_length=0.004,
+                           wire_gains=(1.1, 0.9),
                            material=NeoHookean(c10=0.1, plane="strain", d1=0.5),
                            mechanism=MechanismParams(wire_offsets=((0.0, 0.0), (0.3, -0.1)), shell=1.2,
                                                      topology=TopologyParams(edge=200.0)))
@@ -375,6 +376,12 @@ def test_simulate_cli_contract_and_its_spreads(tmp_path, capsys):
     for flag, polyline in (([], mesh.boundary_edges), (["--contact", "chords"], mesh.boundary_sides)):
         params = params_from_args(build_parser().parse_args(["simulate", *flag]))
         np.testing.assert_array_equal(contact_potentials(mesh, params)[0].boundary_edges, polyline)
+    # The friction's slip length (Abaqus' elastic slip) reaches the contact; by default a hundredth of dhat.
+    for flag, eps in (([], 0.01 * DockingParams.dhat), (["--slip-length", "0.004"], 0.004)):
+        params = params_from_args(build_parser().parse_args(["simulate", *flag]))
+        assert contact_potentials(mesh, params)[0].friction.eps == pytest.approx(eps, rel=1e-12)
+    assert main(["simulate", "--slip-length", "-1", "--out", str(out)]) == 2
+    assert "slip_length = -1.0 is invalid; valid range: (0, inf) mm or None" in capsys.readouterr().err
     assert params_from_args(build_parser().parse_args(["simulate", "--corner-size", "0.25"])).corner_size == 0.25
     assert params_from_args(build_parser().parse_args(["simulate", "--steps", "20"])).steps == 20
     assert params_from_args(build_parser().parse_args(["simulate"])).steps == DockingParams.steps

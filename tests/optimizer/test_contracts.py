@@ -107,7 +107,7 @@ def test_synthetic_optimum_moves_inside_other_bounds():
 
 
 _CONTACTS = []  # contact_mid_nodes of each call of the fake docking model
-_STEPS = []  # (load steps, corner size, friction) of each call of the fake docking model
+_STEPS = []  # (load steps, corner size, friction, slip length) of each call of the fake docking model
 _WIRES = []  # MechanismParams.wire_offsets of each call of the fake docking model
 
 
@@ -115,7 +115,7 @@ def _fake_evaluate_with_options(x, position, params=None, samples=1):
     # A docking model that reports the options it was called with in its value (no params: the defaults).
     params = params or DockingParams()
     _CONTACTS.append(params.contact_mid_nodes)
-    _STEPS.append((params.steps, params.corner_size, params.friction))
+    _STEPS.append((params.steps, params.corner_size, params.friction, params.slip_length))
     _WIRES.append(params.mechanism.wire_offsets)
     return {"objective": float(np.sum((x - 5.0) ** 2) + 100 * params.current + 10 * params.mesh_size + samples),
             "status": "ok"}
@@ -168,19 +168,21 @@ def test_the_docking_model_options_reach_evaluate_and_identify_the_run(monkeypat
     assert _CONTACTS[-1] is False  # the model was called with the chords
     header = json.loads((tmp_path / "chords" / "evaluations.jsonl").read_text().splitlines()[0])
     assert header["docking"] == {"revision": REVISION, "contact": "chords"}
-    # The load steps (with friction part of the resolution), the grading and the friction reach the model
-    # and name the run.
-    assert main([*run, "--steps", "20", "--corner-size", "0.25", "--friction", "0", "--out",
-                 str(tmp_path / "steps")]) == 0
-    assert _STEPS[-1] == (20, 0.25, 0.0) != (DockingParams.steps, DockingParams.corner_size, DockingParams.friction)
+    # The load steps (with friction part of the resolution), the grading, the friction and its slip length
+    # reach the model and name the run.
+    assert main([*run, "--steps", "20", "--corner-size", "0.25", "--friction", "0.5", "--slip-length", "0.004",
+                 "--out", str(tmp_path / "steps")]) == 0
+    assert _STEPS[-1] == (20, 0.25, 0.5, 0.004) != (DockingParams.steps, DockingParams.corner_size,
+                                                     DockingParams.friction, DockingParams.slip_length)
     header = json.loads((tmp_path / "steps" / "evaluations.jsonl").read_text().splitlines()[0])
-    assert header["docking"] == {"revision": REVISION, "steps": 20, "corner_size": 0.25, "friction": 0.0}
+    assert header["docking"] == {"revision": REVISION, "steps": 20, "corner_size": 0.25, "friction": 0.5,
+                                 "slip_length": 0.004}
     # A wire out of its channel: the offsets reach the model's mechanism, name the run, and a resume with
     # level wires is refused.
     capsys.readouterr()
     assert main([*run, "--wire-offsets", "0,0:0.3,-0.1", "--out", str(tmp_path / "wires")]) == 0
     assert json.loads(capsys.readouterr().out)["docking"]["wire_offsets"] == [[0.0, 0.0], [0.3, -0.1]]
-    assert _WIRES[-1] == ((0.0, 0.0), (0.3, -0.1)) and _STEPS[-1] == (DockingParams.steps, None, 1.0)
+    assert _WIRES[-1] == ((0.0, 0.0), (0.3, -0.1)) and _STEPS[-1] == (DockingParams.steps, None, 1.0, None)
     header = json.loads((tmp_path / "wires" / "evaluations.jsonl").read_text().splitlines()[0])
     assert header["docking"] == {"revision": REVISION, "wire_offsets": [[0.0, 0.0], [0.3, -0.1]]}
     assert main([*run, "--wire-offsets", "0,0:0.3,-0.1", "--resume", "--out", str(tmp_path / "wires")]) == 0
@@ -200,6 +202,9 @@ def test_the_docking_model_options_reach_evaluate_and_identify_the_run(monkeypat
     (["--objective", "quadratic", "--steps", "20"], "--steps: objective = 'quadratic' takes no model options"),
     (["--objective", "docking", "--corner-size", "2"], "corner_size = 2.0 is invalid; valid range: (0, 1] or None"),
     (["--objective", "docking", "--friction", "-1"], "friction = -1.0 is invalid; valid range: [0, inf)"),
+    (["--objective", "docking", "--slip-length", "0"], "slip_length = 0.0 is invalid; valid range: (0, inf) mm or None"),
+    (["--objective", "quadratic", "--slip-length", "0.004"],
+     "--slip-length: objective = 'quadratic' takes no model options"),
     (["--objective", "quadratic", "--wire-offsets", "0,0:0.3,0"],
      "--wire-offsets: objective = 'quadratic' takes no model options"),
     (["--objective", "docking", "--wire-offsets", "0.3"], "--wire-offsets = '0.3' is invalid"),
