@@ -1,8 +1,11 @@
 """Suite-wide test ordering, and the fixtures several test directories share.
 
 Under the README's `-n auto --dist loadfile` a test file is one unit of work for a worker. Files marked
-`heavy` (minutes of FEM each) are collected first, so that the light files fill the other worker's time
-instead of one heavy file running alone at the end of the run.
+`heavy(seconds=S)` (minutes of FEM each; S measured on one worker of a two-core machine) are collected
+first, the longest first, so that the light files fill the other workers' time instead of one heavy file
+running alone at the end of the run. pytest-xdist would reorder the files by their number of tests
+(`--loadscope-reorder`, its default since 3.6), which put the five-test convergence file, the longest,
+after dozens of light ones; pyproject.toml's `addopts` turns that off.
 """
 
 
@@ -42,5 +45,10 @@ def python_output():
     return run
 
 
+def _seconds(item) -> float:
+    mark = item.get_closest_marker("heavy")
+    return 0.0 if mark is None else float(mark.kwargs.get("seconds", 1.0))
+
+
 def pytest_collection_modifyitems(items):
-    items.sort(key=lambda item: item.get_closest_marker("heavy") is None)  # stable: file order kept
+    items.sort(key=lambda item: -_seconds(item))  # stable: file order kept among equals

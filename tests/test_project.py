@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-pytestmark = pytest.mark.heavy
+pytestmark = pytest.mark.heavy(seconds=115)
 
 ROOT = Path(__file__).resolve().parents[1]
 

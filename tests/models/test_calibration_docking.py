@@ -26,7 +26,7 @@ from puzzlebot.cli import main
 
 from calibration_checks import assert_found  # tests/models/calibration_checks.py
 
-pytestmark = pytest.mark.heavy
+pytestmark = pytest.mark.heavy(seconds=280)
 
 NOISE = SWEEP_NOISE
 # Substrate friction (mu = 1) at the sweep's 0.01 mm is ranked first but not significant: seeds 1-3 gave

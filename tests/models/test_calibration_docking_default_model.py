@@ -17,7 +17,7 @@ from puzzlebot.benchmarks.calibration import REALISTIC, SWEEP_NOISE
 
 from calibration_checks import assert_found  # tests/models/calibration_checks.py
 
-pytestmark = pytest.mark.heavy
+pytestmark = pytest.mark.heavy(seconds=150)
 
 
 @functools.cache

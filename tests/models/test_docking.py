@@ -16,7 +16,7 @@ from models.lattice import Design, DesignError
 from models.mechanism import POSITIONS, MechanismParams, TopologyParams, build_mechanism, male_tab, reentrant_corners
 from models.errors import ParameterError
 
-pytestmark = pytest.mark.heavy
+pytestmark = pytest.mark.heavy(seconds=200)
 
 COARSE = coarse()  # linear triangles at 0.8 mm: fast enough for the suite; the default is tested below
 

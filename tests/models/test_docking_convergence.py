@@ -12,7 +12,7 @@ import pytest
 from models.docking import DockingParams, current_spread, marker_spread, simulate, summary
 from models.lattice import Design
 
-pytestmark = pytest.mark.heavy
+pytestmark = pytest.mark.heavy(seconds=470)
 
 # Half the paper's mean marker error of its model against its specimen (0.2949 mm): a mesh error at the
 # markers below it leaves a comparison with measured markers to the model, not to the mesh.

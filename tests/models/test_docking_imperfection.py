@@ -13,7 +13,7 @@ from models.docking import DockingParams, simulate, summary
 from models.lattice import Design
 from models.mechanism import MechanismParams
 
-pytestmark = pytest.mark.heavy
+pytestmark = pytest.mark.heavy(seconds=55)
 
 
 def _markers(left: float, right: float) -> np.ndarray:
