@@ -213,8 +213,8 @@ class _EachVariant:
 
 def _docking_options(args: argparse.Namespace) -> tuple[dict, dict]:
     """The docking model's keyword arguments (`models.docking.evaluate`) from --current, --mesh-size,
-    --steps, --corner-size, --friction, --slip-length, --wire-offsets, --contact and --samples, and the run-log header
-    entries that identify them.
+    --steps, --corner-size, --friction, --slip-length, --wire-offsets, --contact and --samples, and the
+    run-log header entries that identify them.
 
     The header names the model's revision (`models.docking.REVISION`) and the options given: a log written
     by another revision of the model, or before revisions were named (2026-12-18), is refused on resume,
