@@ -93,7 +93,8 @@ class DockingParams:
     lagged at each step's converged state, and the uniform upper design at 0.5 A gives 12.011 / 11.949 / 11.801
     mm^2 at 10 / 20 / 40 steps on the 0.8 mm mesh. More steps do not make the objective converge with the mesh:
     halving the element size changes it by 3.7 / 0.24 / 2.4 %, and at 20 steps the 0.2 mm mesh gave 12.76
-    (revision 4, with other last bits of the arithmetic, docs/docking.md)."""
+    (revision 4, with other last bits of the arithmetic, docs/docking.md). The lower's 0.62 % at 20 steps
+    is one draw: there a millionth of the current moves its 0.8 mm objective by 5.5 %."""
     stabilize: bool = True
     """Reach a load step Newton cannot converge (the lattice snapping through) by viscous continuation
     (`fem.SolverOptions.stabilize`)."""
