@@ -167,10 +167,6 @@ def _docking_case(name: str, position: str, repeats: int, **changes) -> dict:
             "unsettled_lags": r.stats["unsettled_lags"]}
 
 
-def _seconds_of(cases: list[dict], name: str) -> float:
-    return next(c["seconds"] for c in cases if c["name"] == name)
-
-
 def run(args: argparse.Namespace) -> dict:
     import warp as wp
 
@@ -247,12 +243,14 @@ def run(args: argparse.Namespace) -> dict:
 
     cases.append(_contact_lattice_case(args.repeats))
     cases.append(_long_step_case(args.repeats))
-    cases.append(_docking_case("docking_upper", "upper", max(1, args.repeats // 2)))
+    upper = _docking_case("docking_upper", "upper", max(1, args.repeats // 2))
+    cases.append(upper)
     # What the paper's self-contact friction (the default, mu = 1) costs.
     cases.append(_docking_case("docking_upper_frictionless", "upper", max(1, args.repeats // 2), friction=0.0))
     # The friction's stick 8 times the default, Abaqus' default elastic slip for a 0.8 mm face: a third fewer
     # Newton iterations, the objective 0.2 % off the default's (docs/docking.md).
-    cases.append(_docking_case("docking_upper_slip_0.004", "upper", max(1, args.repeats // 2), slip_length=0.004))
+    slip = _docking_case("docking_upper_slip_0.004", "upper", max(1, args.repeats // 2), slip_length=0.004)
+    cases.append(slip)
     # The previous default, linear triangles at 0.4 mm: faster, but stiff in the beams' bending.
     cases.append(_docking_case("docking_upper_linear_0.4", "upper", max(1, args.repeats // 2), element_order=1,
                                mesh_size=0.4))
@@ -264,7 +262,7 @@ def run(args: argparse.Namespace) -> dict:
         "skfem_ratio": None if skfem is None else skfem["seconds"] / block["seconds"],
         "skfem": skfem,
         "splu_over_qdldl": splu["seconds"] / block["seconds"],
-        "slip_0.004_speedup": _seconds_of(cases, "docking_upper") / _seconds_of(cases, "docking_upper_slip_0.004"),
+        "slip_0.004_speedup": upper["seconds"] / slip["seconds"],
         "warp_load_seconds": warp_load,
         "warp_compile_seconds": None if args.no_cold_compile else _cold_compile_seconds(),
         "targets": {"block-5k_seconds_max": 0.3, "skfem_ratio_min": 5.0},
