@@ -9,6 +9,12 @@ Executors: `SerialExecutor` (in this process), `ProcessExecutor` (a local
 process pool, the default of the CLI) and `DaskExecutor` (a
 `dask.distributed.Client`, to go past one machine). `dask` is imported only
 when a `DaskExecutor` is made.
+
+A failure of the objective is a result (`EvalResult`, status `"failed"`), logged
+and ranked last. A failure of the executor (a worker process that died, a lost
+Dask worker, an objective that does not pickle) is not the design's: it raises
+`ExecutorError`, nothing of it is logged, and `--resume` evaluates those
+candidates again once the workers are sound.
 """
 
 from __future__ import annotations
@@ -17,6 +23,7 @@ import concurrent.futures
 import json
 import math
 import os
+import pickle
 import threading
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -28,6 +35,10 @@ import numpy as np
 LOG_VERSION = 1
 
 OK, FAILED, TIMEOUT = "ok", "failed", "timeout"
+
+
+class ExecutorError(RuntimeError):
+    """The executor could not run an evaluation: not the candidate's failure, so it is not logged."""
 
 
 @dataclass(frozen=True)
@@ -114,9 +125,10 @@ class ProcessExecutor:
         self._pool = concurrent.futures.ProcessPoolExecutor(max_workers=workers)
 
     def map_unordered(self, objective, xs, timeout):
+        _check_picklable(objective)
         futures = {self._pool.submit(evaluate_one, objective, x, timeout): k for k, x in enumerate(xs)}
         for fut in concurrent.futures.as_completed(futures):
-            yield futures[fut], _result_of(fut)
+            yield futures[fut], _result_of(fut, futures[fut])
 
     def close(self) -> None:
         self._pool.shutdown(wait=True, cancel_futures=True)
@@ -137,23 +149,38 @@ class DaskExecutor:
         self.client = distributed.Client(client) if self._own else client
 
     def map_unordered(self, objective, xs, timeout):
+        _check_picklable(objective)
         futures = [self.client.submit(evaluate_one, objective, x, timeout, pure=False) for x in xs]
         index = {fut.key: k for k, fut in enumerate(futures)}
         for fut in self._distributed.as_completed(futures):
-            yield index[fut.key], _result_of(fut)
+            yield index[fut.key], _result_of(fut, index[fut.key])
 
     def close(self) -> None:
         if self._own:
             self.client.close()
 
 
-def _result_of(fut) -> EvalResult:
-    # evaluate_one never raises; this catches what breaks around it (a worker
-    # that died, an objective that does not pickle) so the run goes on.
+def _result_of(fut, index: int) -> EvalResult:
+    # evaluate_one never raises, so what does is the executor's: a worker that died takes the
+    # evaluations pending beside it down with it (a process pool marks them all broken), and logging
+    # those as the candidates' failures would make a resume skip them.
     try:
         return fut.result()
     except Exception as exc:
-        return EvalResult(math.inf, FAILED, f"executor: {type(exc).__name__}: {exc}")
+        raise ExecutorError(f"candidate {index} of this generation could not be evaluated: "
+                            f"{type(exc).__name__}: {exc}; the log keeps the evaluations that completed, "
+                            "and --resume (resume=True) evaluates the rest once the workers are sound") from exc
+
+
+def _check_picklable(objective: Callable) -> None:
+    # Workers in other processes get the objective pickled; one that does not pickle would fail every
+    # evaluation, each looking like the candidate's failure.
+    try:
+        pickle.dumps(objective)
+    except Exception as exc:
+        raise ExecutorError(f"objective {objective!r} cannot be sent to worker processes: it does not pickle "
+                            f"({type(exc).__name__}: {exc}); valid: a module-level function or a picklable "
+                            "callable object, or the serial executor (workers = 1)") from exc
 
 
 def make_executor(workers: int = 1, scheduler: str | None = None):

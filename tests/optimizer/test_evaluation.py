@@ -1,12 +1,13 @@
 """Executors give the same run; the log makes a run resumable and checks what it resumes."""
 
 import json
+import os
 
 import numpy as np
 import pytest
 
 from optimizer.constraints import paper_constraints
-from optimizer.evaluation import DaskExecutor, ProcessExecutor, SerialExecutor, evaluate_one
+from optimizer.evaluation import DaskExecutor, ExecutorError, ProcessExecutor, SerialExecutor, evaluate_one
 from optimizer.objectives import make_objective
 from optimizer.random_search import RandomSearchConfig, minimize
 
@@ -14,8 +15,8 @@ CONFIG = RandomSearchConfig(generations=3, children=12, population=3)
 C = paper_constraints()
 
 
-def _run(executor, **kw):
-    return minimize(make_objective("rastrigin"), C, CONFIG, seed=4, executor=executor, **kw)
+def _run(executor, objective=None, **kw):
+    return minimize(objective or make_objective("rastrigin"), C, CONFIG, seed=4, executor=executor, **kw)
 
 
 def _same(a, b):
@@ -133,6 +134,51 @@ def test_failures_come_back_from_the_log_as_failures(tmp_path):
     failed_records = [r for r in failed_records if r["status"] != "ok"]
     assert len(failed_records) == first.failed
     assert all(r["value"] is None and "RuntimeError: no convergence" in r["reason"] for r in failed_records)
+
+
+class _KillsItsWorkerOnce:
+    """Rastrigin, but the first call with x[0] > 5 of all processes kills the process it runs in."""
+
+    def __init__(self, flag):
+        self.flag, self.f = str(flag), make_objective("rastrigin")
+
+    def __call__(self, x):
+        if x[0] > 5.0:
+            try:
+                os.close(os.open(self.flag, os.O_CREAT | os.O_EXCL))
+            except FileExistsError:
+                return self.f(x)
+            os._exit(9)
+        return self.f(x)
+
+
+def test_a_worker_that_dies_stops_the_run_and_a_resume_evaluates_what_it_took_down(tmp_path, serial_run):
+    # A dead worker breaks the pool and every evaluation pending in it: none of that is the candidates'
+    # failure, so none of it may be logged as one (a resume would then skip them).
+    log = tmp_path / "log.jsonl"
+    pool = ProcessExecutor(2)
+    try:
+        with pytest.raises(ExecutorError, match="could not be evaluated: BrokenProcessPool"):
+            _run(pool, log_path=log, objective=_KillsItsWorkerOnce(tmp_path / "died"))
+    finally:
+        pool.close()
+    assert (tmp_path / "died").exists()
+    records = [json.loads(s) for s in log.read_text().splitlines()[1:]]
+    assert records and all(r["status"] == "ok" for r in records), records
+    res = _run(SerialExecutor(), log_path=log, resume=True)
+    _same(res, serial_run)
+    assert res.evaluated == serial_run.evaluations - len(records) and res.failed == 0
+
+
+def test_an_objective_that_does_not_pickle_is_refused_before_any_evaluation(tmp_path):
+    log = tmp_path / "log.jsonl"
+    pool = ProcessExecutor(2)
+    try:
+        with pytest.raises(ExecutorError, match="does not pickle"):
+            _run(pool, log_path=log, objective=lambda x: float(np.sum(x)))
+    finally:
+        pool.close()
+    assert len(log.read_text().splitlines()) == 1  # the header only
 
 
 def test_evaluate_one_turns_bad_outputs_into_failures():
