@@ -124,9 +124,14 @@ class Constraints:
         return A, b
 
     def x0(self) -> np.ndarray:
-        """Design variables of `X0 = A^+ b` (the uniform design)."""
-        A, b = self.system()
-        return (np.linalg.pinv(A) @ b)[: self.size]
+        """Design variables of `X0 = A^+ b`: every variable at its group's `total / size`.
+
+        In closed form, not through `pinv`: the minimum-norm problem is the same for every variable
+        of a group, so its solution is uniform, and `pinv`'s last bits depend on the BLAS kernels
+        the CPU gets (a log written on one machine then failed to resume on another, and a pinned
+        group missed its bounds by 1e-15). Every candidate descends from X0.
+        """
+        return np.concatenate([np.full(g.size, g.total / g.size) for g in self.groups])
 
     def slack(self, x: np.ndarray) -> np.ndarray:
         """The full `X = [x, s_u, s_l]` of Eq. 5 for a design `x`."""

@@ -26,6 +26,24 @@ def test_eq5_has_18_equations_in_24_unknowns_and_x0_is_uniform():
     np.testing.assert_allclose(c.slack(c.x0()), X0, atol=TOLERANCE)
 
 
+@pytest.mark.parametrize("bounds", BOUNDS + [dict(H=14.3, L=23.9, h_lower=3.1, w_lower=4.7)])
+def test_x0_is_each_group_s_mean_exactly_and_holds_its_bounds(bounds):
+    c = paper_constraints(**bounds)
+    A, b = c.system()
+    x0 = c.x0()
+    np.testing.assert_allclose(c.slack(x0), np.linalg.pinv(A) @ b, rtol=0, atol=1e-12)  # it is A^+ b
+    assert np.array_equal(x0, np.concatenate([np.full(g.size, g.total / g.size) for g in c.groups]))
+    assert np.all(x0 >= c.lower) and np.all(x0 <= c.upper)  # exactly, also where a group is pinned
+
+
+def test_x0_has_the_same_bits_whatever_blas_kernels_the_cpu_gets(older_blas_kernels, python_output):
+    # Every candidate descends from X0: a log written on one CPU must resume on another.
+    code = ("from optimizer.constraints import paper_constraints; "
+            "print(paper_constraints(H=14.3, L=23.9, h_lower=3.1, w_lower=3.6).x0().tobytes().hex())")
+    outputs = [python_output(code, extra) for extra in ({}, {"OPENBLAS_CORETYPE": older_blas_kernels})]
+    assert len(outputs[0]) == 8 * 16 and outputs[0] == outputs[1], outputs
+
+
 def test_default_upper_bounds_are_what_the_sums_imply():
     h, w = paper_constraints().groups
     assert (h.size, h.total, h.lower, h.upper) == (3, 15.0, 3.5, 8.0)
