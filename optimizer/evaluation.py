@@ -208,7 +208,14 @@ class RunLog:
         self.header = {"type": "header", "version": LOG_VERSION, **header}
 
     def open(self, resume: bool) -> dict[tuple[int, int], dict]:
-        """Start a new log, or with `resume` read the evaluations of an existing one."""
+        """Start a new log, or with `resume` read the evaluations of an existing one.
+
+        A resume needs the log to exist (a mistyped output directory would otherwise start a fresh
+        run of hours without a word); one that holds only a torn header starts afresh.
+        """
+        if resume and not self.path.exists():
+            raise ValueError(f"log {self.path} does not exist: nothing to resume; valid: the log of an earlier "
+                             "run (its --out), or no --resume (resume=False) to start one")
         records = _read_jsonl(self.path)
         if records and not resume:
             raise ValueError(f"log {self.path} already holds {len(records)} records; "

@@ -107,6 +107,15 @@ def test_a_log_of_another_seed_or_config_is_refused(tmp_path):
         minimize(f, C, CONFIG, seed=4, log_path=log)
 
 
+def test_a_resume_without_a_log_is_refused_and_one_of_a_torn_header_starts_afresh(tmp_path, serial_run):
+    log = tmp_path / "log.jsonl"
+    with pytest.raises(ValueError, match="does not exist: nothing to resume"):
+        _run(SerialExecutor(), log_path=log, resume=True)
+    assert not log.exists()
+    log.write_text('{"type": "hea')  # killed while writing the header
+    _same(_run(SerialExecutor(), log_path=log, resume=True), serial_run)
+
+
 def test_a_logged_candidate_that_differs_from_the_regenerated_one_is_refused(tmp_path):
     log = tmp_path / "log.jsonl"
     _run(SerialExecutor(), log_path=log)
