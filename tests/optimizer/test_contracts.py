@@ -84,6 +84,9 @@ def test_the_timeout_reaches_a_docking_model_that_takes_a_budget_and_spares_one_
 def test_bench_runs_a_docking_model_when_there_is_one(monkeypatch, tmp_path, capsys):
     fake = types.ModuleType("models.docking")
     fake.evaluate = _fake_evaluate
+    # The bench's paper-size run goes through a process pool: the objective must pickle, by reference
+    # to the module its workers (forked with it) find it in.
+    fake._fake_evaluate, _fake_evaluate.__module__ = _fake_evaluate, "models.docking"
     monkeypatch.setitem(sys.modules, "models.docking", fake)
     argv = ["bench", "optimizer", "--objectives", "docking", "--docking-seeds", "2", "--repeats", "1",
             "--skip-executor-timings",
