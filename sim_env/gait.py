@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import sys
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from functools import lru_cache
 
@@ -62,6 +62,10 @@ class GaitParams:
             raise ParameterError("cycles", self.cycles, "[0, inf)")
         if self.force_every < 1:
             raise ParameterError("force_every", self.force_every, "[1, inf)")
+        n, dt = len(self.gait), self.scene.timestep
+        if self.period < n * dt:
+            raise ParameterError("period", self.period, f"[{n} x timestep = {n * dt:g}, inf) s",
+                                 f"each of the gait's {n} states is held for at least one physics step")
 
 
 @dataclass(frozen=True)
@@ -145,47 +149,64 @@ class Runner:
         self.actuator = Actuator(self.scene, params.wires)
         self.actuator.gains = 1.0 + params.gain_spread * rng.standard_normal(len(self.actuator.wires))
         self.data = mujoco.MjData(self.scene.model)
+        self.steps = 0
+        """Physics steps since the last reset."""
         self.time = 0.0
+        """Simulated seconds since the last reset: `steps` x timestep."""
 
     def reset(self) -> None:
         """Back to rest: MuJoCo's initial state, cold wires, time 0 (the wire gains stay)."""
         mujoco.mj_resetData(self.scene.model, self.data)
         self.actuator.activation = np.zeros(len(self.actuator.wires))
-        self.time = 0.0
+        self.steps, self.time = 0, 0.0
 
     def mask(self, state: int) -> np.ndarray:
         return np.concatenate([limb_mask(self.scene, self.params, i, state) for i in range(len(self.scene.modules))])
 
-    def advance(self, seconds: float, state: int) -> None:
+    def advance(self, seconds: float, state: int, on_step: Callable | None = None) -> None:
         """Hold `state` (the same state for every actuated module) for `seconds`."""
-        self.drive(seconds, state_currents(self.scene, self.params, [state] * len(self.scene.modules)))
+        self.drive(seconds, state_currents(self.scene, self.params, [state] * len(self.scene.modules)), on_step)
 
-    def drive(self, seconds: float, currents: np.ndarray) -> None:
-        """Hold the wire `currents` (A per wire, in actuator order, within [0, sma.max_current]) for `seconds`.
+    def drive(self, seconds: float, currents: np.ndarray, on_step: Callable | None = None) -> None:
+        """Hold the wire `currents` (A per wire, in actuator order, within [0, sma.max_current]) for `seconds`,
+        rounded to whole physics steps.
 
-        The wire forces and the thermal lag are updated every `force_every` steps, counted from this call.
+        The wire forces and the thermal lag are updated every `force_every` steps, counted from this call,
+        each update over the steps it stands for (the last one over those left). on_step: called with this
+        runner after every physics step (e.g. a `sim_env.video.Recorder`).
         """
         m, d, dt = self.scene.model, self.data, self.scene.model.opt.timestep
         every = self.params.force_every
-        for i in range(int(round(seconds / dt))):
+        n = int(round(seconds / dt))
+        for i in range(n):
             if i % every == 0:
-                self.actuator.step(d, currents, every * dt)
+                self.actuator.step(d, currents, min(every, n - i) * dt)
             mujoco.mj_step(m, d)
-        self.time += int(round(seconds / dt)) * dt
+            self.steps += 1
+            self.time = self.steps * dt
+            if on_step is not None:
+                on_step(self)
 
     def measure(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         s = np.array([slip(self.scene, self.data, p) for p in self.scene.positions])
         return s[:, 0], s[:, 1], poses(self.scene, self.data)
 
 
-def run(params: GaitParams, scene: Scene | None = None, progress: bool = False) -> GaitResult:
-    """Settle, then run `params.cycles` gait cycles; measure after settling and after every cycle."""
+def run(params: GaitParams, scene: Scene | None = None, progress: bool = False,
+        on_step: Callable | None = None) -> GaitResult:
+    """Settle, then run `params.cycles` gait cycles; measure after settling and after every cycle.
+
+    Each state ends at the physics step nearest its scheduled time, settle + k x period / states, so
+    that holds that are not whole steps alternate between the nearest counts and the cycles keep the
+    period. on_step: called with the runner after every physics step (`Runner.drive`).
+    """
     t0 = time.perf_counter()
     r = Runner(params, scene)
     sc = r.scene
-    r.advance(params.settle, 0)
+    r.advance(params.settle, 0, on_step)
     series = [r.measure()]
-    hold = params.period / len(params.gait)
+    hold_steps = params.period / len(params.gait) / sc.model.opt.timestep
+    start, k = r.steps, 0
     cycles = range(params.cycles)
     if progress:
         from tqdm import tqdm
@@ -193,7 +214,8 @@ def run(params: GaitParams, scene: Scene | None = None, progress: bool = False) 
         cycles = tqdm(cycles, desc=f"gait {params.scenario}", unit="cycle", file=sys.stderr)
     for _ in cycles:
         for state in params.gait:
-            r.advance(hold, state)
+            k += 1
+            r.advance((start + round(k * hold_steps) - r.steps) * sc.model.opt.timestep, state, on_step)
         series.append(r.measure())
     slips = np.array([s[0] for s in series])
     lifts = np.array([s[1] for s in series])

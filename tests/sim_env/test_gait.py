@@ -103,3 +103,24 @@ def test_softer_tabs_are_their_own_flex_and_rest_docked():
     s, _, _ = r.measure()
     assert all(abs(x) < 0.01 * q.lock_height for x, q in zip(s, sc.positions))
     assert penetrations(sc, r.data) == 0
+
+
+def test_a_hold_of_an_odd_number_of_steps_heats_the_wires_for_that_long_exactly(scene):
+    # The lag is updated every force_every (2) steps; the last update of a 51-step hold covers one step.
+    from models.sma import thermal_step
+
+    r = Runner(GaitParams(), scene)
+    dt = scene.model.opt.timestep
+    on = np.full(len(r.actuator.wires), r.params.wires.current)
+    r.drive(51 * dt, on)
+    exact = thermal_step(np.zeros_like(on), on / r.params.wires.sma.max_current, 51 * dt, r.params.wires.sma)
+    np.testing.assert_allclose(r.actuator.activation, exact, rtol=1e-12)
+    assert r.steps == 51 and r.time == pytest.approx(51 * dt)
+
+
+def test_the_gait_keeps_its_period_where_a_state_s_hold_is_not_whole_steps(scene):
+    # 1 s / 4 states = 12.5 steps of 20 ms: holds of 12 and 13 steps in turn, 50 a cycle.
+    res = run(GaitParams(cycles=3, period=1.0, settle=0.5), scene)
+    assert res.sim_seconds == pytest.approx(0.5 + 3 * 1.0)
+    with pytest.raises(ValueError, match=r"period = 0.01 is invalid; valid range: \[4 x timestep = 0.08"):
+        GaitParams(period=0.01)
