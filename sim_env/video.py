@@ -72,28 +72,43 @@ def camera(lookat=(0.0, 0.0, 0.0)):
     return cam
 
 
-def render_video(params, path: Path, fps: int = 10) -> Path:
-    """Re-run the gait and encode one frame per 1 / fps simulated seconds into an MP4 through ffmpeg."""
-    import mujoco
+class Recorder:
+    """An MP4 of a run as it happens: one frame per 1 / fps simulated seconds, MuJoCo's offscreen
+    renderer piped into ffmpeg.
 
-    from sim_env.gait import Runner
+    Pass it as `on_step` to `sim_env.gait.run` (called with the runner after every physics step), so
+    that the video shows the very run the CSV and JSON report, not a second one. Use it as a context
+    manager, or call `close`, to finish the file.
+    """
 
-    r = Runner(params)
-    renderer = mujoco.Renderer(r.scene.model, 240, 320)
-    cam = camera()
-    proc = subprocess.Popen([_ffmpeg(), "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24",
-                             "-s", "320x240", "-r", str(fps), "-i", "-", "-pix_fmt", "yuv420p", str(path)],
-                            stdin=subprocess.PIPE)
-    try:
-        hold = params.period / len(params.gait)
-        for _ in range(params.cycles):
-            for state in params.gait:
-                for _ in range(max(1, int(round(hold * fps)))):
-                    r.advance(1.0 / fps, state)
-                    renderer.update_scene(r.data, cam)
-                    proc.stdin.write(renderer.render().tobytes())
-    finally:
-        renderer.close()
-        proc.stdin.close()
-        proc.wait()
-    return path
+    def __init__(self, model, path: Path, fps: int = 10, width: int = 320, height: int = 240):
+        import mujoco
+
+        if not fps > 0:
+            raise ValueError(f"fps = {fps!r} is invalid; valid range: (0, inf) frames per simulated second")
+        self.path, self.fps, self.frames = Path(path), fps, 0
+        self._renderer = mujoco.Renderer(model, height, width)
+        self._camera = camera()
+        self._ffmpeg = subprocess.Popen([_ffmpeg(), "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24",
+                                         "-s", f"{width}x{height}", "-r", str(fps), "-i", "-", "-pix_fmt", "yuv420p",
+                                         str(self.path)], stdin=subprocess.PIPE)
+
+    def __call__(self, runner) -> None:
+        # A frame each time the simulated time reaches the next multiple of 1 / fps.
+        if runner.time >= (self.frames + 1) / self.fps - 1e-9:
+            self._renderer.update_scene(runner.data, self._camera)
+            self._ffmpeg.stdin.write(self._renderer.render().tobytes())
+            self.frames += 1
+
+    def close(self) -> Path:
+        self._renderer.close()
+        self._ffmpeg.stdin.close()
+        if self._ffmpeg.wait() != 0:
+            raise RuntimeError(f"ffmpeg failed to encode {self.path} (exit code {self._ffmpeg.returncode})")
+        return self.path
+
+    def __enter__(self) -> Recorder:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

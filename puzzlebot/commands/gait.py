@@ -40,10 +40,17 @@ def _design(path: Path | None):
     import json
 
     from models.lattice import Design, check_design
+    from puzzlebot.cli import UsageError
 
+    if not path.is_file():
+        raise UsageError(f"--design {path}: no such file; valid: a file with 'h1,h2,h3:w1,...,w5' or JSON with "
+                         "a 'design' key (e.g. a simulate run's JSON)")
     text = path.read_text().strip()
     if text.startswith("{"):
-        text = json.loads(text)["design"]
+        record = json.loads(text)
+        if "design" not in record:
+            raise UsageError(f"--design {path}: JSON without a 'design' key (it has {sorted(record)})")
+        text = record["design"]
     design = Design.parse(text)
     check_design(design)
     return design
@@ -60,6 +67,11 @@ def run(args: argparse.Namespace) -> dict:
             raise UsageError(f"--video {args.video}: cannot render: {reason}")
     if args.cycles < 0:
         raise UsageError(f"--cycles = {args.cycles} is invalid; valid range: [0, inf)")
+    if args.seed < 0:
+        raise UsageError(f"--seed = {args.seed} is invalid; valid range: [0, inf)")
+    if args.design is not None and args.tab_stiffness is not None:
+        raise UsageError(f"--design {args.design} and --tab-stiffness {args.tab_stiffness}: give one; the "
+                         "design's lattice FEM sets the tabs' stiffness, --tab-stiffness sets it directly")
     from sim_env.gait import GaitParams, design_params
     from sim_env.gait import run as run_gait
     from sim_env.scene import build_pair
@@ -77,7 +89,13 @@ def run(args: argparse.Namespace) -> dict:
     if args.tab_stiffness is not None:
         p = replace(p, scene=replace(p.scene, tab_young_scale=args.tab_stiffness))
     scene = build_pair(p.scene)
-    res = run_gait(p, scene, progress=True)
+    if args.video is None:
+        res = run_gait(p, scene, progress=True)
+    else:
+        from sim_env.video import Recorder
+
+        with Recorder(scene.model, args.video) as video:  # frames of this run, as it runs
+            res = run_gait(p, scene, progress=True, on_step=video)
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     result = res.summary()
@@ -86,9 +104,7 @@ def run(args: argparse.Namespace) -> dict:
                   vertices=[len(m.points) for m in scene.modules])
     files = [_write_csv(res, out / f"gait_{args.scenario}.csv"), _plot(res, out / f"gait_{args.scenario}.png")]
     if args.video is not None:
-        from sim_env.video import render_video
-
-        files.append(render_video(p, args.video))
+        files.append(args.video)
     from puzzlebot.io import write_json_atomic
 
     files.append(out / f"gait_{args.scenario}.json")

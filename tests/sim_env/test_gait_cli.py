@@ -16,7 +16,8 @@ def test_gait_json_contract(tmp_path, capsys):
     assert [p["name"] for p in out["positions"]] == ["outer_1", "inner_2", "inner_3", "outer_4"]
     for p in out["positions"]:
         assert set(p) >= {"name", "slip_mm", "slip_fraction", "disconnected_at_cycle"}
-    assert out["sim_seconds"] > 0 and out["wall_seconds"] > 0
+    assert out["sim_seconds"] == pytest.approx(0.5 + 1.0)  # the settle, then one cycle of the period asked for
+    assert out["wall_seconds"] > 0
     assert out["realtime_factor"] == pytest.approx(out["sim_seconds"] / out["wall_seconds"])
     for name in ("gait_single.csv", "gait_single.png", "gait_single.json"):
         assert (tmp_path / name).stat().st_size > 0
@@ -46,4 +47,22 @@ def test_video_renders_one_frame_per_tenth_of_a_simulated_second(tmp_path, capsy
     import imageio_ffmpeg
 
     frames, seconds = imageio_ffmpeg.count_frames_and_secs(str(video))
-    assert frames == 4 * 5  # 4 states held 0.5 s each, at 10 frames per simulated second
+    # The run the JSON reports, frame by frame: the 0.5 s settle and 4 states held 0.5 s each, at 10
+    # frames per simulated second.
+    out = json.loads(capsys.readouterr().out)
+    assert frames == 25 == round(out["sim_seconds"] * 10) and str(video) in out["files"]
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--design", "{missing}"], "--design {missing}: no such file"),
+    (["--design", "{nokey}"], "--design {nokey}: JSON without a 'design' key"),
+    (["--seed", "-1"], "--seed = -1 is invalid; valid range: [0, inf)"),
+    (["--design", "{nokey}", "--tab-stiffness", "0.5"], "--tab-stiffness 0.5: give one"),
+    (["--period", "0.01"], "period = 0.01 is invalid; valid range: [4 x timestep = 0.08, inf) s"),
+])
+def test_bad_input_exits_2_naming_it(tmp_path, capsys, argv, message):
+    files = {"missing": tmp_path / "none.txt", "nokey": tmp_path / "run.json"}
+    files["nokey"].write_text('{"objective": 1.0}')
+    argv = [a.format(**files) for a in argv]
+    assert main(["gait", "--cycles", "1", *argv, "--out", str(tmp_path / "out"), "--json"]) == 2
+    assert message.format(**files) in capsys.readouterr().err
