@@ -28,7 +28,7 @@ class WireParams:
 
     sma: SMAParams = field(default_factory=SMAParams)
     current: float = 0.5
-    """Current of an 'on' limb, A (clipped to sma.max_current)."""
+    """Current of an 'on' limb, A, in [0, sma.max_current]."""
     inset: float = 0.3
     """Distance of the wire from the edge chord, as a fraction of the chord-to-centre distance."""
     span: float = 0.6

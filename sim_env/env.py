@@ -102,7 +102,7 @@ class PuzzleDockEnv(gym.Env):
 
     ## Info
     The reward terms; `slip`, `lift` (m per position), `disconnected` (bool per position), `assembly_pose`
-    (x, y m, heading rad), `time` (s since reset); after a step also `current` (A per wire, as applied),
+    (x, y m, heading rad), `time` (simulated s since reset, the settle included); after a step also `current` (A per wire, as applied),
     `energy` (J) and `action_clipped`.
     """
 
@@ -165,6 +165,9 @@ class PuzzleDockEnv(gym.Env):
         })
 
         self.metadata = {**self.metadata, "render_fps": 1.0 / self.control_period}
+        for name, value in (("width", width), ("height", height)):
+            if not (isinstance(value, (int, np.integer)) and value >= 1):
+                raise ParameterError(name, value, "integers in [1, inf) pixels")
         self.render_mode, self.width, self.height = render_mode, int(width), int(height)
         self._renderer = self._viewer = self._render_data = None
         if render_mode is not None:

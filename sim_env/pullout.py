@@ -8,7 +8,7 @@ slowly (quasi-static); the pull-out force is the applied force when the
 tab's slip passes `metrics.DISCONNECT_FRACTION` of the lock height. The
 ground is frictionless here so that only the interlock holds, as in the
 2D FEM. The comparison with the FEM is a test
-(tests/sim_env/test_pullout.py).
+(tests/sim_env/test_mujoco_pullout.py).
 
 Measured (default scene, frictionless ground; FEM 0.195 N at mesh 1.6 mm,
 friction 1.0): the MuJoCo pull-out force depends on the load rate, because

@@ -158,6 +158,8 @@ def test_bad_arguments_name_the_valid_values():
         PuzzleDockEnv(task="fly", **CHEAP)
     with pytest.raises(ParameterError, match="options"):
         PuzzleDockEnv(**CHEAP).reset(seed=0, options={"pose": 1})
+    with pytest.raises(ParameterError, match=r"width = 0 is invalid; valid range: integers in \[1, inf\) pixels"):
+        PuzzleDockEnv(width=0, **CHEAP)
 
 
 def test_limb_states_heat_the_gait_limbs_at_the_on_current():
