@@ -34,8 +34,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     play.add_argument("--cycles", type=int, default=120, help="gait cycles (default 120)")
     play.add_argument("--period", type=float, default=None, help="seconds per gait cycle (default: the gait "
                                                                  "model's)")
-    play.add_argument("--current", type=float, default=None, help="current of an 'on' limb, A (default: the "
-                                                                  "gait model's)")
+    play.add_argument("--current", type=float, default=None, help="current of an 'on' limb, A, at most 65.535; "
+                                                                  "above --max-current clamped (default: the gait "
+                                                                  "model's)")
     play.add_argument("--modules", type=int, default=2, help="modules wired to the board, 4 limbs each, channel "
                                                              "4 m + k for limb k of module m (default 2)")
     play.add_argument("--docked", default=None,
@@ -44,7 +45,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     play.add_argument("--scenario", choices=("collective", "single"), default="collective",
                       help="every module runs the gait, or module 0 only (default collective)")
     play.add_argument("--max-current", type=float, default=None,
-                      help="per-coil current limit, A; above it commands are clamped (default: the SMA's maximum)")
+                      help="per-coil current limit, A, at most 65.535; above it (or the board's own "
+                           "maximum) commands are clamped (default: the SMA's maximum)")
     play.add_argument("--max-on-time", type=float, default=None,
                       help="longest continuous on-time of a coil, s; then forced off (default: Limits')")
     play.add_argument("--max-duty", type=float, default=None,
@@ -82,6 +84,17 @@ def _docked(text: str | None, modules: int):
     return docked
 
 
+def _check(option: str, value: float, lo: float, hi: float, *, lo_open=False, hi_open=False, why: str = ""):
+    """UsageError naming `option`, its value and the interval unless the value lies in it (NaN never does)."""
+    from models.errors import ParameterError, check_range
+    from puzzlebot.cli import UsageError
+
+    try:
+        check_range(option, value, lo, hi, lo_open=lo_open, hi_open=hi_open)
+    except ParameterError as exc:
+        raise UsageError(f"{exc}{why}") from None
+
+
 def _play(args: argparse.Namespace) -> dict:
     from puzzlebot.cli import UsageError
     from sim_env.actuation import WireParams
@@ -89,11 +102,26 @@ def _play(args: argparse.Namespace) -> dict:
     from sim_env.hardware import HardwareError, PortError
     from sim_env.hardware.bridge import GAITS, SIM_PORTS, Bridge, ChannelMap, Limits
     from sim_env.hardware.clock import clock_for
+    from sim_env.hardware.protocol import MAX_MA
 
     if args.port is None and not args.dry_run:
         raise UsageError("--port is required (a serial port, a pyserial URL, or 'sim'), unless --dry-run")
     if args.cycles < 0:
         raise UsageError(f"--cycles = {args.cycles} is invalid; valid range: [0, inf)")
+    period = GaitParams().period if args.period is None else args.period
+    current = WireParams().current if args.current is None else args.current
+    # Every number is checked before the port is opened: a bad one must not reach the board, not even as HELLO.
+    amps = " A (the most the protocol's u16 mA field carries)"
+    _check("--period", period, 0, math.inf, lo_open=True, hi_open=True, why=" s")
+    _check("--current", current, 0, MAX_MA / 1000, why=amps)
+    if args.max_current is not None:
+        _check("--max-current", args.max_current, 0, MAX_MA / 1000, why=amps)
+    if args.max_on_time is not None:
+        _check("--max-on-time", args.max_on_time, 0, math.inf, lo_open=True, hi_open=True, why=" s")
+    if args.max_duty is not None:
+        _check("--max-duty", args.max_duty, 0, 1, lo_open=True)
+    _check("--modules", args.modules, 1, math.inf, hi_open=True)
+    _check("--baud", args.baud, 1, math.inf, hi_open=True, why=" bit/s")
     port = None if args.dry_run else args.port
     sim = port is None or port in SIM_PORTS
     scale = args.time_scale if args.time_scale is not None else (math.inf if sim else 1.0)
@@ -105,8 +133,6 @@ def _play(args: argparse.Namespace) -> dict:
                       passive=(1,) if args.scenario == "single" and args.modules > 1 else ())
     given = {"max_current": args.max_current, "max_on_time": args.max_on_time, "max_duty": args.max_duty}
     limits = Limits(**{k: v for k, v in given.items() if v is not None})
-    period = GaitParams().period if args.period is None else args.period
-    current = WireParams().current if args.current is None else args.current
     log_path = args.log or args.out / "hardware.jsonl"
     # SIGTERM (a kill, a CI timeout) takes the same way out as Ctrl-C: stop-all, then exit.
     previous = signal.signal(signal.SIGTERM, signal.default_int_handler)

@@ -7,7 +7,8 @@ docked and passive limbs idle, as in `sim_env.gait`) and the coil `Limits`.
 Limits, per SMA coil (board channel), checked on the host before anything is
 sent and again while a command is held:
 
-- current above `max_current`: **clamped** to it;
+- current above `max_current` (at most 65.535 A, the protocol's u16 mA): **clamped** to it; currents
+  are sent in whole mA, the nearest one but never above the limit;
 - current negative or not finite: **refused** (ParameterError; nothing sent);
 - current on an idle limb (docked, or a passive module): **clamped** to 0;
 - on continuously for `max_on_time`: **forced off**;
@@ -54,6 +55,8 @@ SIM_PORTS = ("sim", "loop://")
 GAITS = {"rotation": ROTATION}
 TIME_TOL = 1e-9
 """Seconds: two times closer than this are the same instant (deadlines computed in float64)."""
+MA_TOL = 1e-6
+"""mA: float64 noise of a limit in A turned into mA (1.001 * 1000 = 1000.9999999999999 is 1001 mA)."""
 
 
 @lru_cache(maxsize=1)
@@ -132,7 +135,7 @@ class Limits:
     """Safety limits of each SMA coil, enforced on the host (see the module docstring for clamp or refuse)."""
 
     max_current: float | tuple[float, ...] = SMAParams().max_current
-    """A: one for every channel, or one per board channel."""
+    """A: one for every channel, or one per board channel; at most 65.535 A, what the protocol's u16 mA carries."""
     max_on_time: float = 2.0
     """Longest continuous on-time, s (tau_heat = 0.6 s: the coil is fully hot after about 2 s)."""
     max_duty: float = 0.5
@@ -142,7 +145,7 @@ class Limits:
 
     def __post_init__(self):
         for m in np.atleast_1d(self.max_current):
-            check_range("max_current", float(m), 0.0, np.inf, hi_open=True)
+            check_range("max_current", float(m), 0.0, p.MAX_MA / 1000)
         check_range("max_on_time", self.max_on_time, 0.0, np.inf, lo_open=True)
         check_range("max_duty", self.max_duty, 0.0, 1.0, lo_open=True)
         check_range("duty_window", self.duty_window, 0.0, np.inf, lo_open=True, hi_open=True)
@@ -156,6 +159,7 @@ class Guard:
         if len(cap) not in (1, channels):
             raise ParameterError("max_current", limits.max_current, f"one value or {channels} (one per channel)")
         self.limits, self.max = limits, np.minimum(np.broadcast_to(cap, (channels,)), board_max)
+        self.max_ma = np.floor(self.max * 1000 + MA_TOL).astype(int)  # whole mA, rounded down: the most a SET sends
         self.applied = np.zeros(channels)
         self.on_since = np.full(channels, np.nan)
         self.latched = np.zeros(channels, bool)
@@ -350,7 +354,7 @@ class Bridge:
         Returns the limb currents applied after the limits (idle limbs 0, over-limit clamped, forced-off 0).
         """
         a = np.asarray(action, float)
-        if a.size != self.map.size:
+        if a.shape not in ((self.map.size,), (self.map.modules, self.map.limbs)):
             raise ParameterError("action shape", a.shape, f"({self.map.size},) or ({self.map.modules}, "
                                                           f"{self.map.limbs}): one current per limb, A")
         a = a.ravel()
@@ -443,7 +447,8 @@ class Bridge:
     # The link.
 
     def _send(self) -> None:
-        self._ma = np.round(self.guard.applied * 1000).astype(int)
+        # The nearest mA, but never above the limit: 0.9996 A against a 0.9996 A limit is 999 mA, not 1000.
+        self._ma = np.minimum(np.round(self.guard.applied * 1000), self.guard.max_ma).astype(int)
         self._stopped = False
         self._check(self._transact(p.Type.SET, p.pack_set({c: int(self._ma[c]) for c in self.map.channels})))
 

@@ -1,8 +1,19 @@
 """The session log: every frame and event of a hardware session as JSON lines, and its replay as time series.
 
-One JSON object per line, appended and flushed as it happens, so a session
-cut short (a crash, a kill, a pulled cable) leaves everything up to that
-moment on disk. Every line has
+One standard JSON object per line (a non-finite number, such as a refused NaN
+or inf action, is written as the string "nan", "inf" or "-inf"), appended as
+it happens. What survives a session cut short:
+
+- a crash or kill of the process: every line written so far (each is flushed
+  to the operating system as it is written); a pulled serial cable is a
+  `PortError`, logged as an `error` event and then `stop_all`, like any other;
+- a power loss or an operating-system crash: every line up to the last
+  `error` or `stop_all` event (those are fsynced to disk); later lines may be
+  lost, and a line may be cut off mid-write.
+
+A cut-off last line is left out by `read_log`, and the next session appended
+to the file starts on a new line, so it and the earlier sessions stay readable.
+Every line has
 
     t      the bridge's clock, s (simulated seconds on the simulated board)
     wall   Unix time, s
@@ -28,12 +39,16 @@ itself.
 from __future__ import annotations
 
 import json
+import math
+import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+SYNCED = ("error", "stop_all")
+"""Events fsynced to disk as they are written (rare, and what a post-mortem needs first)."""
 
 
 class SessionLog:
@@ -44,12 +59,20 @@ class SessionLog:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.clock = clock
         self._fh = open(self.path, "a")
+        if _cut_off(self.path):
+            self._fh.write("\n")  # end the line a crash cut off: this session must not be glued onto it
 
     def write(self, direction: str, **fields) -> dict:
         entry = {"t": self.clock.now(), "wall": time.time(), "dir": direction, **fields}
         if not self._fh.closed:
-            self._fh.write(json.dumps(entry, default=_plain) + "\n")
+            try:
+                line = json.dumps(entry, allow_nan=False, default=_plain)
+            except ValueError:  # a NaN or inf, e.g. a refused action: rare, so only then is the entry walked
+                line = json.dumps(_finite(entry), allow_nan=False)
+            self._fh.write(line + "\n")
             self._fh.flush()
+            if fields.get("event") in SYNCED:
+                os.fsync(self._fh.fileno())
         return entry
 
     def event(self, name: str, **fields) -> dict:
@@ -66,21 +89,48 @@ def _plain(obj):
     raise TypeError(f"{type(obj).__name__} is not JSON serialisable")
 
 
+def _finite(obj):
+    """`obj` with every non-finite float as its name, "nan", "inf" or "-inf" (float() reads them back)."""
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple, np.ndarray)):
+        return [_finite(v) for v in obj]
+    if isinstance(obj, np.generic):
+        return _finite(obj.item())
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return str(obj)
+    return obj
+
+
+def _cut_off(path: Path) -> bool:
+    """True when the file at `path` does not end with a newline (a line was cut off mid-write)."""
+    with open(path, "rb") as fh:
+        if not fh.seek(0, os.SEEK_END):
+            return False
+        fh.seek(-1, os.SEEK_END)
+        return fh.read(1) != b"\n"
+
+
 def read_log(path: str | Path) -> list[dict]:
-    """The entries of a session log. A last line cut off mid-write (no newline) is left out; any other
-    line that is not JSON raises ValueError naming the file and line."""
-    text = Path(path).read_text()
-    lines = text.split("\n")
-    if lines and lines[-1]:
-        lines = lines[:-1]  # cut off mid-write: the writer never finished it
-    out = []
+    """The entries of a session log. A line cut off mid-write is left out: the file's last line, or the
+    last of a session (the next line opens another); any other line that is not JSON raises ValueError
+    naming the file and line."""
+    lines = Path(path).read_text().split("\n")
+    out, cut = [], None
     for i, line in enumerate(lines, 1):
         if not line:
             continue
         try:
-            out.append(json.loads(line))
+            entry = json.loads(line)
         except json.JSONDecodeError as exc:
-            raise ValueError(f"{path}:{i} is not a JSON line: {exc}") from None
+            if cut:
+                raise cut
+            cut = ValueError(f"{path}:{i} is not a JSON line: {exc}")
+            continue
+        if cut and not (isinstance(entry, dict) and entry.get("event") == "open"):
+            raise cut
+        out.append(entry)
+        cut = None
     return out
 
 

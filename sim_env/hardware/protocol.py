@@ -50,6 +50,8 @@ SOF = b"\xa5\x5a"
 HEADER = 5
 """Bytes before the payload: SOF, SEQ, TYPE, LEN."""
 MAX_PAYLOAD = 255
+MAX_MA = 0xFFFF
+"""The largest current a u16 mA field (SET, INFO, ACK) carries: 65.535 A."""
 
 
 class Type(IntEnum):

@@ -2,13 +2,15 @@
 every failure a clear error with the outputs off and the log intact, stop-all on every way out."""
 
 import json
+import os
 
 import numpy as np
 import pytest
 
 from models.errors import ParameterError
 from sim_env.hardware import (BoardFault, Bridge, ChannelMap, FrameError, Limits, NoReply, PortError, SimulatedBoard,
-                              UnexpectedReply, VersionMismatch, VirtualClock, WallClock, read_log, serve_pty)
+                              UnexpectedReply, VersionMismatch, VirtualClock, WallClock, read_log, replay,
+                              serve_pty)
 from sim_env.hardware import protocol as p
 from sim_env.hardware.bridge import pair_docked
 
@@ -94,12 +96,49 @@ def test_host_limit_above_the_board_maximum_is_cut_to_it(tmp_path):
     assert not any(e["event"] == "nak" for e in board.events)
 
 
+def test_host_limit_is_capped_by_what_the_protocol_carries():
+    assert Limits(max_current=65.535).max_current == 65.535
+    with pytest.raises(ParameterError, match=r"max_current = 65.536 is invalid; valid range: \[0.0, 65.535\]"):
+        Limits(max_current=65.536)
+
+
+def _sent_ma(path):
+    return [[e["fields"]["current_ma"][str(c)] for c in range(8)] for e in read_log(path) if e.get("type") == "SET"]
+
+
+def test_the_milliamps_sent_never_exceed_the_limit(tmp_path):
+    # A limit between two whole mA: the clamp sends the mA below it, an under-limit command its nearest mA.
+    log, board = tmp_path / "s.jsonl", _board()
+    with Bridge.open("sim", log, board=board, limits=Limits(max_current=0.9996)) as bridge:
+        bridge.apply([0, 0.9996, 5.0, 0.4996, 0, 0, 0, 0])
+        assert board.current_ma[1:4].tolist() == [999, 999, 500]
+    assert bridge.counts["clamped"] == 1, "only 5 A was above the limit"
+    # Any limit, any request (dry run: no board maximum), and limits typed to the mA are sent to the mA.
+    rng = np.random.default_rng(0)
+    limits, requests = rng.uniform(0, 65.535, (50, 8)), rng.uniform(0, 70, (50, 8))
+    limits[:25] = np.round(limits[:25], 3)
+    requests[:25] = 70.0  # all clamped
+    for i, (limit, request) in enumerate(zip(limits, requests)):
+        path = tmp_path / f"d{i}.jsonl"
+        with Bridge.open(None, path, limits=Limits(max_current=tuple(limit))) as bridge:
+            bridge.apply(request)
+        sent = np.array(_sent_ma(path)[-1])
+        if i < 25:  # float64 has 1.001 * 1000 = 1000.9999999999999; 1.001 A is still 1001 mA
+            assert np.array_equal(sent, np.where(bridge.map.idle, 0, np.round(limit * 1000)))
+        else:
+            applied = np.where(bridge.map.idle, 0, np.minimum(request, limit)) * 1000
+            assert np.all(sent <= limit * 1000) and np.all(np.abs(sent - applied) < 1)
+
+
 def test_bad_actions_are_refused_before_anything_is_sent(tmp_path):
     log, board = tmp_path / "s.jsonl", _board()
     with Bridge.open("sim", log, board=board) as bridge:
         before = len(board.history)
+        shape = r"action shape = \({}\) is invalid; valid range: \(8,\) or \(2, 4\)"
         for action, name in (([0, 0.1, float("nan"), 0, 0, 0, 0, 0], r"action\[2\]"),
-                             ([0, 0.1, 0, -0.3, 0, 0, 0, 0], r"action\[3\]"), ([0.1] * 7, "action shape")):
+                             ([0, 0.1, 0, -0.3, 0, 0, 0, 0], r"action\[3\]"), ([0.1] * 7, shape.format("7,")),
+                             (np.full((4, 2), 0.1), shape.format("4, 2")), (np.full((2, 2, 2), 0.1),
+                                                                          shape.format("2, 2, 2"))):
             with pytest.raises(ParameterError, match=name):
                 bridge.apply(action)
         assert len(board.history) == before
@@ -108,6 +147,19 @@ def test_bad_actions_are_refused_before_anything_is_sent(tmp_path):
     idle = [e for e in _events(log, "limit") if e["limit"] == "idle_limb"]
     assert [e["limb"] for e in idle] == [0, 5]
     assert [e["limb"] for e in _events(log, "limit") if e["limit"] == "range"] == [2, 3]
+
+
+def test_a_refused_nan_or_inf_is_logged_as_standard_json(tmp_path):
+    def not_standard(constant):
+        raise AssertionError(f"{constant} is not standard JSON")
+
+    log = tmp_path / "s.jsonl"
+    with Bridge.open("sim", log, board=_board()) as bridge:
+        for bad in ("nan", "inf", "-inf"):
+            with pytest.raises(ParameterError, match=r"action\[2\]"):
+                bridge.apply([0, 0, float(bad), 0, 0, 0, 0, 0])
+    entries = [json.loads(line, parse_constant=not_standard) for line in log.read_text().splitlines()]
+    assert [e["requested"] for e in entries if e.get("limit") == "range"] == ["nan", "inf", "-inf"]
 
 
 def test_on_time_beyond_the_maximum_is_forced_off_and_latched(tmp_path):
@@ -223,6 +275,25 @@ def test_a_port_that_fails_mid_session_is_a_port_error_and_the_watchdog_switches
     assert board.all_off and board.history[-1][1] == "watchdog", "its watchdog switches it off"
 
 
+def test_error_and_stop_all_events_are_fsynced_once_written(tmp_path, monkeypatch):
+    log, synced, fsync = tmp_path / "s.jsonl", [], os.fsync
+
+    def recording(fd):
+        fsync(fd)
+        synced.append(json.loads(log.read_text().splitlines()[-1])["event"])  # what was on disk then
+
+    monkeypatch.setattr(os, "fsync", recording)
+    with Bridge.open("sim", log, board=_board()) as bridge:
+        bridge.play(cycles=1)
+    assert synced == ["stop_all"]
+    board = _board()
+    with pytest.raises(NoReply):
+        with Bridge.open("sim", log, board=board) as bridge:
+            board.inject("silent")
+            bridge.apply([0, 0.5, 0, 0, 0, 0, 0, 0])
+    assert synced == ["stop_all", "error", "stop_all"]
+
+
 def test_one_lost_reply_is_retried_and_the_session_goes_on(tmp_path):
     log, board = tmp_path / "s.jsonl", _board()
     with Bridge.open("sim", log, board=board) as bridge:
@@ -290,15 +361,22 @@ def test_dry_run_logs_the_frames_without_a_port(tmp_path):
     assert summary["dry_run"] and summary["replies"] == 0
 
 
-def test_log_reader_keeps_a_cut_off_last_line_out_and_names_a_bad_one(tmp_path):
-    log = tmp_path / "s.jsonl"
-    with Bridge.open("sim", log, board=_board()) as bridge:
-        bridge.play(cycles=1)
+def test_log_reader_keeps_cut_off_lines_out_and_names_a_bad_one(tmp_path):
+    log, cut = tmp_path / "s.jsonl", '{"t": 9.0, "dir": "tx", "ty'
+    for current in (0.3, 0.4):
+        with Bridge.open("sim", log, board=_board()) as bridge:
+            bridge.play(cycles=1, current=current)
     n = len(read_log(log))
     with open(log, "a") as fh:
-        fh.write('{"t": 9.0, "dir": "tx", "ty')
+        fh.write(cut)  # the process died mid-write
     assert len(read_log(log)) == n
+    with Bridge.open("sim", log, board=_board()) as bridge:  # the next session, appended
+        bridge.play(cycles=1, current=0.5)
+    lines = log.read_text().splitlines()
+    assert lines[n] == cut and json.loads(lines[n + 1])["event"] == "open", "the new session starts on its own line"
+    assert len(read_log(log)) == len(lines) - 1
+    assert [replay(log, session=k).drive_effects()["current"] for k in range(3)] == [0.3, 0.4, 0.5]
     with open(log, "a") as fh:
-        fh.write("\n" + json.dumps({"t": 1}) + "\n")
-    with pytest.raises(ValueError, match=rf"s.jsonl:{n + 1} is not a JSON line"):
+        fh.write(cut + "\n" + json.dumps({"t": 1}) + "\n")  # not the end of a session: a bad line
+    with pytest.raises(ValueError, match=rf"s.jsonl:{len(lines) + 1} is not a JSON line"):
         read_log(log)

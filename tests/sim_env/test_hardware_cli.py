@@ -47,7 +47,7 @@ def test_dry_run_prints_the_channel_sequence_without_a_port(tmp_path, capsys):
     (["--port", "/dev/puzzlebot-no-such-port"], "cannot open port '/dev/puzzlebot-no-such-port'"),
     ([], "--port is required"),
     (["--port", "sim", "--cycles", "-1"], "--cycles = -1 is invalid"),
-    (["--port", "sim", "--max-duty", "1.5"], "max_duty = 1.5 is invalid"),
+    (["--port", "sim", "--max-duty", "1.5"], "--max-duty = 1.5 is invalid; valid range: (0, 1]"),
     (["--port", "/dev/ttyUSB0", "--time-scale", "10"], "--time-scale = 10.0 is invalid on a real port"),
     (["--port", "sim", "--docked", "0"], "--docked = '0' is invalid"),
 ])
@@ -56,6 +56,34 @@ def test_bad_input_exits_2_with_one_line(tmp_path, capsys, argv, message):
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2
     assert err[-1].startswith("puzzlebot hardware: error: ") and message in err[-1]
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--dry-run", "--current", "70", "--max-current", "100"],
+     "--current = 70.0 is invalid; valid range: [0, 65.535] A"),
+    (["--dry-run", "--max-current", "100"], "--max-current = 100.0 is invalid; valid range: [0, 65.535] A"),
+    (["--port", "sim", "--current", "65.536"], "--current = 65.536 is invalid; valid range: [0, 65.535] A"),
+    (["--port", "sim", "--current", "nan"], "--current = nan is invalid"),
+    (["--port", "sim", "--period", "0"], "--period = 0.0 is invalid; valid range: (0, inf) s"),
+    (["--port", "sim", "--max-on-time", "-1"], "--max-on-time = -1.0 is invalid; valid range: (0, inf) s"),
+    (["--port", "sim", "--modules", "0"], "--modules = 0 is invalid; valid range: [1, inf)"),
+    (["--port", "sim", "--baud", "0"], "--baud = 0 is invalid; valid range: [1, inf) bit/s"),
+])
+def test_bad_numbers_are_refused_before_anything_is_opened(tmp_path, capsys, argv, message):
+    log = tmp_path / "s.jsonl"
+    code = main(["hardware", "play", *argv, "--log", str(log), "--out", str(tmp_path)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and err[-1].startswith("puzzlebot hardware: error: ") and message in err[-1]
+    assert not log.exists(), "Bridge.open opens the log first: no log, no port, no HELLO"
+
+
+def test_the_protocols_largest_current_is_sent_whole(tmp_path, capsys):
+    log = tmp_path / "s.jsonl"
+    code = main(["hardware", "play", "--dry-run", "--cycles", "1", "--current", "65.535", "--max-current", "65.535",
+                 "--log", str(log), "--out", str(tmp_path), "--json"])
+    out = json.loads(capsys.readouterr().out)
+    sent = [ma for e in read_log(log) if e.get("type") == "SET" for ma in e["fields"]["current_ma"].values()]
+    assert code == 0 and out["clamped"] == 0 and max(sent) == 65535, "u16 mA: 0xFFFF"
 
 
 def test_a_board_failure_is_exit_1_with_the_summary(tmp_path, capsys, monkeypatch):
