@@ -97,9 +97,14 @@ class Observations:
         return np.sqrt(out)
 
     def noise_floor(self) -> float:
-        """Expected mean error from the noise alone: the mean of a Rayleigh-like |e| per point, sigma sqrt(pi/2)."""
-        s2 = self.vectors(self.sigma) ** 2 / np.maximum(self.vectors(np.ones(len(self.sigma))) ** 2, 1)
-        return float(np.mean(np.sqrt(s2) * np.sqrt(np.pi / 2)))
+        """Expected mean error from the noise alone: the mean of |e| per point, e of k independent components
+        of one sigma each (their RMS): the chi distribution's mean, sigma sqrt(2) Gamma((k+1)/2) / Gamma(k/2),
+        sigma sqrt(pi/2) for a marker's two components, sigma sqrt(2/pi) for a slip's one."""
+        from scipy.special import gammaln
+
+        k = self.vectors(np.ones(len(self.sigma))) ** 2
+        s = self.vectors(self.sigma) / np.sqrt(k)
+        return float(np.mean(s * np.sqrt(2.0) * np.exp(gammaln((k + 1) / 2) - gammaln(k / 2))))
 
 
 def error_summary(obs: Observations, pred: np.ndarray) -> dict:

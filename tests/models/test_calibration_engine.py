@@ -124,6 +124,21 @@ def test_error_summary_is_the_mean_of_marker_error_norms():
     assert e["concentrated_at"][0] == {"site": "m0", "condition": "1", "error_mm": pytest.approx(0.5), "share": 1.0}
 
 
+@pytest.mark.parametrize("components", [1, 2, 3])
+def test_the_noise_floor_is_the_mean_error_of_noise_alone(components):
+    # Points of 1 (a slip), 2 (a marker) or 3 components, each component of one sigma: the mean norm of many
+    # draws of pure noise against the chi distribution's mean the floor states.
+    points, sigma = 20000, 0.05
+    n = points * components
+    obs = Observations(values=np.zeros(n), sigma=np.full(n, sigma), site=np.repeat(np.arange(points).astype(str),
+                       components), condition=np.full(n, "1"), component=np.tile(np.arange(components), points))
+    noise = np.random.default_rng(components).normal(0.0, sigma, n)
+    drawn = error_summary(obs, noise)["mean_error_mm"]
+    assert obs.noise_floor() == pytest.approx(drawn, rel=0.015)
+    assert obs.noise_floor() == pytest.approx({1: sigma * np.sqrt(2 / np.pi), 2: sigma * np.sqrt(np.pi / 2),
+                                               3: sigma * 2 * np.sqrt(2 / np.pi)}[components], rel=1e-12)
+
+
 # -- registry ----------------------------------------------------------------------------------------
 
 def test_registry_holds_the_required_effects_with_off_inside_bounds():
