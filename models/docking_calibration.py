@@ -318,11 +318,17 @@ class ModelConfig:
 
 
 def level_labels(currents) -> list[str]:
-    """'0.2 A' for a level on the way up, '0.2 A after 0.3 A' for one reached by unloading from a higher one."""
-    out = []
+    """One label per level, each its own: '0.2 A' for a level on the way up, '0.2 A after 0.3 A' for one
+    reached by unloading from a higher one, and ', reading 2' (3, ...) on a label that came before.
+
+    The error metrics group readings by (marker, label): two levels of one label would merge two readings
+    of a marker into one point."""
+    out, seen = [], {}
     for k, c in enumerate(currents):
         top = max(currents[:k], default=0.0)
-        out.append(f"{c:g} A" if c >= top else f"{c:g} A after {top:g} A")
+        label = f"{c:g} A" if c >= top else f"{c:g} A after {top:g} A"
+        seen[label] = seen.get(label, 0) + 1
+        out.append(label if seen[label] == 1 else f"{label}, reading {seen[label]}")
     return out
 
 

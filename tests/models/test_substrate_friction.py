@@ -68,4 +68,8 @@ def test_the_docking_specimen_shows_friction_hysteresis_and_none_without_it():
 def test_levels_reached_by_unloading_are_labelled_as_such():
     from models.docking_calibration import level_labels
 
-    assert level_labels((0.2, 0.3, 0.25, 0.3)) == ["0.2 A", "0.3 A", "0.25 A after 0.3 A", "0.3 A"]
+    assert level_labels((0.2, 0.3, 0.25, 0.3)) == ["0.2 A", "0.3 A", "0.25 A after 0.3 A", "0.3 A, reading 2"]
+    # Every level its own label, so that the error metrics keep each reading of a marker apart.
+    for loop in ((0.2, 0.3, 0.2, 0.3), (0.3, 0.2, 0.1, 0.2), (0.1, 0.1, 0.1)):
+        assert len(set(level_labels(loop))) == len(loop), level_labels(loop)
+    assert level_labels((0.3, 0.2, 0.1, 0.2))[3] == "0.2 A after 0.3 A, reading 2"
