@@ -259,6 +259,16 @@ def read_json(path):
         raise MeasurementError("(file)", f"{path} is not valid JSON: {exc}") from None
 
 
+def _check_eq5(design: tuple[float, ...]) -> None:
+    # A specimen's design that breaks Eq. 5 has no model: say so here, not as a failed solve of every effect.
+    from models.lattice import Design, DesignError, check_design
+
+    try:
+        check_design(Design.from_vector(design))
+    except DesignError as exc:
+        raise MeasurementError("specimen.design", f"{list(design)}: {exc}") from None
+
+
 def from_json(obj) -> Measurement:
     """Validate a parsed JSON object of the format and build the Measurement."""
     check_header(obj, FORMAT, VERSION)
@@ -270,6 +280,7 @@ def from_json(obj) -> Measurement:
     if len(design) != 8:
         raise MeasurementError("specimen.design", f"has {len(design)} values; expected 8 ([h1, h2, h3, w1..w5], mm)")
     design = tuple(_number(f"specimen.design[{i}]", v) for i, v in enumerate(design))
+    _check_eq5(design)
     nominal = spec.get("nominal", {})
     if not isinstance(nominal, dict):
         raise MeasurementError("specimen.nominal", f"{nominal!r} is not an object")

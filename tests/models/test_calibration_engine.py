@@ -191,6 +191,7 @@ def test_measurement_round_trips(tmp_path):
     (lambda o: o.update(format="other"), "format"),
     (lambda o: o["specimen"].update(position="middle"), "specimen.position"),
     (lambda o: o["specimen"].update(design=[5, 5, 5]), "specimen.design"),
+    (lambda o: o["specimen"].update(design=[3, 5, 7, 5, 5, 5, 5, 5]), "specimen.design"),  # h1 < 3.5 mm: Eq. 5
     (lambda o: o["actuation"].update(currents_a=[]), "actuation.currents_a"),
     (lambda o: o["markers"][1].update(measured=[[1, 2]]), "markers[1].measured"),
     (lambda o: o["markers"][0].update(reference=[1, "a"]), "markers[0].reference[1]"),
