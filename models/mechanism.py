@@ -19,7 +19,7 @@ from shapely.ops import substring, unary_union
 
 from models import portable as pf
 from models.curves import JigsawCurve
-from models.errors import ParameterError
+from models.errors import ParameterError, check_range
 from models.lattice import Design, LatticeSpec, lattice_region, row_edges
 from models.solids import make_solid
 from models.topology import DockFeature, build_topology
@@ -64,6 +64,12 @@ class MechanismParams:
     upper position's top edge. None: every wire level."""
 
     def __post_init__(self):
+        check_range("shell", self.shell, 0.0, np.inf, lo_open=True, hi_open=True)
+        check_range("min_side_shell", self.min_side_shell, 0.0, np.inf, hi_open=True)
+        check_range("patch_length", self.patch_length, 0.0, np.inf, lo_open=True, hi_open=True)
+        if not self.wire_heights or not all(0.0 <= h <= 1.0 for h in self.wire_heights):
+            raise ParameterError("wire_heights", self.wire_heights,
+                                 "one or more fractions of the lattice height in [0, 1]")
         if self.wire_offsets is not None:
             try:
                 offsets = np.asarray(self.wire_offsets, dtype=float)
@@ -83,7 +89,15 @@ class MechanismParams:
 
 @dataclass(frozen=True)
 class Tab:
-    """A male tab (or, for reference, a female slot) in the tab frame."""
+    """A male tab (or, for reference, a female slot) in the tab frame.
+
+    The tab frame: origin at the neck's midpoint, x along the neck from its first corner to its second
+    ('left' to 'right'), y from the neck into the tab. It is not always a rotation of the module's planar
+    chart: y is turned into the tab, so for both docking positions of the default topology the frame is the
+    chart mirrored (determinant -1), the tab as seen from the module's other face. 'Left' and 'right'
+    (markers L/R, `wire_offsets`, the sides' angles) and a measurement's tab-frame coordinates are of this
+    frame: mirror a photograph of the modules' outer face (x -> -x) before registering it.
+    """
 
     position: str
     outline: np.ndarray
@@ -205,8 +219,9 @@ def build_mechanism(design: Design, position: str, params: MechanismParams = Mec
     ends, patches = [], []
     for y, (dl, dr) in zip(wire_y, params.anchor_offsets):
         if not (0 < min(y + dl, y + dr) and max(y + dl, y + dr) < tab.tip[:, 1].min()):
-            raise ParameterError("wire_offsets", params.wire_offsets,
-                                 f"anchors within (0, {tab.tip[:, 1].min():.3g}) mm of the neck in the {position} tab")
+            raise ParameterError("wire_heights, wire_offsets", (params.wire_heights, params.wire_offsets),
+                                 f"anchors within (0, {tab.tip[:, 1].min():.3g}) mm of the neck in the {position} tab",
+                                 why=f"a wire's anchors would sit at {y + dl:.3g} and {y + dr:.3g} mm")
         (a, _), (_, b) = tab.width_at(y + dl), tab.width_at(y + dr)
         ends.append([(a, y + dl), (b, y + dr)])
         patches.append(tuple(_side_patch(tab_poly, x, yy, params.patch_length) for x, yy in ((a, y + dl), (b, y + dr))))

@@ -272,6 +272,16 @@ def test_bad_wire_offsets_are_rejected_with_the_input_and_its_range(offsets, mat
     assert match in str(err.value)
 
 
+@pytest.mark.parametrize("params, match", [
+    (dict(shell=-3.0), r"shell = -3.0 is invalid; valid range: \(0.0, inf\)"),
+    (dict(patch_length=-1.0), r"patch_length = -1.0 is invalid"),
+    (dict(wire_heights=(0.35, 1.2)), r"wire_heights = \(0.35, 1.2\) is invalid; valid range: one or more fractions"),
+])
+def test_bad_mechanism_params_are_rejected_naming_themselves(params, match):
+    with pytest.raises(ParameterError, match=match):
+        MechanismParams(**params)
+
+
 def test_a_model_record_read_back_from_json_rebuilds_the_parameters_and_refuses_another_revision():
     import json
 
