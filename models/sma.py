@@ -47,11 +47,15 @@ def wire_currents(total_current: float, lengths, params: SMAParams = SMAParams()
     resistance differs from the nominal one (e.g. inconsistent lengths).
     """
     lengths = np.asarray(lengths, dtype=float)
-    if np.any(lengths <= 0):
+    if not np.all((lengths > 0) & np.isfinite(lengths)):
         raise ParameterError("wire lengths", lengths.tolist(), "(0, inf) mm")
     check_range("current", total_current, 0.0, np.inf, hi_open=True)
+    if gains is not None:
+        gains = np.asarray(gains, dtype=float)
+        if gains.shape not in ((), lengths.shape) or not np.all((gains > 0) & np.isfinite(gains)):
+            raise ParameterError("gains", gains.tolist(), f"one or {len(lengths)} conductance factors in (0, inf)")
     resistance = params.resistance_per_length * lengths + params.lead_resistance
-    conductance = (1.0 / resistance) * (1.0 if gains is None else np.asarray(gains, dtype=float))
+    conductance = (1.0 / resistance) * (1.0 if gains is None else gains)
     return total_current * conductance / conductance.sum()
 
 

@@ -45,3 +45,9 @@ def test_bad_input_names_the_parameter():
         wire_forces(-0.1, [10.0])
     with pytest.raises(ParameterError, match="k = 0"):
         SMAParams(k=0.0)
+    with pytest.raises(ParameterError, match="wire lengths"):
+        wire_forces(1.0, [10.0, float("nan")])
+    with pytest.raises(ParameterError, match=r"gains = \[1.0, -1.0\] is invalid; valid range: one or 2"):
+        wire_currents(1.0, [10.0, 20.0], gains=(1.0, -1.0))  # had given currents 3 and -2 A
+    with pytest.raises(ParameterError, match="gains"):
+        wire_currents(1.0, [10.0, 20.0], gains=(1.0, 1.0, 1.0))
