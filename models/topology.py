@@ -58,7 +58,8 @@ def to_sphere(frame: EdgeFrame, xy: np.ndarray, radius: float) -> np.ndarray:
     if np.any(h2 <= 0):
         worst = float(np.sqrt((xy**2).sum(axis=1).max()))
         raise ParameterError("curve extent", worst, f"[0, R) with R = {radius:.6g} mm",
-                             why="a curve point lies outside the circumscribed sphere's disc")
+                             why="a point of the edge curve lies outside the circumscribed sphere's disc: "
+                                 "lower the curve's amplitude A or lock height C for this solid")
     return xy[:, :1] * frame.e + xy[:, 1:] * frame.s + np.sqrt(h2)[:, None] * frame.m
 
 
