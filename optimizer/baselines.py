@@ -12,10 +12,15 @@ of each one in order. Every point a method evaluates is feasible:
   it does not drift outside; the value recorded is `f(P(x))`, the feasible
   design that was actually simulated.
 - `uniform_sampling` draws designs uniformly from the feasible polytope, exactly:
-  per group, a flat Dirichlet(1, ..., 1) on the simplex scaled to
-  `[lower, total - (size - 1) lower]`, rejected when a variable exceeds
-  `upper` (rejection from a uniform law on a superset is uniform on the set);
-  the groups are independent, so the product is uniform on the polytope.
+  per group, a flat Dirichlet(1, ..., 1) on the smaller of two simplices that
+  hold the group's set, `x = lower + (total - size lower) D`, rejected when a
+  variable exceeds `upper`, or `x = upper - (size upper - total) D`, rejected
+  when one falls below `lower` (rejection from a uniform law on a superset is
+  uniform on the set; the second is the first for `upper - x`). The smaller
+  simplex accepts at least a third of the draws for groups of up to 5
+  variables, and a pinned group (a bound at `total / size`) is its one point,
+  exactly; past `MAX_ATTEMPTS` draws for one group (large groups only) it
+  raises. The groups are independent, so the product is uniform on the polytope.
 - `nelder_mead` (scipy) is the local method: Nelder-Mead in null space from
   `X0` with the same projection and penalty, restarted from a uniform random
   design whenever it converges before the budget is spent.
@@ -32,6 +37,9 @@ import scipy.optimize
 
 from optimizer.constraints import Constraints
 from optimizer.evaluation import evaluate_one
+
+MAX_ATTEMPTS = 100_000
+"""Most Dirichlet draws `sample_uniform` makes for one group before it raises."""
 
 
 @dataclass(frozen=True)
@@ -85,10 +93,13 @@ def cmaes(objective: Callable, constraints: Constraints, budget: int, seed: int 
     """CMA-ES in null space from `X0`, step size `r_max / 3`, default population."""
     import cma
 
+    _check_seed(seed)
     box = Budget(objective, constraints, budget)
     x0, N = constraints.x0(), constraints.null_basis()
+    # Every group pinned leaves one feasible point (r_max = 0); cma needs a step > 0, projection undoes it.
+    sigma0 = constraints.r_max() / 3.0 or 1.0
     # cma treats seed 0 as "seed from the clock"; shift by one to stay seeded.
-    es = cma.CMAEvolutionStrategy(np.zeros(N.shape[1]), constraints.r_max() / 3.0,
+    es = cma.CMAEvolutionStrategy(np.zeros(N.shape[1]), sigma0,
                                   {"seed": seed + 1, "verbose": -9, "maxfevals": math.inf,
                                    "tolfun": 0, "tolx": 0, "tolfunhist": 0, "tolstagnation": 10**9})
     try:
@@ -97,7 +108,7 @@ def cmaes(objective: Callable, constraints: Constraints, budget: int, seed: int 
             es.tell(zs, [box.penalised(x0 + N @ z) for z in zs])
             if es.stop():  # e.g. a collapsed step size: restart, keep the budget honest
                 restart = np.zeros(N.shape[1]) if box.best_x is None else N.T @ (box.best_x - x0)
-                es = cma.CMAEvolutionStrategy(restart, constraints.r_max() / 3.0,
+                es = cma.CMAEvolutionStrategy(restart, sigma0,
                                               {"seed": seed + 1 + len(box.values), "verbose": -9})
     except _Exhausted:
         pass
@@ -112,6 +123,7 @@ def differential_evolution(objective: Callable, constraints: Constraints, budget
     coordinate); `popsize` x 6 members (18), so 256 evaluations are about 14
     generations. It is run again, seeded anew, if it stops early.
     """
+    _check_seed(seed)
     box = Budget(objective, constraints, budget)
     x0, N = constraints.x0(), constraints.null_basis()
     bounds = _null_space_box(constraints)
@@ -127,6 +139,7 @@ def differential_evolution(objective: Callable, constraints: Constraints, budget
 
 def uniform_sampling(objective: Callable, constraints: Constraints, budget: int, seed: int = 0) -> Trace:
     """`budget` designs drawn independently and uniformly from the feasible set."""
+    _check_seed(seed)
     box = Budget(objective, constraints, budget)
     rng = np.random.default_rng(seed)
     try:
@@ -140,6 +153,7 @@ def uniform_sampling(objective: Callable, constraints: Constraints, budget: int,
 def nelder_mead(objective: Callable, constraints: Constraints, budget: int, seed: int = 0) -> Trace:
     """Nelder-Mead in null space from `X0`, initial simplex edge `r_max / 4`, with
     uniform random restarts until the budget is spent."""
+    _check_seed(seed)
     box = Budget(objective, constraints, budget)
     x0, N = constraints.x0(), constraints.null_basis()
     rng = np.random.default_rng(seed)
@@ -161,11 +175,23 @@ def sample_uniform(constraints: Constraints, rng: np.random.Generator) -> np.nda
     """One design drawn uniformly from the feasible polytope (see the module docstring)."""
     parts = []
     for g in constraints.groups:
-        span = g.total - g.size * g.lower
-        while True:
-            x = g.lower + span * rng.dirichlet(np.ones(g.size))
-            if np.all(x <= g.upper):
-                break
+        # Both spans are >= 0 for valid bounds, up to round-off; 0 is a pinned group.
+        span_lower = max(g.total - g.size * g.lower, 0.0)
+        span_upper = max(g.size * g.upper - g.total, 0.0)
+        for _ in range(MAX_ATTEMPTS):
+            d = rng.dirichlet(np.ones(g.size))
+            if span_lower <= span_upper:
+                x = g.lower + span_lower * d
+                if np.all(x <= g.upper):
+                    break
+            else:
+                x = g.upper - span_upper * d
+                if np.all(x >= g.lower):
+                    break
+        else:
+            raise ValueError(f"group {g.name!r} (size {g.size}, total = {g.total}, bounds [{g.lower}, {g.upper}]): "
+                             f"no uniform draw fell inside the bounds in {MAX_ATTEMPTS} attempts (an acceptance "
+                             f"rate below {1 / MAX_ATTEMPTS:g}); the sampler serves groups of a few variables")
         parts.append(g.repair(x))
     return np.concatenate(parts)
 
@@ -177,6 +203,12 @@ METHODS = {
     "nelder_mead": nelder_mead,
 }
 """Baselines by name: `f(objective, constraints, budget, seed) -> Trace`."""
+
+
+def _check_seed(seed) -> None:
+    # cma and numpy would each take a negative seed their own way: cma's 0 (our -1 + 1) seeds from the clock.
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed = {seed!r} is outside the valid range: integers in [0, inf)")
 
 
 def _null_space_box(constraints: Constraints) -> list[tuple[float, float]]:
