@@ -71,12 +71,22 @@ class RandomSearchConfig:
     """Evaluate `X0` first (Algorithm 1 line 6), as generation 0."""
 
     def __post_init__(self):
+        # Plain int, float and bool, so that the fields go into a run log's JSON header as they are.
         for name in ("generations", "children", "population", "max_pivots"):
             value = getattr(self, name)
-            if not (isinstance(value, (int, np.integer)) and value >= 1):
+            if isinstance(value, (bool, np.bool_)) or not (isinstance(value, (int, np.integer)) and value >= 1):
                 raise ValueError(f"{name} = {value!r} is outside the valid range: integers in [1, inf)")
-        if not 0.0 < self.target_fraction <= 1.0:
-            raise ValueError(f"target_fraction = {self.target_fraction} is outside the valid range (0, 1]")
+            object.__setattr__(self, name, int(value))
+        for name in ("squared_radius", "evaluate_x0"):
+            value = getattr(self, name)
+            if not isinstance(value, (bool, np.bool_)):
+                raise ValueError(f"{name} = {value!r} is invalid; valid: True or False")
+            object.__setattr__(self, name, bool(value))
+        fraction = self.target_fraction
+        if (isinstance(fraction, (bool, np.bool_)) or not isinstance(fraction, (int, float, np.integer, np.floating))
+                or not 0.0 < fraction <= 1.0):
+            raise ValueError(f"target_fraction = {fraction!r} is outside the valid range (0, 1]")
+        object.__setattr__(self, "target_fraction", float(fraction))
         if self.decay not in DECAYS:
             raise ValueError(f"decay = {self.decay!r} is not one of {DECAYS}")
 
@@ -107,6 +117,7 @@ class SearchResult:
     """Outcome of `minimize`."""
 
     best_x: np.ndarray
+    """The best successful design; X0 if none succeeded (`failed == evaluations`, `best_value` inf)."""
     best_value: float
     evaluations: int
     """Evaluations the run consists of (logged ones included)."""
@@ -228,8 +239,13 @@ def minimize(objective: Callable, constraints: Constraints, config: RandomSearch
     survives (a design the simulator cannot evaluate is no parent); if a whole
     generation fails, the next one searches around the same parents again.
     """
-    if not isinstance(seed, (int, np.integer)) or seed < 0:
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed = {seed!r} is outside the valid range: integers in [0, inf)")
+    if timeout is not None and (isinstance(timeout, (bool, np.bool_))
+                                or not isinstance(timeout, (int, float, np.integer, np.floating))
+                                or not 0 < timeout < math.inf):
+        raise ValueError(f"timeout = {timeout!r} is outside the valid range: None or seconds in (0, inf)")
+    timeout = None if timeout is None else float(timeout)
     t0 = time.perf_counter()
     executor = executor or SerialExecutor()
     r_max = constraints.r_max(squared=config.squared_radius)
@@ -246,8 +262,9 @@ def minimize(objective: Callable, constraints: Constraints, config: RandomSearch
     by_generation: list[float] = []
     kept: list[list[tuple[int, int]]] = []
     if config.evaluate_x0:
-        population = state.evaluate(0, [x0])
-        by_generation.append(population[0].value)
+        first = state.evaluate(0, [x0])
+        by_generation.append(first[0].value)
+        population = [p for p in first if p.ok]  # a failed X0 is no survivor, though still the first parent
     parents = [p.x for p in population] or [x0]
     for g in range(1, config.generations + 1):
         cands = candidates_of_generation(constraints, config, seed, g, parents, r_max)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import logging
+import math
 import os
 import sys
 
@@ -91,6 +92,7 @@ def run(args: argparse.Namespace) -> dict:
     from optimizer.random_search import RandomSearchConfig, minimize
     from puzzlebot.io import software_record, write_json_atomic
 
+    _check_finite(args)
     config = RandomSearchConfig(generations=args.generations, children=args.children,
                                 population=args.population, max_pivots=args.max_pivots, decay=args.decay,
                                 squared_radius=args.squared_radius, evaluate_x0=not args.no_x0)
@@ -117,16 +119,17 @@ def run(args: argparse.Namespace) -> dict:
             res = minimize(objective, constraints, config, seed=args.seed, executor=executor,
                            log_path=out / LOG_NAME, resume=args.resume, timeout=args.timeout,
                            run_info=run_info, progress=bar)
+        found = res.failed < res.evaluations  # else res.best_x is X0, which failed: there is no best to check
         half_mesh = check_half_mesh(args.position, docking_options, res.best_x, constraints.x0(), executor,
-                                    args.timeout) if args.check_half_mesh else None
+                                    args.timeout) if args.check_half_mesh and found else None
         wires = check_wire_spread(args.position, docking_options, res.best_x, constraints.x0(), executor,
-                                  args.timeout) if args.check_wire_spread else None
+                                  args.timeout) if args.check_wire_spread and found else None
     finally:
         executor.close()
     png = _plot(res, out / "convergence.png", f"{args.objective} ({args.position}), seed {args.seed}")
     result = {
         "objective": args.objective, "position": args.position, "seed": args.seed,
-        "best_x": res.best_x, "best_value": res.best_value,
+        "best_x": res.best_x if found else None, "best_value": res.best_value,
         "evaluations": res.evaluations, "evaluated": res.evaluated, "failed": res.failed,
         "seconds": res.seconds, "best_by_generation": res.best_by_generation,
         "failures": res.failures, "config": dataclasses.asdict(config),
@@ -141,9 +144,25 @@ def run(args: argparse.Namespace) -> dict:
     if wires is not None:
         result["wire_spread"] = wires
     write_json_atomic(out / "result.json", result)
+    if not found:
+        reason = (res.failures[0]["reason"].splitlines() or [""])[0]
+        log.error("no evaluation succeeded: all %d failed (the first: %s); best_x is null", res.evaluations,
+                  reason)
+        result["_exit_code"] = 1
+        return result
     log.info("best_x = %s mm", [round(float(v), 4) for v in res.best_x])
     log.info("best_by_generation = %s", [float(f"{v:.6g}") for v in res.best_by_generation])
     return result
+
+
+def _check_finite(args: argparse.Namespace) -> None:
+    """Refuse inf and NaN in every float option: no option reads inf as "no limit", and a run log's JSON
+    header cannot hold them (the run would fail writing it)."""
+    from puzzlebot.cli import UsageError
+
+    for name, value in vars(args).items():
+        if isinstance(value, float) and not math.isfinite(value):
+            raise UsageError(f"--{name.replace('_', '-')} = {value} is invalid; valid: a finite number")
 
 
 def check_half_mesh(position: str, docking_options: dict, best_x, x0, executor, timeout: float | None = None) -> dict:
@@ -221,6 +240,10 @@ def _docking_options(args: argparse.Namespace) -> tuple[dict, dict]:
     for its evaluations and this run's would not be of one model.
     """
     given = {**({"current": args.current} if args.current is not None else {}), **model_options(args)}
+    if not all(math.isfinite(v) for pair in given.get("wire_offsets", ()) for v in pair):
+        from puzzlebot.cli import UsageError
+
+        raise UsageError(f"--wire-offsets = {args.wire_offsets!r} is invalid; valid: finite offsets in mm")
     chords = {"contact": args.contact} if args.contact != "mid-nodes" else {}
     samples = {"samples": args.samples} if args.samples != 1 else {}
     if args.objective != "docking":

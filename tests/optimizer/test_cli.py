@@ -104,6 +104,12 @@ def test_the_scheduler_option_runs_on_a_dask_cluster_with_the_same_result(tmp_pa
     (["--objective", "sphere"], ["objective = 'sphere'", "'quadratic', 'rastrigin', 'rosenbrock', 'docking'"]),
     (["--position", "side"], ["position = 'side'", "('upper', 'lower')"]),
     (["--timeout", "0"], ["timeout = 0.0", "(0, inf)"]),
+    # inf and NaN are refused before the run, naming the option (they failed writing the log's header)
+    (["--timeout", "inf"], ["--timeout = inf", "a finite number"]),
+    (["--h-upper", "inf"], ["--h-upper = inf", "a finite number"]),
+    (["--w-lower", "nan"], ["--w-lower = nan", "a finite number"]),
+    (["--sleep", "inf"], ["--sleep = inf", "a finite number"]),
+    (["--wire-offsets", "nan,0:0,0"], ["--wire-offsets = 'nan,0:0,0'", "finite offsets"]),
     (["--check-half-mesh"], ["--check-half-mesh", "objective = 'quadratic' has no mesh", "'docking'"]),
     (["--check-wire-spread"], ["--check-wire-spread", "objective = 'quadratic' has no wires", "'docking'"]),
     (["--h-lower", "5.5"], ["'h'", "lower = 5.5", "[0, 5.0]", "infeasible bounds"]),
@@ -116,6 +122,19 @@ def test_bad_input_is_one_clear_error_line(tmp_path, capsys, args, words):
     assert "puzzlebot optimize: error:" in err and "Traceback" not in err
     for word in words:
         assert word in err
+
+
+def test_a_run_where_every_evaluation_fails_exits_1_with_the_reason_and_no_best(tmp_path, capsys):
+    argv = ["optimize", "--objective", "quadratic", "--generations", "2", "--children", "4", "--population", "2",
+            "--workers", "1", "--sleep", "0.3", "--timeout", "0.05", "--out", str(tmp_path), "--json"]
+    assert main(argv) == 1
+    captured = capsys.readouterr()
+    errors = [line for line in captured.err.splitlines() if line.startswith("ERROR")]
+    assert errors == ["ERROR puzzlebot: no evaluation succeeded: all 9 failed (the first: no result after 0.05 s); "
+                      "best_x is null"]
+    out = json.loads(captured.out)
+    assert out == json.loads((tmp_path / "result.json").read_text())
+    assert out["best_x"] is None and out["best_value"] is None and out["failed"] == out["evaluations"] == 9
 
 
 def test_docking_without_the_model_says_so(tmp_path, capsys, monkeypatch):

@@ -1,6 +1,8 @@
 """Algorithms 1-3: feasibility of every candidate, convergence, determinism, failures."""
 
+import json
 import math
+import re
 import time
 
 import numpy as np
@@ -176,7 +178,8 @@ def test_a_timed_out_evaluation_is_recorded_and_ranks_last(workers):
 
 
 @pytest.mark.parametrize("field, value", [("generations", 0), ("children", 0), ("population", 0),
-                                          ("max_pivots", -3), ("generations", 2.5)])
+                                          ("max_pivots", -3), ("generations", 2.5), ("generations", True),
+                                          ("children", 4.0)])
 def test_bad_config_names_the_input_value_and_range(field, value):
     with pytest.raises(ValueError, match=rf"{field} = {value!r} is outside the valid range: integers in \[1, inf\)"):
         RandomSearchConfig(**{field: value})
@@ -189,3 +192,31 @@ def test_unknown_decay_and_objective_are_rejected():
         make_objective("sphere")
     with pytest.raises(ValueError, match="position = 'middle' is not one of"):
         make_objective("quadratic", position="middle")
+
+
+def test_numpy_integers_in_the_config_become_ints_and_a_logged_run_writes_them(tmp_path):
+    config = RandomSearchConfig(generations=np.int64(1), children=np.int64(4), population=np.int32(2))
+    assert [type(v) for v in (config.generations, config.children, config.population)] == [int, int, int]
+    c = paper_constraints()
+    log = tmp_path / "evaluations.jsonl"
+    res = minimize(make_objective("quadratic"), c, config, seed=0, log_path=log)
+    header = json.loads(log.read_text().splitlines()[0])
+    assert header["config"]["children"] == 4 and res.evaluations == 5 == len(log.read_text().splitlines()) - 1
+
+
+@pytest.mark.parametrize("timeout", [0, -1.0, math.inf, math.nan, True, "1"])
+def test_a_timeout_outside_the_positive_finite_seconds_is_refused(timeout):
+    with pytest.raises(ValueError, match=rf"timeout = {re.escape(repr(timeout))} is outside the valid range: "
+                                         r"None or seconds in \(0, inf\)"):
+        minimize(make_objective("quadratic"), paper_constraints(), SMALL, timeout=timeout)
+
+
+def test_a_run_where_every_evaluation_fails_has_no_survivors():
+    c = paper_constraints()
+    config = RandomSearchConfig(generations=2, children=4, population=2)
+    res = minimize(lambda x: float("nan"), c, config)
+    assert res.failed == res.evaluations == 9 and res.best_value == math.inf
+    assert res.survivors == [[], []]  # not the failed X0
+    # the failed X0 is still the parent: generation 2 searches around it, within its radius
+    second = [p for p in res.history if p.generation == 2]
+    assert all(np.linalg.norm(p.x - c.x0()) <= config.radius(c.r_max(), 2) for p in second)
