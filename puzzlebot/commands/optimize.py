@@ -87,7 +87,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> dict:
     from optimizer.constraints import paper_constraints
-    from optimizer.evaluation import make_executor
+    from optimizer.evaluation import ExecutorError, make_executor
     from optimizer.objectives import make_objective
     from optimizer.random_search import RandomSearchConfig, minimize
     from puzzlebot.io import software_record, write_json_atomic
@@ -101,6 +101,8 @@ def run(args: argparse.Namespace) -> dict:
     bounds = {k: v for k, v in (("h_lower", args.h_lower), ("h_upper", args.h_upper),
                                 ("w_lower", args.w_lower), ("w_upper", args.w_upper)) if v is not None}
     constraints = paper_constraints(**bounds)
+    if args.objective == "docking":
+        _check_docking_bounds(constraints)
     if args.check_half_mesh and args.objective != "docking":
         raise ValueError(f"--check-half-mesh: objective = {args.objective!r} has no mesh; valid: objective = "
                          "'docking'")
@@ -115,10 +117,14 @@ def run(args: argparse.Namespace) -> dict:
     run_info = {"objective": args.objective, "position": args.position, "sleep": args.sleep, **run_info}
     executor = make_executor(args.workers, args.scheduler)
     try:
-        with tqdm(total=config.evaluations, desc="optimize", unit="eval", file=sys.stderr) as bar:
-            res = minimize(objective, constraints, config, seed=args.seed, executor=executor,
-                           log_path=out / LOG_NAME, resume=args.resume, timeout=args.timeout,
-                           run_info=run_info, progress=bar)
+        try:
+            with tqdm(total=config.evaluations, desc="optimize", unit="eval", file=sys.stderr) as bar:
+                res = minimize(objective, constraints, config, seed=args.seed, executor=executor,
+                               log_path=out / LOG_NAME, resume=args.resume, timeout=args.timeout,
+                               run_info=run_info, progress=bar)
+        except ExecutorError as exc:  # the workers', not the designs': nothing of it is in the log
+            log.error("%s", exc)  # after the bar has closed, on a line of its own
+            return {"error": str(exc), "log": str(out / LOG_NAME), "_exit_code": 1}
         found = res.failed < res.evaluations  # else res.best_x is X0, which failed: there is no best to check
         half_mesh = check_half_mesh(args.position, docking_options, res.best_x, constraints.x0(), executor,
                                     args.timeout) if args.check_half_mesh and found else None
@@ -153,6 +159,22 @@ def run(args: argparse.Namespace) -> dict:
     log.info("best_x = %s mm", [round(float(v), 4) for v in res.best_x])
     log.info("best_by_generation = %s", [float(f"{v:.6g}") for v in res.best_by_generation])
     return result
+
+
+def _check_docking_bounds(constraints) -> None:
+    """The docking model checks a design against its lattice's own bounds (`models.lattice.LatticeSpec`):
+    wider ones here would make every design outside them a failed evaluation."""
+    from models.lattice import LatticeSpec
+    from puzzlebot.cli import UsageError
+
+    spec = LatticeSpec()
+    for g, (lo, hi), what in zip(constraints.groups, (spec.h_bounds, spec.w_bounds), ("h", "w")):
+        for end, value, limit, wider in (("lower", g.lower, lo, g.lower < lo), ("upper", g.upper, hi, g.upper > hi)):
+            if wider:
+                raise UsageError(f"--{what}-{end} = {value:g}: the docking model's lattice takes "
+                                 f"{'row heights' if what == 'h' else 'column widths'} in [{lo:g}, {hi:g}] mm; "
+                                 f"valid with --objective docking: bounds within those (here {end} "
+                                 f"{'>=' if end == 'lower' else '<='} {limit:g})")
 
 
 def _check_finite(args: argparse.Namespace) -> None:

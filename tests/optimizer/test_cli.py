@@ -124,6 +124,30 @@ def test_bad_input_is_one_clear_error_line(tmp_path, capsys, args, words):
         assert word in err
 
 
+def test_bounds_wider_than_the_docking_lattice_takes_are_refused_with_the_docking_objective(tmp_path, capsys):
+    # The model checks each design against its own lattice's bounds: wider ones would fail every design outside.
+    argv = ["optimize", "--objective", "docking", "--out", str(tmp_path), "--workers", "1", "--h-lower", "3"]
+    assert main(argv) == 2
+    assert "--h-lower = 3: the docking model's lattice takes row heights in [3.5, 8] mm" in capsys.readouterr().err
+
+
+def test_workers_that_fail_end_the_run_with_exit_1_and_the_reason(tmp_path, capsys, monkeypatch):
+    import optimizer.random_search
+    from optimizer.evaluation import ExecutorError
+
+    def broken(*args, **kwargs):
+        raise ExecutorError("candidate 3 of this generation could not be evaluated: BrokenProcessPool: ...")
+
+    monkeypatch.setattr(optimizer.random_search, "minimize", broken)
+    argv = ["optimize", "--objective", "quadratic", "--out", str(tmp_path), "--workers", "1", "--json"]
+    assert main(argv) == 1
+    captured = capsys.readouterr()
+    assert "Traceback" not in captured.err
+    assert [line for line in captured.err.splitlines() if line.startswith("ERROR")] == [
+        "ERROR puzzlebot: candidate 3 of this generation could not be evaluated: BrokenProcessPool: ..."]
+    assert json.loads(captured.out)["error"].startswith("candidate 3")
+
+
 def test_a_run_where_every_evaluation_fails_exits_1_with_the_reason_and_no_best(tmp_path, capsys):
     argv = ["optimize", "--objective", "quadratic", "--generations", "2", "--children", "4", "--population", "2",
             "--workers", "1", "--sleep", "0.3", "--timeout", "0.05", "--out", str(tmp_path), "--json"]
