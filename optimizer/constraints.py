@@ -38,6 +38,9 @@ class SumGroup:
     def __post_init__(self):
         for field in ("total", "lower", "upper"):
             object.__setattr__(self, field, float(getattr(self, field)))
+            if not np.isfinite(getattr(self, field)):
+                raise ValueError(f"group {self.name!r}: {field} = {getattr(self, field)} is outside the valid "
+                                 "range: a finite number of mm (an infinite bound has no r_max)")
         if self.size < 2:
             raise ValueError(f"group {self.name!r}: size = {self.size} is outside the valid range [2, inf) "
                              "(a single variable with a fixed sum is not a design variable)")

@@ -115,3 +115,11 @@ def test_contains_is_exact_on_bounds():
     z = x.copy()
     z[0] += 1e-8
     assert not c.contains(z)
+
+
+@pytest.mark.parametrize("field", ["total", "lower", "upper"])
+def test_a_bound_or_sum_that_is_not_finite_is_refused_naming_it(field):
+    values = {"total": 15.0, "lower": 3.5, "upper": 8.0, field: float("inf")}
+    with pytest.raises(ValueError, match=rf"group 'h': {field} = inf is outside the valid range: a finite"):
+        SumGroup("h", 3, **values)
+
