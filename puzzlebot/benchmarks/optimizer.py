@@ -113,7 +113,7 @@ def run(args: argparse.Namespace) -> dict:
                    f"{PAPER}_rank_at_256": _ranks(per_objective[o])[PAPER]} for o in objectives}
 
     args.out.mkdir(parents=True, exist_ok=True)
-    png = _plot(curves, list(objectives), args.out / "convergence.png", args.seeds)
+    png = _plot(curves, list(objectives), args.out / "convergence.png")
     executors = {} if args.skip_executor_timings else _executor_timings(constraints, max(1, min(args.repeats, 3)))
     if "docking" in names:
         executors["docking_paper_run_seconds"] = _docking_paper_run(constraints)
@@ -174,7 +174,7 @@ def _table(per_objective: dict) -> str:
     return "\n".join(lines)
 
 
-def _plot(curves, objectives, path, seeds):
+def _plot(curves, objectives, path):
     import matplotlib
 
     matplotlib.use("Agg")
@@ -191,6 +191,7 @@ def _plot(curves, objectives, path, seeds):
             ax.fill_between(n, q25, q75, color=line.get_color(), alpha=0.15)
         if all(np.all(curves[m][o] > 0) for m in curves):
             ax.set_yscale("log")
+        seeds = len(next(iter(curves.values()))[o])  # --docking-seeds for docking, --seeds for the others
         ax.set_title(f"{o} (median, IQR over {seeds} seeds)")
         ax.set_xlabel("evaluations")
         ax.set_ylabel("best so far")
