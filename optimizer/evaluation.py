@@ -206,6 +206,32 @@ class RunLog:
     def __init__(self, path: str | Path, header: dict):
         self.path = Path(path)
         self.header = {"type": "header", "version": LOG_VERSION, **header}
+        self._lock_file = None
+
+    def close(self) -> None:
+        """Release the log's lock (`open` takes it): another run may then write the log."""
+        if self._lock_file is not None:
+            self._lock_file.close()
+            self._lock_file = None
+
+    def _lock(self) -> None:
+        # One writer per log: two runs resuming one log at once logged its evaluations twice, and every
+        # resume after that was refused. An advisory lock on a file beside it, released when the
+        # process ends however it ends. (Not on Windows, which has no fcntl: there, one run at a time.)
+        try:
+            import fcntl
+        except ImportError:
+            return
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        lock = self.path.with_name(self.path.name + ".lock")
+        fh = open(lock, "w")
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            fh.close()
+            raise ValueError(f"log {self.path} is being written by another run (it holds {lock}); valid: one "
+                             "run per log at a time: wait for it, or choose another output directory") from None
+        self._lock_file = fh
 
     def open(self, resume: bool) -> dict[tuple[int, int], dict]:
         """Start a new log, or with `resume` read the evaluations of an existing one.
@@ -216,6 +242,14 @@ class RunLog:
         if resume and not self.path.exists():
             raise ValueError(f"log {self.path} does not exist: nothing to resume; valid: the log of an earlier "
                              "run (its --out), or no --resume (resume=False) to start one")
+        self._lock()
+        try:
+            return self._open(resume)
+        except BaseException:
+            self.close()
+            raise
+
+    def _open(self, resume: bool) -> dict[tuple[int, int], dict]:
         records = _read_jsonl(self.path)
         if records and not resume:
             raise ValueError(f"log {self.path} already holds {len(records)} records; "
@@ -234,7 +268,9 @@ class RunLog:
             shown = "; ".join(f"{k}: log has {head.get(k)!r}, this run has {want.get(k)!r}" for k in diff)
             raise ValueError(f"log {self.path} belongs to another run ({shown})")
         done: dict[tuple[int, int], dict] = {}
-        for rec in records[1:]:
+        for number, rec in enumerate(records[1:], 2):
+            if not {"generation", "index", "x", "status"} <= set(rec):
+                raise ValueError(f"log {self.path}:{number} is not an evaluation record: {rec}")
             key = (rec["generation"], rec["index"])
             if key in done:
                 raise ValueError(f"log {self.path} holds evaluation {key} twice")
@@ -284,8 +320,12 @@ def _read_jsonl(path: Path) -> list[dict]:
         return []
     records = []
     with open(path) as fh:
-        for line in fh:
+        for number, line in enumerate(fh, 1):
             if not line.endswith("\n"):
                 break  # the writer was killed mid-line
-            records.append(json.loads(line))
+            try:
+                records.append(json.loads(line))
+            except json.JSONDecodeError as exc:
+                raise ValueError(f"log {path}:{number} is not a JSON record ({exc}); the log was changed by "
+                                 "something other than a run") from None
     return records

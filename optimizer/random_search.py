@@ -256,36 +256,40 @@ def minimize(objective: Callable, constraints: Constraints, config: RandomSearch
                   "constraints": constraints.describe(), "timeout": timeout, **(run_info or {})}
         log = RunLog(log_path, header)
         done = log.open(resume)
-    state = _Run(objective, executor, log, done, timeout, progress)
+    try:
+        state = _Run(objective, executor, log, done, timeout, progress)
 
-    population: list[Point] = []
-    by_generation: list[float] = []
-    kept: list[list[tuple[int, int]]] = []
-    if config.evaluate_x0:
-        first = state.evaluate(0, [x0])
-        by_generation.append(first[0].value)
-        population = [p for p in first if p.ok]  # a failed X0 is no survivor, though still the first parent
-    parents = [p.x for p in population] or [x0]
-    for g in range(1, config.generations + 1):
-        cands = candidates_of_generation(constraints, config, seed, g, parents, r_max)
-        evaluated = state.evaluate(g, cands)
-        by_generation.append(min(p.value for p in evaluated))
-        # P u C, sorted by value; the sort is stable, so ties keep survivors first.
-        ranked = sorted((p for p in population + evaluated if p.ok), key=lambda p: p.value)
-        survivors = remove_redundant(ranked, r_max * INV_PHI ** g, config.population)
-        if survivors:  # if every evaluation failed, search around the same parents again
-            population = survivors
-            parents = [p.x for p in population]
-        kept.append([(p.generation, p.index) for p in population])
+        population: list[Point] = []
+        by_generation: list[float] = []
+        kept: list[list[tuple[int, int]]] = []
+        if config.evaluate_x0:
+            first = state.evaluate(0, [x0])
+            by_generation.append(first[0].value)
+            population = [p for p in first if p.ok]  # a failed X0 is no survivor, though still the first parent
+        parents = [p.x for p in population] or [x0]
+        for g in range(1, config.generations + 1):
+            cands = candidates_of_generation(constraints, config, seed, g, parents, r_max)
+            evaluated = state.evaluate(g, cands)
+            by_generation.append(min(p.value for p in evaluated))
+            # P u C, sorted by value; the sort is stable, so ties keep survivors first.
+            ranked = sorted((p for p in population + evaluated if p.ok), key=lambda p: p.value)
+            survivors = remove_redundant(ranked, r_max * INV_PHI ** g, config.population)
+            if survivors:  # if every evaluation failed, search around the same parents again
+                population = survivors
+                parents = [p.x for p in population]
+            kept.append([(p.generation, p.index) for p in population])
 
-    history = state.history
-    ok = [p for p in history if p.ok]
-    best = min(ok, key=lambda p: p.value) if ok else None
-    return SearchResult(
-        best_x=best.x if best else x0, best_value=best.value if best else math.inf,
-        evaluations=len(history), evaluated=state.evaluated, failed=len(history) - len(ok),
-        seconds=time.perf_counter() - t0, best_by_generation=by_generation, history=history,
-        failures=state.failures, survivors=kept)
+        history = state.history
+        ok = [p for p in history if p.ok]
+        best = min(ok, key=lambda p: p.value) if ok else None
+        return SearchResult(
+            best_x=best.x if best else x0, best_value=best.value if best else math.inf,
+            evaluations=len(history), evaluated=state.evaluated, failed=len(history) - len(ok),
+            seconds=time.perf_counter() - t0, best_by_generation=by_generation, history=history,
+            failures=state.failures, survivors=kept)
+    finally:
+        if log is not None:
+            log.close()
 
 
 class _Run:

@@ -116,6 +116,31 @@ def test_a_resume_without_a_log_is_refused_and_one_of_a_torn_header_starts_afres
     _same(_run(SerialExecutor(), log_path=log, resume=True), serial_run)
 
 
+def test_one_log_has_one_writer_at_a_time(tmp_path, serial_run):
+    # Two runs resuming one log at once had logged its evaluations twice, and no resume read it after that.
+    from optimizer.evaluation import RunLog
+
+    log = tmp_path / "log.jsonl"
+    _run(SerialExecutor(), log_path=log)
+    holder = RunLog(log, {})
+    holder._lock()  # another run, still writing
+    with pytest.raises(ValueError, match="is being written by another run"):
+        _run(SerialExecutor(), log_path=log, resume=True)
+    holder.close()
+    _same(_run(SerialExecutor(), log_path=log, resume=True), serial_run)  # the lock goes with its run
+
+
+@pytest.mark.parametrize("line, words", [("{not json\n", "is not a JSON record"),
+                                         ('{"type": "eval"}\n', "is not an evaluation record")])
+def test_a_log_line_that_no_run_wrote_is_named_by_its_number(tmp_path, line, words):
+    log = tmp_path / "log.jsonl"
+    _run(SerialExecutor(), log_path=log)
+    lines = log.read_text().splitlines(keepends=True)
+    log.write_text("".join(lines[:3] + [line] + lines[3:]))
+    with pytest.raises(ValueError, match=f"log.jsonl:4 {words}"):
+        _run(SerialExecutor(), log_path=log, resume=True)
+
+
 def test_a_logged_candidate_that_differs_from_the_regenerated_one_is_refused(tmp_path):
     log = tmp_path / "log.jsonl"
     _run(SerialExecutor(), log_path=log)
