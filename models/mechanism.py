@@ -219,7 +219,8 @@ def build_mechanism(design: Design, position: str, params: MechanismParams = Mec
     ends, patches = [], []
     for y, (dl, dr) in zip(wire_y, params.anchor_offsets):
         if not (0 < min(y + dl, y + dr) and max(y + dl, y + dr) < tab.tip[:, 1].min()):
-            raise ParameterError("wire_heights, wire_offsets", (params.wire_heights, params.wire_offsets),
+            name = "wire_heights" if params.wire_offsets is None else "wire_offsets"
+            raise ParameterError(name, getattr(params, name),
                                  f"anchors within (0, {tab.tip[:, 1].min():.3g}) mm of the neck in the {position} tab",
                                  why=f"a wire's anchors would sit at {y + dl:.3g} and {y + dr:.3g} mm")
         (a, _), (_, b) = tab.width_at(y + dl), tab.width_at(y + dr)
