@@ -38,7 +38,7 @@ import shapely
 import fem
 from models.docking import DockingParams, _interpolate, _loads, contact_potentials, mesh_mechanism
 from models.effects import PARAMS, REGISTRY, check_values, read_config
-from models.errors import ParameterError
+from models.errors import ParameterError, check_range
 from models.lattice import Design
 from models.measurement import Measurement, ScaleBar
 from models.mechanism import build_mechanism, outline_through
@@ -451,6 +451,11 @@ def synthesize(values: dict, *, position: str = "upper", design=(5, 5, 5, 5, 5, 
     The file records the noise level, never the effects.
     """
     values = check_values(dict(values))
+    # Before the solve: a file that `load` would refuse (noise 0) is not worth minutes of FEM.
+    check_range("noise_mm", noise_mm, 0.0, np.inf, lo_open=True, hi_open=True)
+    check_range("placement_mm", placement_mm, 0.0, np.inf, hi_open=True)
+    for k, c in enumerate(currents):
+        check_range(f"currents[{k}]", c, 0.0, np.inf, hi_open=True)
     rng = np.random.default_rng(seed)
     ph = physics_of(values, position, design, currents, mesh_size, extra_force, order)
     mech = _solve(ph)[3]

@@ -330,13 +330,21 @@ def from_csv(path, position: str, design, noise_mm: float | None = None) -> Meas
         c = num(row, line, "current_a")
         if c not in currents:
             currents.append(c)
-        m = markers.setdefault(row["marker"], {"reference": [num(row, line, "x_ref_mm"), num(row, line, "y_ref_mm")],
-                                               "levels": {}})
+        ref = [num(row, line, "x_ref_mm"), num(row, line, "y_ref_mm")]
+        m = markers.setdefault(row["marker"], {"reference": ref, "levels": {}})
+        if ref != m["reference"]:
+            raise MeasurementError(f"(csv line {line}) x_ref_mm, y_ref_mm",
+                                   f"{ref} for marker {row['marker']!r}, whose earlier rows give {m['reference']}: "
+                                   "a marker has one reference position")
         if c in m["levels"]:
             raise MeasurementError(f"(csv line {line}) marker", f"{row['marker']!r} at {c} A appears twice")
         m["levels"][c] = [num(row, line, "x_mm"), num(row, line, "y_mm")]
         if row.get("sigma_mm") not in (None, ""):
-            m["sigma_mm"] = num(row, line, "sigma_mm")
+            sigma = num(row, line, "sigma_mm")
+            if m.setdefault("sigma_mm", sigma) != sigma:
+                raise MeasurementError(f"(csv line {line}) sigma_mm",
+                                       f"{sigma} for marker {row['marker']!r}, whose earlier rows give "
+                                       f"{m['sigma_mm']}: the format has one sigma per marker")
     obj = {"format": FORMAT, "version": VERSION,
            "specimen": {"position": position, "design": [float(v) for v in design]},
            "actuation": {"currents_a": currents}, "markers": [], "notes": f"imported from {path.name}"}

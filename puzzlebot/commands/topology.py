@@ -36,6 +36,12 @@ def compute(args: argparse.Namespace) -> dict:
     from puzzlebot.io import write_json_atomic
 
     names = ("A", "C", "theta", "n", "construction") if args.curve == "jigsaw" else ("A",)
+    ignored = [k for k in ("C", "theta", "n", "construction") if k not in names and getattr(args, k) is not None]
+    if ignored:
+        from puzzlebot.cli import UsageError
+
+        raise UsageError(f"--{ignored[0]} = {getattr(args, ignored[0])!r}: the {args.curve} curve has no jigsaw "
+                         "lock; valid: --curve jigsaw, or leave out --C, --theta, --n and --construction")
     params = {k: getattr(args, k) for k in names if getattr(args, k, None) is not None}
     solid = make_solid(args.solid, args.edge)
     curve = make_curve(args.curve, args.edge, **params)

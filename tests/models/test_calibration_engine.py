@@ -1,6 +1,7 @@
 """The calibration engine on a cheap analytic model, and the measurement format (no FEM here)."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -221,6 +222,13 @@ def test_csv_import(tmp_path):
     (tmp_path / "bad.csv").write_text("marker,current_a,x_ref_mm,y_ref_mm,x_mm\nL1,0.2,1,2,3\n")
     with pytest.raises(MeasurementError, match="y_mm"):
         from_csv(tmp_path / "bad.csv", "upper", [5] * 8)
+    # A marker has one reference and one sigma: rows that disagree are refused, not overwritten.
+    head = "marker,current_a,x_ref_mm,y_ref_mm,x_mm,y_mm,sigma_mm\n"
+    for rows, field in (("L1,0.2,-12,6.9,-11.4,6.9,0.03\nL1,0.3,-12.5,6.9,-11.1,6.9,0.03\n", "x_ref_mm, y_ref_mm"),
+                        ("L1,0.2,-12,6.9,-11.4,6.9,0.03\nL1,0.3,-12,6.9,-11.1,6.9,0.05\n", "sigma_mm")):
+        (tmp_path / "two.csv").write_text(head + rows)
+        with pytest.raises(MeasurementError, match=rf"\(csv line 3\) {field}"):
+            from_csv(tmp_path / "two.csv", "upper", [5] * 8)
 
 
 def test_an_effect_the_model_cannot_evaluate_is_ranked_last_and_never_claimed():
@@ -324,3 +332,12 @@ def test_workers_evaluate_the_independent_points_elsewhere_and_change_nothing():
     assert lad2["effects"] == lad1["effects"] and lad2["model_evaluations"] == lad1["model_evaluations"]
     with pytest.raises(ValueError, match="workers"):
         Calibration(serial_model, workers=0)
+
+
+@pytest.mark.parametrize("kwargs, words", [(dict(noise_mm=0.0), "noise_mm = 0.0"),
+                                           (dict(currents=(0.2, -0.1)), "currents[1] = -0.1")])
+def test_a_synthetic_measurement_with_bad_noise_or_currents_is_refused_before_the_solve(kwargs, words):
+    from models.docking_calibration import synthesize
+
+    with pytest.raises(ValueError, match=re.escape(words)):
+        synthesize({}, **kwargs)

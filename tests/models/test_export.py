@@ -72,3 +72,10 @@ def test_topology_cli_bad_input_is_one_line_and_exit_2(tmp_path):
                           cwd=ROOT, capture_output=True, text=True)
     assert proc.returncode == 2
     assert "theta = 95.0" in proc.stderr and "valid range" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_topology_cli_refuses_jigsaw_parameters_for_a_sinusoidal_curve(tmp_path, capsys):
+    from puzzlebot.cli import main
+
+    assert main(["topology", "--curve", "sinusoidal", "--C", "0.2", "--out", str(tmp_path)]) == 2
+    assert "--C = 0.2: the sinusoidal curve has no jigsaw lock" in capsys.readouterr().err
