@@ -7,7 +7,9 @@ The engine knows nothing of the FEM. A *model* is any object with
     predict(values: dict) -> (n,) predictions, values keyed "effect.param" (missing = the model's baseline),
 
 and optionally `systematic` ((n,) the model's own error, or (draws, n) equally likely draws of it, which
-widen the fitted intervals), `probes()`, `predict_probe(values, probe)`, `describe_probe(probe)` for the
+widen the fitted intervals: the parameters' shift under one known error vector is a bias and is added to
+the 95 % half-width as it is, in quadrature; the shifts of draws are a spread, whose RMS is one sigma and
+enters as 1.96 of it), `probes()`, `predict_probe(values, probe)`, `describe_probe(probe)` for the
 extra measurements that could separate two effects. The docking markers are one such model
 (`models.docking_calibration.DockingMarkerModel`), the gait's slip series another
 (`sim_env.slip_calibration.GaitSlipModel`).
