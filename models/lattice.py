@@ -58,9 +58,13 @@ class LatticeSpec:
         for name in ("H", "L", "t", "kappa"):
             if not getattr(self, name) > 0:
                 raise ParameterError(name, getattr(self, name), "(0, inf)")
-        for name, (lo, hi) in (("h_bounds", self.h_bounds), ("w_bounds", self.w_bounds)):
+        for name, (lo, hi), n, total, what in (("h_bounds", self.h_bounds, self.rows, self.H, "H"),
+                                               ("w_bounds", self.w_bounds, self.cols, self.L, "L")):
             if not 0 < lo <= hi:
                 raise ParameterError(name, (lo, hi), "0 < lower <= upper")
+            if not n * lo <= total <= n * hi:
+                raise ParameterError(name, (lo, hi), f"bounds that {n} variables summing to {what} = {total:g} mm "
+                                     f"can meet: lower <= {total / n:g} <= upper")
 
 
 @dataclass(frozen=True)

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 from shapely.geometry import box
 
+from models.errors import ParameterError
 from models.lattice import (Design, DesignError, LatticeSpec, cell_holes, centrelines, check_design,
                             lattice_region, row_edges)
 
@@ -86,3 +87,11 @@ def test_changing_one_height_moves_only_its_rows():
     assert diff.bounds[1] >= 5.0 - SPEC.t / 2 - 1e-9
     assert diff.area > 1.0
     np.testing.assert_allclose(row_edges(b), [0, 5, 10.5, 15])
+
+
+def test_bounds_no_design_can_meet_are_refused():
+    # Three heights of at least 6 mm cannot sum to 15 mm: no design would pass Eq. 5.
+    with pytest.raises(ParameterError, match=r"h_bounds = \(6, 8\) is invalid; valid range: bounds that 3 variables"):
+        LatticeSpec(h_bounds=(6, 8))
+    with pytest.raises(ParameterError, match="w_bounds"):
+        LatticeSpec(w_bounds=(3.5, 4.5))  # five widths of at most 4.5 mm fall short of 25 mm
