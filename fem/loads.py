@@ -137,7 +137,9 @@ class NodalForce:
 class EdgeTraction:
     """Dead traction, MPa (N per mm^2 of the undeformed edge area: length x thickness), at t = 1.
 
-    nodes: the boundary edges with both ends among these nodes carry the traction.
+    nodes: the boundary edges with both ends among these nodes carry the traction, as the consistent nodal
+    load of each element side (quadratic sides: L/6, 2L/3, L/6), so a uniform traction gives a uniform
+    stress on either element.
     """
 
     nodes: np.ndarray
@@ -147,7 +149,11 @@ class EdgeTraction:
 
 @dataclass(frozen=True)
 class BodyForce:
-    """Force per undeformed volume, N/mm^3, at t = 1. For gravity use `Gravity`."""
+    """Force per undeformed volume, N/mm^3, at t = 1. For gravity use `Gravity`.
+
+    Lumped onto the nodes by `Mesh.lump` (on quadratic elements 1/12 of an element's volume to each corner
+    and 1/4 to each mid node, not the consistent 0 and 1/3): the resultant is exact, its distribution within
+    an element is not."""
 
     force: tuple[float, float]
     ramp: str = "constant"
@@ -155,7 +161,8 @@ class BodyForce:
 
 @dataclass(frozen=True)
 class Gravity:
-    """Gravitational acceleration, mm/s^2, acting on each material's density (default -9810 in y)."""
+    """Gravitational acceleration, mm/s^2, acting on each material's density (default -9810 in y), on the
+    lumped nodal masses (`Mesh.lump`, as `BodyForce`)."""
 
     acceleration: tuple[float, float] = (0.0, -9810.0)
     ramp: str = "constant"
@@ -279,6 +286,26 @@ def edge_lengths(mesh: Mesh, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     return e, np.hypot(d[:, 0], d[:, 1])
 
 
+def _traction_shares(mesh: Mesh, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The nodes of the boundary edges within `nodes` and each one's share of a unit traction, mm (per unit
+    thickness): the consistent load of the element's side, as Abaqus' CPS3 / CPS6 (a linear side's length
+    halved; a quadratic side of length L gives L/6 to each corner and 2L/3 to its mid node).
+
+    A quadratic side is two boundary segments through its mid node; a side with only one of them in
+    `nodes` (its far corner left out) gets that segment's length halved onto its two ends."""
+    edges, length = edge_lengths(mesh, nodes)
+    share = np.repeat(0.5 * length[:, None], 2, axis=1)
+    if mesh.order == 2 and len(edges):
+        is_mid = np.zeros(mesh.n_nodes, bool)
+        is_mid[mesh.triangles[:, 3:]] = True
+        mid_end = is_mid[edges[:, 1]].astype(int)  # which end of each segment is its side's mid node
+        mid = edges[np.arange(len(edges)), mid_end]
+        whole = np.bincount(mid, minlength=mesh.n_nodes)[mid] == 2  # both segments of the side are loaded
+        share[whole, 1 - mid_end[whole]] = length[whole] / 3.0
+        share[whole, mid_end[whole]] = 2.0 * length[whole] / 3.0
+    return edges.ravel(), share.ravel()
+
+
 def _patch_centroid(mesh: Mesh, nodes: np.ndarray) -> np.ndarray:
     """Centroid of a patch: of its boundary line (length-weighted edge midpoints) when every node of it
     is on the boundary, else of its nodes. For a line patch not the nodes' mean: that moves along the
@@ -316,6 +343,12 @@ def build_loads(mesh: Mesh, loads: Sequence[Load], thickness: float, nodal_mass:
         patches.append(idx)
         return len(patches) - 1
 
+    known = (Fixed, Displacement, NodalForce, EdgeTraction, BodyForce, Gravity, RigidPatch, SMAWire)
+    for i, load in enumerate(loads):
+        if not isinstance(load, known):
+            # A nested list, a class instead of an instance, a string: skipping it would solve another problem.
+            raise LoadError(f"loads[{i}] = {load!r} is not a load; valid: instances of "
+                            + ", ".join(k.__name__ for k in known))
     for i, load in enumerate(loads):
         if isinstance(load, RigidPatch):
             add_patch(f"loads[{i}] (RigidPatch)", load.nodes)
@@ -368,13 +401,12 @@ def build_loads(mesh: Mesh, loads: Sequence[Load], thickness: float, nodal_mass:
             _ramp(name, load.ramp)
             idx = _nodes(name, load.nodes, n)
             v = _vector(f"{name}.traction", load.traction)
-            edges, length = edge_lengths(mesh, idx)
-            if not len(edges):
+            ends, share = _traction_shares(mesh, idx)
+            if not len(ends):
                 raise LoadError(f"{name}.nodes contain no boundary edge; valid: two or more adjacent boundary nodes")
             f = forces.setdefault(load.ramp, np.zeros(2 * n))
-            share = np.repeat(0.5 * length * thickness, 2)
             for c in range(2):
-                np.add.at(f, 2 * edges.ravel() + c, share * v[c])
+                np.add.at(f, 2 * ends + c, share * thickness * v[c])
         elif isinstance(load, (BodyForce, Gravity)):
             _ramp(name, load.ramp)
             f = forces.setdefault(load.ramp, np.zeros(2 * n))

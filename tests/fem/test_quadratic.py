@@ -140,3 +140,27 @@ def test_element_gradients_have_the_same_bits_whatever_blas_kernels_the_cpu_gets
             "g, a = barycentric_gradients(m); print(hashlib.sha1(g.tobytes() + a.tobytes()).hexdigest())")
     digests = [python_output(code, extra) for extra in ({}, {"OPENBLAS_CORETYPE": older_blas_kernels})]
     assert len(digests[0]) == 40 and digests[0] == digests[1], digests
+
+
+@pytest.mark.parametrize("order", [1, 2])
+def test_a_uniform_traction_stretches_a_strip_uniformly_on_either_element(order):
+    # A dead uniaxial traction on a neo-Hookean strip has a homogeneous solution, which both elements hold
+    # exactly: every node of the loaded edge moves alike, by the stretch that balances the traction. That
+    # takes the side's consistent load (L/6, 2L/3, L/6 on a quadratic side); halving each of its two
+    # segments onto their ends (L/4, L/2, L/4) moved the edge's nodes by 0.98-1.05 times it on this mesh.
+    mesh = rectangle_mesh(4.0, 2.0, 4, 2)
+    mesh = mesh if order == 1 else mesh.quadratic()
+    mat = NeoHookean()
+    left = mesh.nodes_where(lambda x, y: np.isclose(x, 0))
+    right = mesh.nodes_where(lambda x, y: np.isclose(x, 4.0))
+    corner = mesh.nodes_where(lambda x, y: np.isclose(x, 0) & np.isclose(y, 0))
+    traction = 0.3 * mat.mu  # MPa
+    res = solve(ElasticModel(mesh, mat, 1.0), [Fixed(left, (0,)), Fixed(corner, (1,)),
+                                               EdgeTraction(right, (traction, 0.0))], options=SolverOptions(steps=2))
+    assert res.converged
+    ux = res.displacement[right, 0]
+    # Incompressible plane stress, uniaxial, both other stretches lambda^-1/2: P = mu (lambda - lambda^-2).
+    from scipy.optimize import brentq
+
+    stretch = brentq(lambda s: mat.mu * (s - s**-2) - traction, 1.0, 3.0, xtol=1e-14)
+    np.testing.assert_allclose(ux, 4.0 * (stretch - 1.0), rtol=1e-8)

@@ -280,3 +280,12 @@ def test_commit_is_called_once_per_converged_step():
                 options=SolverOptions(steps=5))
     assert res.converged and res.stats["cuts"] == 0
     assert wall.commits == 5
+
+
+@pytest.mark.parametrize("bad", [[NodalForce(np.array([1]), (0.0, -0.01))], NodalForce, "Fixed"])
+def test_something_that_is_not_a_load_is_refused_not_skipped(bad):
+    # A nested list, a class instead of an instance, a string: skipped, the solve converged to nothing moving.
+    mesh = rectangle_mesh(2.0, 1.0, 2, 1)
+    left = mesh.nodes_where(lambda x, y: np.isclose(x, 0))
+    with pytest.raises(LoadError, match=r"loads\[1\] = .* is not a load; valid: instances of Fixed, Displacement"):
+        solve(ElasticModel(mesh, NeoHookean(), 1.0), [Fixed(left), bad])
