@@ -87,7 +87,24 @@ class Mesh:
             k = int(np.flatnonzero(area < 0)[0])
             raise MeshError(f"triangle {k} (nodes {tri[k].tolist()}) is inverted: signed area {area[k]:.3g} mm^2; "
                             f"valid range is area > 0 (counter-clockwise node order)")
+        unused = np.setdiff1d(np.arange(len(pts)), tri)
+        if len(unused):
+            # An unused node has no stiffness: the solve would fail as "singular matrix" without naming it.
+            raise MeshError(f"points holds {len(unused)} node(s) no triangle uses, the first {unused[:5].tolist()} "
+                            "(e.g. the geometry points of a gmsh file); valid: every node in some triangle "
+                            "(drop them and renumber)")
+        _, first, count = np.unique(np.sort(tri, axis=1), axis=0, return_index=True, return_counts=True)
+        if (count > 1).any():
+            k = int(first[np.flatnonzero(count > 1)[0]])
+            raise MeshError(f"triangle {k} (nodes {tri[k].tolist()}) appears {int(count.max())} times; valid: each "
+                            "triangle once (a repeat doubles its stiffness and hides its sides from the boundary)")
         edges = _boundary_edges(tri) if self.boundary_edges is None else np.asarray(self.boundary_edges, np.int32)
+        for kind, sets in (("node_sets", self.node_sets), ("element_sets", self.element_sets)):
+            for name, v in sets.items():
+                # A boolean mask would become the indices 0 and 1, and floats would be truncated.
+                if not (np.issubdtype(np.asarray(v).dtype, np.integer) or np.asarray(v).size == 0):
+                    raise MeshError(f"{kind}[{name!r}] has dtype {np.asarray(v).dtype}; expected integer indices "
+                                    "(for a boolean mask, np.flatnonzero(mask))")
         node_sets = {k: np.unique(np.asarray(v, dtype=np.int32)) for k, v in self.node_sets.items()}
         node_sets.setdefault("boundary", np.unique(edges).astype(np.int32))
         element_sets = {k: np.unique(np.asarray(v, dtype=np.int32)) for k, v in self.element_sets.items()}

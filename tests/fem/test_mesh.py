@@ -84,6 +84,12 @@ def test_bad_meshes_name_the_input():
         mesh_polygon(Polygon([(0, 0), (1, 1), (1, 0), (0, 1)]), size=0.2)
     with pytest.raises(MeshError, match="node set 'nope'.*valid names"):
         rectangle_mesh(1, 1, 1, 1).nodes("nope")
+    with pytest.raises(MeshError, match=r"1 node\(s\) no triangle uses, the first \[4\]"):
+        Mesh(np.vstack([pts, [5, 5]]), np.array([[0, 1, 2], [1, 3, 2]]))  # a gmsh geometry point, say
+    with pytest.raises(MeshError, match=r"triangle 0 \(nodes \[0, 1, 2\]\) appears 2 times"):
+        Mesh(pts, np.array([[0, 1, 2], [1, 3, 2], [1, 2, 0]]))
+    with pytest.raises(MeshError, match=r"node_sets\['right'\] has dtype bool; expected integer indices"):
+        Mesh(pts, np.array([[0, 1, 2], [1, 3, 2]]), node_sets={"right": pts[:, 0] > 0.5})
 
 
 def test_closed_outline_array_is_accepted():
