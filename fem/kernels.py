@@ -31,6 +31,12 @@ _f64 = wp.float64
 _ZERO = wp.constant(wp.float64(0.0))
 _ONE = wp.constant(wp.float64(1.0))
 _TWO = wp.constant(wp.float64(2.0))
+# Fractions as float64 constants made in Python: inside a kernel, _f64(-2.0 / 3.0) is rounded to float32 first
+# (an error of 2e-8, which left a compressible body under stress at rest).
+_TWO_THIRDS = wp.constant(wp.float64(2.0 / 3.0))
+_FOUR_THIRDS = wp.constant(wp.float64(4.0 / 3.0))
+_TEN_NINTHS = wp.constant(wp.float64(10.0 / 9.0))
+_TWENTY_EIGHT_NINTHS = wp.constant(wp.float64(28.0 / 9.0))
 
 # Plane stress: Newton on the thickness stretch stops at this relative step.
 # Jacobi (PSD projection) stops when off-diagonals are this small relative to the norm.
@@ -72,12 +78,12 @@ def _compressible(c: vec5d, a: wp.float64, j: wp.float64, s: wp.float64):
     i1 = a + s * s
     i2 = j * j + s * s * a
     j3 = j * s
-    p = wp.pow(j3, _f64(-2.0 / 3.0))
-    p1 = _f64(-2.0 / 3.0) * p / j3
-    p2 = _f64(10.0 / 9.0) * p / (j3 * j3)
+    p = wp.pow(j3, -_TWO_THIRDS)
+    p1 = -_TWO_THIRDS * p / j3
+    p2 = _TEN_NINTHS * p / (j3 * j3)
     r = p * p
-    r1 = _f64(-4.0 / 3.0) * r / j3
-    r2 = _f64(28.0 / 9.0) * r / (j3 * j3)
+    r1 = -_FOUR_THIRDS * r / j3
+    r2 = _TWENTY_EIGHT_NINTHS * r / (j3 * j3)
     f, f1, f2 = _poly(c, p * i1 - _f64(3.0))
     k = c[4]
     w = f + c[1] * (r * i2 - _f64(3.0)) + k * (j3 - _ONE) * (j3 - _ONE)

@@ -90,3 +90,15 @@ def test_patch_test_homogeneous_deformation_is_exact(name):
     assert np.abs(res.displacement - exact).max() <= 1e-10
     # and the deformation actually moved the interior (no trivial pass)
     assert np.abs(exact[interior]).max() > 0.5
+
+
+@pytest.mark.parametrize("name", list(MATERIALS))
+def test_every_material_is_free_of_stress_at_rest(name):
+    # The compressible laws' exponents -2/3 and -4/3, written as fractions inside a kernel, were rounded to
+    # float32: a body at rest then carried forces of 1e-8 of its stiffness, and moved by 6e-8 mm unloaded.
+    mesh = rectangle_mesh(3.0, 2.0, 6, 4).quadratic()
+    model = ElasticModel(mesh, MATERIALS[name], 1.0)
+    energy, gradient, _ = model.assemble(mesh.points)
+    scale = model.shear_modulus * 1.0 * 1.0  # N per mm of element size: mu x thickness x length
+    assert abs(energy) <= 1e-14 * scale * 6.0
+    assert np.abs(gradient).max() <= 1e-13 * scale, np.abs(gradient).max() / scale
