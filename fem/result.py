@@ -30,8 +30,12 @@ class Result:
     mesh: the undeformed mesh.
     times: (k + 1,) pseudo-times t in [0, 1] of the stored states, starting at 0; for a solve from an
         initial state at t0 (`solve(initial=...)`), at t0 with that state, then t0 again with its equilibrium.
+        The state at t = 0 is the undeformed body: an equilibrium only if no load acts at t = 0 (a
+        "constant" ramp, the default of Gravity and BodyForce, does; its reactions there are those of
+        the undeformed body, not of a balanced state).
     displacements: (k + 1, n, 2) node displacements, mm, one per stored state.
-    energies: (k + 1,) total potential, N mm (strain energy minus work of dead loads plus the extra potentials).
+    energies: (k + 1,) total potential, N mm (strain energy minus work of dead loads plus the SMA wires'
+        potential, F times the distance between their patches' centroids, plus the extra potentials).
     strain_energies: (k + 1,) strain energy alone, N mm.
     reactions: (k + 1, n, 2) nodal reaction forces at constrained DOFs, N (zero elsewhere).
     iterations: (k,) Newton iterations spent to reach each stored state (cut steps included).

@@ -84,8 +84,9 @@ class SolverOptions:
 
     steps: load steps, equal in pseudo-time, over t in [0, 1].
     max_iterations: Newton iterations per (sub)step.
-    rtol: convergence when the residual norm (N) is below rtol times the
-        larger of the residual at the start of the step and the dead load.
+    rtol: convergence when the unknowns' residual norm (N) is below rtol times
+        the force scale at that load: the larger of the internal forces
+        (reactions included) and the applied loads, or a round-off floor.
     max_cuts: how many times a failing step may be halved.
     linear_solver: "qdldl" (LDL', symbolic analysis reused) or "splu".
     time_step: s per load step; adds the inertia term (lumped mass) when set.
@@ -130,13 +131,22 @@ class SolverOptions:
     max_seconds: float | None = None
 
     def __post_init__(self):
+        for name in ("steps", "max_iterations", "max_cuts", "stabilize_after", "stabilize_iterations",
+                     "lag_iterations"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+                raise ValueError(f"SolverOptions.{name} = {value!r} is outside the valid range: an integer")
         checks = [
             ("steps", self.steps, self.steps >= 1, "[1, inf)"),
             ("max_iterations", self.max_iterations, self.max_iterations >= 1, "[1, inf)"),
             ("rtol", self.rtol, 0 < self.rtol < 1, "(0, 1)"),
             ("max_cuts", self.max_cuts, self.max_cuts >= 0, "[0, inf)"),
             ("linear_solver", self.linear_solver, self.linear_solver in LINEAR_SOLVERS, str(LINEAR_SOLVERS)),
-            ("time_step", self.time_step, self.time_step is None or self.time_step > 0, "None or (0, inf) s"),
+            ("time_step", self.time_step, self.time_step is None or 0 < self.time_step < np.inf,
+             "None or (0, inf) s"),
+            ("stabilize_after", self.stabilize_after, self.stabilize_after >= 1, "[1, inf)"),
+            ("stabilize_damping", self.stabilize_damping, 0 < self.stabilize_damping < np.inf, "(0, inf)"),
+            ("stabilize_iterations", self.stabilize_iterations, self.stabilize_iterations >= 1, "[1, inf)"),
             ("projection", self.projection, self.projection in ("auto", "always", "never"),
              "('auto', 'always', 'never')"),
             ("line_search_min", self.line_search_min, 0 < self.line_search_min < 1, "(0, 1)"),

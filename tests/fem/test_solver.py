@@ -187,6 +187,10 @@ def test_bad_input_names_the_input_value_and_range():
         solve(model, [Fixed([0, 3]), SMAWire([1], [5], -1.0)])
     with pytest.raises(ValueError, match=r"SolverOptions.steps = 0 .*\[1, inf\)"):
         SolverOptions(steps=0)
+    for bad, words in ((dict(steps=2.5), r"steps = 2.5 .*an integer"), (dict(time_step=np.inf), "time_step = inf"),
+                       (dict(stabilize_damping=-1.0), r"stabilize_damping = -1.0 .*\(0, inf\)")):
+        with pytest.raises(ValueError, match=rf"SolverOptions.{words}"):
+            SolverOptions(**bad)
 
 
 def test_inertia_term_is_implicit_euler_and_vanishes_for_long_steps():
