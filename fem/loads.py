@@ -374,7 +374,7 @@ def build_loads(mesh: Mesh, loads: Sequence[Load], thickness: float, nodal_mass:
         name = f"loads[{i}] ({type(load).__name__})"
         if isinstance(load, (Fixed, Displacement)):
             idx = _nodes(name, load.nodes, n)
-            comps = tuple(load.components)
+            comps = tuple(load.components) if np.ndim(load.components) == 1 else ()
             if not comps or any(c not in (0, 1) for c in comps) or len(set(comps)) != len(comps):
                 raise LoadError(f"{name}.components = {load.components!r}; valid: a non-empty subset of (0, 1)")
             # A constraint on a node of a rigid patch constrains the whole patch.

@@ -181,6 +181,8 @@ def test_bad_input_names_the_input_value_and_range():
         solve(model, [Fixed([0, 3]), NodalForce([99], (1.0, 0.0))])
     with pytest.raises(LoadError, match=r"components"):
         solve(model, [Fixed([0], components=(2,))])
+    with pytest.raises(LoadError, match=r"components = 0; valid: a non-empty subset of \(0, 1\)"):
+        solve(model, [Fixed([0], 0)])  # (0,) meant; a bare TypeError before
     with pytest.raises(LoadError, match=r"ramp = 'cubic'"):
         solve(model, [Fixed([0, 3]), NodalForce([5], (1.0, 0.0), ramp="cubic")])
     with pytest.raises(LoadError, match=r"force = -1.0 .*\[0, inf\)"):
