@@ -331,18 +331,24 @@ def _tuples(value):
 
 
 def summary(sim: Simulation) -> dict:
-    """The numbers of one simulation, JSON-ready."""
+    """The numbers of one simulation, JSON-ready. Those of the last load step (objective, clearance, tab
+    width, tip and markers) are None when the solve did not reach it: the last converged step is another
+    load (`final_load_fraction`), and its clearance read as the design's would mislead."""
     r = sim.result
+
+    def reached(value):
+        return value if r.converged else None
+
     return {
         "position": sim.mechanism.tab.position,
         "design": str(sim.mechanism.design),
-        "objective": sim.objective if r.converged else None,
-        "clearance_mm": sim.clearance,
-        "max_tab_width_mm": sim.max_width,
+        "objective": reached(sim.objective),
+        "clearance_mm": reached(sim.clearance),
+        "max_tab_width_mm": reached(sim.max_width),
         "undeformed_tab_width_mm": float(np.ptp(sim.mechanism.tab.outline[:, 0])),
         "female_neck_width_mm": sim.mechanism.tab.female_neck_width,
-        "tip_inward_mm": sim.tip_inward,
-        "marker_u_mm": sim.marker_u,
+        "tip_inward_mm": reached(sim.tip_inward),
+        "marker_u_mm": reached(sim.marker_u),
         "u_des_mm": sim.mechanism.u_des,
         "wire_forces_n": sim.forces,
         "wire_lengths_mm": sim.mechanism.wire_lengths,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import logging
 
 HELP = "simulate the docking mechanism of a design at a position (objective, clearance, PNG, VTU)"
 
@@ -146,4 +147,7 @@ def run(args: argparse.Namespace) -> dict:
     result["files"] = [str(f) for f in files]
     files.append(write_json_atomic(out / f"simulate_{args.position}.json", result))
     result["files"] = [str(f) for f in files]
+    if not result["converged"]:  # the files hold what was reached; a script must still tell it from a result
+        logging.getLogger("puzzlebot").error("the solve did not reach the full current: %s", result["status"])
+        result["_exit_code"] = 1
     return result

@@ -324,6 +324,24 @@ def test_a_solve_started_from_a_solution_keeps_it_and_one_from_another_mesh_find
         simulate(Design.uniform(), "lower", frictionless, start=sim)
 
 
+def test_a_solve_that_stops_short_exits_1_and_reports_nothing_of_the_full_current(tmp_path, capsys, monkeypatch):
+    # A budget too short for one Newton iteration: the solve stops at t = 0. What it reached is written, but
+    # the numbers of the last load step are null and the exit code tells a script it failed.
+    import json
+
+    import fem
+    from puzzlebot.cli import main
+
+    real = fem.solve
+    monkeypatch.setattr(fem, "solve", lambda model, loads, potentials=(), options=fem.SolverOptions(), initial=None:
+                        real(model, loads, potentials, replace(options, max_seconds=1e-6), initial))
+    assert main(["simulate", "--position", "upper", "--mesh-size", "1.6", "--out", str(tmp_path), "--json"]) == 1
+    out = json.loads(capsys.readouterr().out)
+    assert out["converged"] is False and out["status"].startswith("failed: time budget")
+    assert out["objective"] is None and out["clearance_mm"] is None and out["max_tab_width_mm"] is None
+    assert json.loads((tmp_path / "simulate_upper.json").read_text())["converged"] is False
+
+
 def test_simulate_cli_contract_and_its_spreads(tmp_path, capsys):
     import json
 
