@@ -8,7 +8,7 @@ import logging
 import os
 import platform
 import sys
-import tempfile
+import uuid
 from pathlib import Path
 from typing import Any
 
@@ -115,7 +115,10 @@ def write_json_atomic(path: str | os.PathLike, obj: Any) -> Path:
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    # Not mkstemp: it makes the file for its owner alone (0600), and the rename keeps that. Created with
+    # 0666 the file gets the umask's mode, as the PNG and VTU beside it do.
+    tmp = path.parent / f".{path.name}.{os.getpid()}.{uuid.uuid4().hex}.tmp"
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
     try:
         with os.fdopen(fd, "w") as fh:
             fh.write(dumps(obj, indent=1))

@@ -143,3 +143,22 @@ def test_the_full_demo_calls_calibrate_with_every_option_its_cli_has(tmp_path, m
         cli = build_parser().parse_args(["calibrate", action, *required[action]])
         missing = set(vars(cli)) - set(vars(ns)) - {"command", "verbose", "_run"}  # the top-level parser's
         assert not missing, (action, missing)
+
+
+def test_result_files_get_the_mode_the_umask_gives_every_file(tmp_path):
+    # mkstemp's 0600 had made every JSON result unreadable to colleagues beside readable PNGs and VTUs.
+    import os
+
+    from puzzlebot.io import write_json_atomic
+
+    previous = os.umask(0o022)
+    try:
+        for umask, mode in ((0o022, 0o644), (0o077, 0o600)):
+            os.umask(umask)
+            path = write_json_atomic(tmp_path / f"r{umask:o}.json", {"objective": 1.0})
+            assert path.stat().st_mode & 0o777 == mode and (tmp_path / "x.png").touch() is None
+            assert (tmp_path / "x.png").stat().st_mode & 0o777 == mode
+            (tmp_path / "x.png").unlink()
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["r22.json", "r77.json"]  # no temporary left
+    finally:
+        os.umask(previous)
