@@ -344,7 +344,11 @@ def mesh_polygon(geometry, size: float, regions: Mapping[str, BaseGeometry] | No
     if holes:
         spec["holes"] = np.array(holes)
     max_area = np.sqrt(3.0) / 4.0 * size**2
-    out = _triangle.triangulate(spec, f"pq{min_angle:g}a{max_area:.17g}Q")
+    # Triangle reads the area bound's digits and point only: an exponent ("9.7e-05", which .17g writes below
+    # 1e-4) ends the number, and the bound was silently dropped for sizes below 0.0152 mm. Positional digits
+    # that round-trip give the same double.
+    area = np.format_float_positional(max_area, unique=True, trim="-")
+    out = _triangle.triangulate(spec, f"pq{min_angle:g}a{area}Q")
     for _ in range(_REFINE_PASSES if size_at is not None else 0):
         cen = out["vertices"][out["triangles"]].mean(axis=1)
         edge = np.minimum(size, np.asarray(size_at(cen), dtype=np.float64))

@@ -167,3 +167,12 @@ def test_a_size_field_grades_the_mesh_towards_a_point_and_keeps_the_geometry():
     assert _angles(graded).min() > 29.9  # the quality bound holds through the refinement
     with pytest.raises(MeshError, match="size_at gave -1"):
         mesh_polygon(poly, 0.5, size_at=lambda p: np.full(len(p), -1.0))
+
+
+@pytest.mark.parametrize("size", [0.05, 0.016, 0.015, 0.004])
+def test_a_small_element_size_is_the_size_the_mesh_gets(size):
+    # Below 0.0152 mm the area bound was written with an exponent, which Triangle reads as no bound: 4 nodes.
+    mesh = mesh_polygon(box(0, 0, 0.2, 0.2), size)
+    edges = np.concatenate([mesh.triangles[:, [0, 1]], mesh.triangles[:, [1, 2]], mesh.triangles[:, [2, 0]]])
+    lengths = np.linalg.norm(mesh.points[edges[:, 1]] - mesh.points[edges[:, 0]], axis=1)
+    assert 0.5 * size < np.median(lengths) < 1.5 * size, (size, np.median(lengths))
