@@ -50,9 +50,18 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _output_dir(text: str) -> Path:
+    # Refused here, before any work: the command would otherwise meet the file only when it writes, after its
+    # solves, and die with a FileExistsError traceback.
+    path = Path(text)
+    if path.exists() and not path.is_dir():
+        raise argparse.ArgumentTypeError(f"--out {text} is a file; valid: a directory (made if missing)")
+    return path
+
+
 def add_output_arguments(parser: argparse.ArgumentParser, default_out: str) -> None:
     """The `--out DIR` and `--json` pair shared by every computing command."""
-    parser.add_argument("--out", type=Path, default=Path(default_out),
+    parser.add_argument("--out", type=_output_dir, default=Path(default_out),
                         help=f"directory for the files written (default: {default_out})")
     parser.add_argument("--json", action="store_true",
                         help="print one JSON object on stdout and nothing else there")

@@ -162,3 +162,14 @@ def test_result_files_get_the_mode_the_umask_gives_every_file(tmp_path):
         assert sorted(p.name for p in tmp_path.iterdir()) == ["r22.json", "r77.json"]  # no temporary left
     finally:
         os.umask(previous)
+
+
+@pytest.mark.parametrize("command", [["topology"], ["simulate"], ["demo", "--quick"], ["optimize"]])
+def test_an_output_directory_that_is_a_file_is_refused_before_any_work(tmp_path, capsys, command):
+    from puzzlebot.cli import main
+
+    (tmp_path / "taken").write_text("")
+    with pytest.raises(SystemExit) as exit_:
+        main([*command, "--out", str(tmp_path / "taken")])
+    assert exit_.value.code == 2
+    assert f"--out {tmp_path / 'taken'} is a file; valid: a directory" in capsys.readouterr().err
