@@ -83,6 +83,18 @@ def run(args: argparse.Namespace) -> dict:
     from models.docking_calibration import DockingMarkerModel, synthesize
     from puzzlebot.io import write_json_atomic
 
+    from puzzlebot.cli import UsageError
+
+    # The sweep's options are read before the timed diagnose: a typo must not cost its minutes first.
+    names = args.effects.split(",") if args.effects else list(REALISTIC)
+    unknown = [n for n in names if n not in REALISTIC]
+    if unknown:
+        raise UsageError(f"--effects: {unknown[0]!r} is not an effect of the sweep; valid: {', '.join(REALISTIC)}")
+    try:
+        currents = (tuple(float(c) for c in args.currents.split(",")) if args.currents
+                    else docking_calibration.SWEEP_CURRENTS)
+    except ValueError:
+        raise UsageError(f"--currents {args.currents!r}: valid: comma-separated currents, A") from None
     timed_noise = TIMED_NOISE if args.noise_mm is None else args.noise_mm
     data = synthesize(REALISTIC["beam_thickness"], noise_mm=timed_noise, seed=1)
     docking_calibration._solve.cache_clear()
@@ -95,9 +107,6 @@ def run(args: argparse.Namespace) -> dict:
               "levels": len(data.currents), "effects": len(diag["ranking"]),
               "model_evaluations": diag["model_evaluations"], "verdict": diag["verdict"]}
     if not args.no_sweep:
-        names = args.effects.split(",") if args.effects else list(REALISTIC)
-        currents = (tuple(float(c) for c in args.currents.split(",")) if args.currents
-                    else docking_calibration.SWEEP_CURRENTS)
         result["sweep_currents"] = list(currents)
         noise = SWEEP_NOISE if args.noise_mm is None else args.noise_mm
         result["sweep_noise_mm"] = noise

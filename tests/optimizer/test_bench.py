@@ -1,4 +1,4 @@
-"""`puzzlebot bench optimizer` at smoke size: the JSON contract and the figure."""
+"""`puzzlebot bench optimizer` at smoke size: the JSON contract and the figure; `bench calibration`'s options."""
 
 import json
 
@@ -31,3 +31,15 @@ def test_bench_rejects_an_unknown_objective(tmp_path, capsys):
     argv = ["bench", "optimizer", "--seeds", "1", "--objectives", "sphere", "--out", str(tmp_path)]
     assert main(argv) == 2
     assert "objective = 'sphere' is not one of" in capsys.readouterr().err
+
+
+def test_bench_calibration_refuses_an_unknown_effect_before_its_timed_diagnose(tmp_path, capsys, monkeypatch):
+    # The timed diagnose takes minutes: a typo in the sweep's options must be refused before it.
+    import models.docking_calibration
+
+    def no_solve(*args, **kwargs):
+        raise AssertionError("the bench solved before it read its options")
+
+    monkeypatch.setattr(models.docking_calibration, "synthesize", no_solve)
+    assert main(["bench", "calibration", "--effects", "beam_thicknes", "--out", str(tmp_path)]) == 2
+    assert "--effects: 'beam_thicknes' is not an effect of the sweep; valid: beam_thickness" in capsys.readouterr().err
