@@ -47,7 +47,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--skip-executor-timings", action="store_true",
                         help="do not time the serial, process-pool and Dask executors")
     parser.add_argument("--objectives", nargs="+", default=None,
-                        help="objectives to run (default: the synthetic suite, and docking if available)")
+                        help="objectives to run (default: the synthetic suite, and docking if available: "
+                             "7 methods x --docking-seeds x 256 docking solves, about 15 hours on two cores at "
+                             "10 s a solve; --objectives quadratic rastrigin rosenbrock runs in minutes)")
 
 
 def run(args: argparse.Namespace) -> dict:
@@ -69,6 +71,15 @@ def run(args: argparse.Namespace) -> dict:
             notes.append(f"docking skipped: {DOCKING_MISSING}")
     for name in names:
         make_objective(name, constraints=constraints)  # rejects unknown names before any run
+    if "docking" in names:
+        import logging
+
+        n_methods = 3 + len(METHODS)  # the paper's search in its three variants, and the baselines
+        solves = n_methods * args.docking_seeds * BUDGET
+        logging.getLogger("puzzlebot").warning(
+            "bench optimizer: %d docking solves (%d methods x %d seeds x %d), hours at about 10 s a solve; "
+            "--objectives quadratic rastrigin rosenbrock for the synthetic suite alone",
+            solves, n_methods, args.docking_seeds, BUDGET)
 
     def paper(config):
         def fn(f, c, budget, seed):
