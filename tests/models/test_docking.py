@@ -188,11 +188,12 @@ def test_localized_sma_force_narrows_the_tab_far_more_than_the_same_force_spread
     """Paper section I/III: the structure buckles under localized forces and barely deforms under distributed ones.
 
     Measured as the change of the tab's largest width (what undocking needs), at the default resolution with
-    the paper's self-contact friction (2026-12-18, contact through the mid nodes): the SMA narrows it by
-    6.38 mm (upper) and 8.02 mm (lower); the same total force spread over the sides changes it by 1.04 and
-    1.78 mm, and outward (the free-end corners flare while the sides bow in): ratios 6.1 and 4.5
-    (frictionless: 6.54 / 0.86 and 8.04 / 1.83 mm, ratios 7.6 and 4.4; with contact on the corner chords
-    the ratios were 12.0 and 4.4).
+    the paper's self-contact friction (2026-12-22, model revision 5, the spread force as the sides' consistent
+    load): the SMA narrows it by 6.41 mm (upper) and 8.03 mm (lower); the same total force spread over the
+    sides changes it by 1.55 and 1.79 mm, and outward (the free-end corners flare while the sides bow in):
+    ratios 4.1 and 4.5. (2026-12-18, with the spread force lumped at the quadratic sides' nodes: 6.38 / 1.04
+    and 8.02 / 1.78 mm, ratios 6.1 and 4.5; frictionless 7.6 and 4.4; with contact on the corner chords
+    12.0 and 4.4.)
     """
     sma, spread = solved(position, params=DockingParams()), solved(position, "distributed", DockingParams())
     assert sma.result.converged and spread.result.converged
