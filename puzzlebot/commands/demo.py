@@ -3,6 +3,14 @@
 Stages run in order; each gets its own folder under --out and returns a
 summary dict. A stage that fails is reported with its reason, the stages that
 do not depend on it still run, and the exit code says whether all succeeded.
+A stage whose FEM solve did not converge, or whose search had no successful
+evaluation, has failed (`StageFailed`): its rows of the report's table say so
+rather than show numbers of an unloaded tab.
+
+The demo is a fixed pipeline, not a run to continue: each run starts afresh,
+and a rerun into the same --out replaces the files of the earlier one (the
+optimisation stage removes its old run logs first). `puzzlebot optimize
+--resume` continues a search.
 """
 
 from __future__ import annotations
@@ -14,10 +22,13 @@ import time
 import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Collection
 
 HELP = ("run the whole pipeline (topology, docking, optimisation, calibration, gait) and write a report next to "
         "the paper's numbers")
+EPILOG = ("Each run starts afresh: a rerun into the same --out replaces the earlier run's files, the optimisation "
+          "stage's run logs included. To continue a search, use `puzzlebot optimize --resume`.")
+POSITIONS = ("upper", "lower")
 
 log = logging.getLogger("puzzlebot.demo")
 
@@ -28,6 +39,19 @@ class Stage:
     run: Callable[[argparse.Namespace, Path, dict], dict]
     """(args, stage folder, results of earlier stages) -> summary."""
     needs: tuple[str, ...] = field(default=())
+
+
+class StageFailed(RuntimeError):
+    """A stage ran without error but has no result: a solve did not converge, or no evaluation succeeded."""
+
+
+def _check_converged(sims: dict) -> None:
+    """Raise StageFailed naming each position (key) whose simulation did not converge, with its status."""
+    from models.docking import summary
+
+    failed = {p: summary(sim)["status"] for p, sim in sims.items() if not sim.result.converged}
+    if failed:
+        raise StageFailed("; ".join(f"{p} solve {status}" for p, status in failed.items()))
 
 
 def _topology(args: argparse.Namespace, out: Path, done: dict) -> dict:
@@ -46,7 +70,8 @@ def _docking(args: argparse.Namespace, out: Path, done: dict) -> dict:
     params = DockingParams()
     if args.quick:
         params = coarse(params)
-    sims = {p: simulate(Design.uniform(), p, params) for p in ("upper", "lower")}
+    sims = {p: simulate(Design.uniform(), p, params) for p in POSITIONS}
+    _check_converged(sims)
     files = [plot_mechanism(sim, out / f"mechanism_{p}.png") for p, sim in sims.items()]
     return {"positions": {p: summary(sim) for p, sim in sims.items()},
             "clearances": pair_clearances(sims["upper"], sims["lower"]),
@@ -54,7 +79,8 @@ def _docking(args: argparse.Namespace, out: Path, done: dict) -> dict:
 
 
 def _optimize(args: argparse.Namespace, out: Path, done: dict) -> dict:
-    """The paper's random search on both positions (a reduced budget; the paper's is 4 x 64)."""
+    """The paper's random search on both positions (a reduced budget; the paper's is 4 x 64), each with a
+    fresh run log: the old logs are removed first, so that a rerun into the same folder starts afresh."""
     import functools
 
     from models.docking import DockingParams, coarse, evaluate, mesh_spread, pair_clearances, simulate
@@ -70,15 +96,22 @@ def _optimize(args: argparse.Namespace, out: Path, done: dict) -> dict:
                                 population=4)
     constraints = paper_constraints()
     best, sims = {}, {}
+    for position in POSITIONS:  # both first: a stale lower log must not outlive a failed upper search
+        (out / f"{position}.jsonl").unlink(missing_ok=True)
     executor = ProcessExecutor(2)  # one pool for both positions, shut down when done
     try:
-        for position in ("upper", "lower"):
+        for position in POSITIONS:
             res = minimize(functools.partial(evaluate, position=position, params=params), constraints, config,
                            seed=0, executor=executor, log_path=out / f"{position}.jsonl")
+            if res.failed == res.evaluations:  # best_x is then X0, which failed too
+                reason = (res.failures[0]["reason"].splitlines() or [""])[0]
+                raise StageFailed(f"{position}: no evaluation succeeded: all {res.evaluations} failed (the first: "
+                                  f"{reason})")
             best[position] = {"best_x": res.best_x, "best_value": res.best_value,
                               "best_by_generation": res.best_by_generation, "evaluations": res.evaluations}
             design = Design.from_vector(res.best_x)
             sims[position] = simulate(design, position, params)
+            _check_converged({position: sims[position]})  # its clearances go into the report
             # How much of the best objective the mesh decides: designs closer than this are not ranked.
             spread = mesh_spread(design, position, params, solved=sims[position])
             best[position]["mesh_spread"] = spread["relative_spread"]
@@ -182,9 +215,10 @@ def _count(groups: list) -> str:
     return "1 state" if len(groups) == 1 else f"{len(groups)} states"
 
 
-def paper_table(done: dict) -> list[dict]:
-    """The paper's results (NOTES.md section 5) next to this run's numbers, where a stage produced them."""
-    dock = done.get("optimize", done.get("docking", {})).get("clearances", {})
+def paper_table(done: dict, failed: Collection[str] = ()) -> list[dict]:
+    """The paper's results (NOTES.md section 5) next to this run's numbers, where a stage produced them
+    (`done`: stage name -> result); "failed" in the rows of the stages in `failed` (failed or skipped)."""
+    dock = done.get("optimize", {}).get("clearances", {})
     cal = done.get("calibrate", {}).get("compare", {})
     gait = done.get("gait", {}).get("scenarios", {})
     opt = done.get("optimize", {}).get("positions", {})
@@ -197,18 +231,21 @@ def paper_table(done: dict) -> list[dict]:
     spread_text += "; at half the element size, best / X0: " + ", ".join(
         f"{p} {_value(r.get('half_mesh_best'))} / {_value(r.get('half_mesh_x0'))}" for p, r in opt.items()) \
         if opt else ""
-    rows = [
-        ("model vs specimen, mean marker displacement error (6 markers), mm", 0.2949, cal.get("mean_error_mm")),
-        ("minimum docking clearance, upper male into lower female, mm", 1.3, dock.get("upper_into_lower_mm")),
-        ("minimum docking clearance, lower male into upper female, mm", 4.9, dock.get("lower_into_upper_mm")),
-        ("best objective by generation (Eq. 4, mm^2), upper / lower", "Fig. 6 (curves, no table)",
+    rows = [  # quantity, the paper's value, the stage that gives this run's, this run's
+        ("model vs specimen, mean marker displacement error (6 markers), mm", 0.2949, "calibrate",
+         cal.get("mean_error_mm")),
+        ("minimum docking clearance, upper male into lower female, mm", 1.3, "optimize",
+         dock.get("upper_into_lower_mm")),
+        ("minimum docking clearance, lower male into upper female, mm", 4.9, "optimize",
+         dock.get("lower_into_upper_mm")),
+        ("best objective by generation (Eq. 4, mm^2), upper / lower", "Fig. 6 (curves, no table)", "optimize",
          f"upper {best['upper']}, lower {best['lower']}{spread_text}" if best else None),
         ("two modules, both actuated, 120 rotation-gait cycles", "outer positions slipped about halfway; inner held",
-         _gait_row(gait.get("collective"))),
+         "gait", _gait_row(gait.get("collective"))),
         ("two modules, one actuated", "one outer position broke after 32 cycles on average; the other 3 held",
-         _gait_row(gait.get("single"))),
+         "gait", _gait_row(gait.get("single"))),
     ]
-    return [{"quantity": q, "paper": p, "this_run": t} for q, p, t in rows]
+    return [{"quantity": q, "paper": p, "this_run": "failed" if stage in failed else t} for q, p, stage, t in rows]
 
 
 def write_report(out: Path, stages: list[dict], table: list[dict]) -> Path:
@@ -219,9 +256,10 @@ def write_report(out: Path, stages: list[dict], table: list[dict]) -> Path:
         this = row["this_run"]
         this = "not run" if this is None else (f"{this:.3g}" if isinstance(this, float) else str(this))
         lines.append(f"| {row['quantity']} | {row['paper']} | {this} |")
-    lines += ["", "The clearances are those of the best designs of the optimisation stage (of the uniform",
-              "design X0 if it did not run); the paper's are for its optimised designs. The marker error",
-              "is the nominal model against a generated specimen whose beams are 0.1 mm thicker.",
+    lines += ["", "'failed' stands where the stage that gives a row failed or was skipped (see Stages).",
+              "The clearances are those of the best designs of the optimisation stage, as the paper's",
+              "are for its optimised designs. The marker error is the nominal model against a",
+              "generated specimen whose beams are 0.1 mm thicker.",
               "Each best-by-generation entry is the best of that generation's new candidates. The mesh",
               "spread of a best design is its objective's (max - min) / value at 0.975 / 1 / 1.025 x the",
               "element size: designs closer than that are not ranked by the model (`docs/docking.md`).",
@@ -256,6 +294,7 @@ def write_report(out: Path, stages: list[dict], table: list[dict]) -> Path:
 def add_arguments(p: argparse.ArgumentParser) -> None:
     from puzzlebot.cli import add_output_arguments
 
+    p.epilog = EPILOG
     p.add_argument("--quick", action="store_true", help="coarser meshes, fewer evaluations and cycles")
     add_output_arguments(p, default_out="runs/demo")
 
@@ -288,7 +327,7 @@ def run(args: argparse.Namespace) -> dict:
         entry["seconds"] = time.perf_counter() - t0
         log.info("stage %s: %s in %.1f s", stage.name, "ok" if entry["ok"] else "FAILED", entry["seconds"])
         stages.append(entry)
-    table = paper_table(done)
+    table = paper_table(done, failed=[s["name"] for s in stages if not s["ok"]])
     summary = {"stages": stages, "paper_table": table, "ok": all(s["ok"] for s in stages),
                "software": software_record()}
     report = write_report(out, stages, table)
