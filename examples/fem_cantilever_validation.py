@@ -6,8 +6,10 @@ stress, E = 3 mu), clamped at x = 0, a small shear traction on its free end
 P L^3 / (3 E I) + P L / (k G A), k = 5/6. The docking lattice deforms by
 bending of beams of this slenderness, which is why the docking model uses
 quadratic triangles: linear ones lock in bending (they reach about 65 % of
-the reference with two elements across), quadratic ones are within 1 % with
-one. The run prints and plots deflection / reference against elements across.
+the reference with two elements across), quadratic ones are 1.15 % off with
+one and under 0.5 % with two or more. The run prints and plots deflection /
+reference against elements across, and checks that every quadratic mesh is
+within TOLERANCE (1.5 %) of the reference.
 
     python3 examples/fem_cantilever_validation.py --out runs/example-cantilever [--smoke]
 """
@@ -23,6 +25,7 @@ import numpy as np
 from fem import EdgeTraction, ElasticModel, Fixed, NeoHookean, SolverOptions, rectangle_mesh, solve
 
 LENGTH, HEIGHT = 20.0, 1.0  # mm
+TOLERANCE = 0.015  # of the reference; quadratic triangles, one element across: 0.9885
 
 
 def tip_ratio(across: int, order: int) -> tuple[float, int]:
@@ -74,8 +77,8 @@ def main(argv=None):
     fig.savefig(args.out / "cantilever.png", dpi=110)
     (args.out / "cantilever.json").write_text(json.dumps(rows, indent=1))
     quadratic = [x["tip_over_timoshenko"] for x in rows if x["order"] == 2]
-    if not all(abs(r - 1.0) < 0.02 for r in quadratic):
-        raise SystemExit(f"quadratic triangles off Timoshenko by more than 2 %: {quadratic}")
+    if not all(abs(r - 1.0) < TOLERANCE for r in quadratic):
+        raise SystemExit(f"quadratic triangles off Timoshenko by more than {TOLERANCE:.1%}: {quadratic}")
 
 
 if __name__ == "__main__":

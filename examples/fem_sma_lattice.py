@@ -5,9 +5,11 @@ the lattice (H = 15 mm, L = 25 mm, beams 0.95 mm, bow-tie cells with apexes
 pushed in by h / 4) sits on a fixed base; a rigid shell on top; two wires, one
 per row of side patches, pull the left and right sides together with a
 smooth-step ramp. Dragon Skin 10, incompressible Neo-Hookean, plane stress,
-5 mm out of plane. No reference value: the run checks that the wires contract
-the tab and that the patches and the shell stay rigid. Self-contact is left
-out here, so the wire force stays below the point where beams touch.
+5 mm out of plane. No reference value: the run checks that the solve
+converges, that each wire draws its two side patches together, and that the
+four patches and the shell stay rigid (each moves as one body: its nodes'
+displacements differ by less than RIGID_TOL). Self-contact is left out here,
+so the wire force stays below the point where beams touch.
 
     python3 examples/fem_sma_lattice.py --out runs/fem-sma-lattice [--smoke]
 """
@@ -23,6 +25,8 @@ from shapely.geometry import LineString, box
 
 from fem import ElasticModel, Fixed, NeoHookean, RigidPatch, SMAWire, SolverOptions, mesh_polygon, solve
 from fem.io import plot_deformed, write_result
+
+RIGID_TOL = 1e-9  # mm: the spread of a rigid part's node displacements (they are one unknown, up to rounding)
 
 
 def lattice(heights=(5.0, 5.0, 5.0), widths=(5.0,) * 5, beam=0.95, kappa=0.25):
@@ -68,13 +72,23 @@ def main(argv=None) -> dict:
     files = [plot_deformed(args.out / "deformed.png", mesh, res.displacement, title="SMA wires on the lattice")]
     files += write_result(args.out / "vtu", res)
     u = res.displacement
-    contraction = (u[mesh.nodes("left1")][:, 0].mean() - u[mesh.nodes("right1")][:, 0].mean())
-    summary = {**res.summary(), "dofs": 2 * mesh.n_nodes, "row1_contraction_mm": contraction,
-               "shell_rigid": bool(np.ptp(u[mesh.nodes("shell")], axis=0).max() < 1e-9),
-               "files": [str(f) for f in files]}
+    # How much closer each wire drew its patches, and how far each rigid part's nodes moved apart, mm.
+    contraction = {row: u[mesh.nodes(f"left{row}")][:, 0].mean() - u[mesh.nodes(f"right{row}")][:, 0].mean()
+                   for row in (1, 2)}
+    spread = {name: float(np.ptp(u[mesh.nodes(name)], axis=0).max()) for name in ("shell", *patches)}
+    summary = {**res.summary(), "dofs": 2 * mesh.n_nodes,
+               **{f"row{row}_contraction_mm": c for row, c in contraction.items()},
+               "shell_rigid": spread["shell"] < RIGID_TOL, "rigid_spread_mm": spread, "files": [str(f) for f in files]}
     for key, value in summary.items():
         if not isinstance(value, list):
             print(f"{key}: {value}")
+    if not res.converged:
+        raise SystemExit(f"the solve failed: {res.reason} at t = {res.failed_time}")
+    if not all(c > 0 for c in contraction.values()):
+        raise SystemExit(f"a wire did not contract the tab: side patches drawn together by {contraction} mm")
+    if not all(s < RIGID_TOL for s in spread.values()):
+        raise SystemExit(f"a rigid part deformed: its node displacements spread by {spread} mm, "
+                         f"valid: below {RIGID_TOL} mm")
     return summary
 
 
