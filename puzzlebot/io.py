@@ -108,7 +108,12 @@ def dumps(obj: Any, **kw) -> str:
 
 
 def write_json_atomic(path: str | os.PathLike, obj: Any) -> Path:
-    """Write `obj` as JSON to `path` through a temporary file and a rename.
+    """Write `obj` as JSON to `path` atomically (`write_text_atomic`)."""
+    return write_text_atomic(path, dumps(obj, indent=1))
+
+
+def write_text_atomic(path: str | os.PathLike, text: str) -> Path:
+    """Write `text` to `path` through a temporary file and a rename.
 
     A reader never sees a half-written file, and a killed writer leaves the
     previous version in place.
@@ -120,8 +125,8 @@ def write_json_atomic(path: str | os.PathLike, obj: Any) -> Path:
     tmp = path.parent / f".{path.name}.{os.getpid()}.{uuid.uuid4().hex}.tmp"
     fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
     try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(dumps(obj, indent=1))
+        with os.fdopen(fd, "w", newline="") as fh:
+            fh.write(text)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)

@@ -286,9 +286,9 @@ def write_report(out: Path, stages: list[dict], table: list[dict]) -> Path:
             if str(f).endswith(".png"):
                 lines.append(f"![{Path(f).stem}]({Path(f).relative_to(out)})")
         lines.append("")
-    path = out / "report.md"
-    path.write_text("\n".join(lines))
-    return path
+    from puzzlebot.io import write_text_atomic
+
+    return write_text_atomic(out / "report.md", "\n".join(lines))
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

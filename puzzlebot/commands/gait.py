@@ -114,7 +114,11 @@ def run(args: argparse.Namespace) -> dict:
 
 
 def _write_csv(res, path: Path) -> Path:
-    with open(path, "w", newline="") as fh:
+    import io
+
+    from puzzlebot.io import write_text_atomic
+
+    with io.StringIO(newline="") as fh:
         w = csv.writer(fh)
         head = ["cycle"]
         for n in res.names:
@@ -129,7 +133,7 @@ def _write_csv(res, path: Path) -> Path:
             for pose in res.poses[c]:
                 row += [f"{pose[0] * 1e3:.6g}", f"{pose[1] * 1e3:.6g}", f"{pose[2] * 57.29577951308232:.6g}"]
             w.writerow(row)
-    return path
+        return write_text_atomic(path, fh.getvalue())
 
 
 def _plot(res, path: Path) -> Path:

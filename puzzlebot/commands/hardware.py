@@ -177,9 +177,10 @@ def _sequence(log_path: Path, channels: int, states: int) -> list[dict]:
 
 def _replay(args: argparse.Namespace) -> dict:
     import csv
+    import io
 
     from puzzlebot.cli import UsageError
-    from puzzlebot.io import write_json_atomic
+    from puzzlebot.io import write_json_atomic, write_text_atomic
     from sim_env.hardware.log import replay
 
     if not args.log.is_file():
@@ -187,12 +188,13 @@ def _replay(args: argparse.Namespace) -> dict:
     r = replay(args.log)
     args.out.mkdir(parents=True, exist_ok=True)
     csv_path = args.out / "replay_currents.csv"
-    with open(csv_path, "w", newline="") as fh:
+    with io.StringIO(newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["t_s"] + [f"ch{c}_a" for c in range(r.current.shape[1])]
                    + [f"ch{c}_activation" for c in range(r.current.shape[1])])
         for t, cur, act in zip(r.t, r.current, r.activation):
             w.writerow([f"{t:.6f}"] + [f"{x:.3f}" for x in cur] + [f"{x:.5f}" for x in act])
+        write_text_atomic(csv_path, fh.getvalue())
     limits = [e for e in r.events if e.get("event") == "limit"]
     result = {"log": str(args.log), "samples": len(r.t), "commands": len(r.command_t),
               "channels": r.current.shape[1], "drive_effects": r.drive_effects(),
