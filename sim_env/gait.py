@@ -151,14 +151,17 @@ class Runner:
         self.data = mujoco.MjData(self.scene.model)
         self.steps = 0
         """Physics steps since the last reset."""
-        self.time = 0.0
+
+    @property
+    def time(self) -> float:
         """Simulated seconds since the last reset: `steps` x timestep."""
+        return self.steps * self.scene.model.opt.timestep
 
     def reset(self) -> None:
         """Back to rest: MuJoCo's initial state, cold wires, time 0 (the wire gains stay)."""
         mujoco.mj_resetData(self.scene.model, self.data)
         self.actuator.activation = np.zeros(len(self.actuator.wires))
-        self.steps, self.time = 0, 0.0
+        self.steps = 0
 
     def mask(self, state: int) -> np.ndarray:
         return np.concatenate([limb_mask(self.scene, self.params, i, state) for i in range(len(self.scene.modules))])
@@ -183,7 +186,6 @@ class Runner:
                 self.actuator.step(d, currents, min(every, n - i) * dt)
             mujoco.mj_step(m, d)
             self.steps += 1
-            self.time = self.steps * dt
             if on_step is not None:
                 on_step(self)
 
