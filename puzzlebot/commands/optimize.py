@@ -168,13 +168,11 @@ def _check_docking_bounds(constraints) -> None:
     from puzzlebot.cli import UsageError
 
     spec = LatticeSpec()
-    for g, (lo, hi), what in zip(constraints.groups, (spec.h_bounds, spec.w_bounds), ("h", "w")):
-        for end, value, limit, wider in (("lower", g.lower, lo, g.lower < lo), ("upper", g.upper, hi, g.upper > hi)):
-            if wider:
-                raise UsageError(f"--{what}-{end} = {value:g}: the docking model's lattice takes "
-                                 f"{'row heights' if what == 'h' else 'column widths'} in [{lo:g}, {hi:g}] mm; "
-                                 f"valid with --objective docking: bounds within those (here {end} "
-                                 f"{'>=' if end == 'lower' else '<='} {limit:g})")
+    for g, (lo, hi), what in zip(constraints.groups, (spec.h_bounds, spec.w_bounds), ("row heights", "column widths")):
+        for end, value in (("lower", g.lower), ("upper", g.upper)):
+            if not lo <= value <= hi:
+                raise UsageError(f"--{g.name}-{end} = {value:g}: the docking model's lattice takes {what} in "
+                                 f"[{lo:g}, {hi:g}] mm; valid with --objective docking: bounds within those")
 
 
 def _check_finite(args: argparse.Namespace) -> None:
