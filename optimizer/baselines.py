@@ -37,6 +37,7 @@ import scipy.optimize
 
 from optimizer.constraints import Constraints
 from optimizer.evaluation import evaluate_one
+from optimizer.random_search import check_seed
 
 MAX_ATTEMPTS = 100_000
 """Most Dirichlet draws `sample_uniform` makes for one group before it raises."""
@@ -93,7 +94,7 @@ def cmaes(objective: Callable, constraints: Constraints, budget: int, seed: int 
     """CMA-ES in null space from `X0`, step size `r_max / 3`, default population."""
     import cma
 
-    _check_seed(seed)
+    check_seed(seed)
     box = Budget(objective, constraints, budget)
     x0, N = constraints.x0(), constraints.null_basis()
     # Every group pinned leaves one feasible point (r_max = 0); cma needs a step > 0, projection undoes it.
@@ -123,7 +124,7 @@ def differential_evolution(objective: Callable, constraints: Constraints, budget
     coordinate); `popsize` x 6 members (18), so 256 evaluations are about 14
     generations. It is run again, seeded anew, if it stops early.
     """
-    _check_seed(seed)
+    check_seed(seed)
     box = Budget(objective, constraints, budget)
     x0, N = constraints.x0(), constraints.null_basis()
     bounds = _null_space_box(constraints)
@@ -139,7 +140,7 @@ def differential_evolution(objective: Callable, constraints: Constraints, budget
 
 def uniform_sampling(objective: Callable, constraints: Constraints, budget: int, seed: int = 0) -> Trace:
     """`budget` designs drawn independently and uniformly from the feasible set."""
-    _check_seed(seed)
+    check_seed(seed)
     box = Budget(objective, constraints, budget)
     rng = np.random.default_rng(seed)
     try:
@@ -153,7 +154,7 @@ def uniform_sampling(objective: Callable, constraints: Constraints, budget: int,
 def nelder_mead(objective: Callable, constraints: Constraints, budget: int, seed: int = 0) -> Trace:
     """Nelder-Mead in null space from `X0`, initial simplex edge `r_max / 4`, with
     uniform random restarts until the budget is spent."""
-    _check_seed(seed)
+    check_seed(seed)
     box = Budget(objective, constraints, budget)
     x0, N = constraints.x0(), constraints.null_basis()
     rng = np.random.default_rng(seed)
@@ -203,12 +204,6 @@ METHODS = {
     "nelder_mead": nelder_mead,
 }
 """Baselines by name: `f(objective, constraints, budget, seed) -> Trace`."""
-
-
-def _check_seed(seed) -> None:
-    # cma and numpy would each take a negative seed their own way: cma's 0 (our -1 + 1) seeds from the clock.
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed = {seed!r} is outside the valid range: integers in [0, inf)")
 
 
 def _null_space_box(constraints: Constraints) -> list[tuple[float, float]]:

@@ -239,8 +239,7 @@ def minimize(objective: Callable, constraints: Constraints, config: RandomSearch
     survives (a design the simulator cannot evaluate is no parent); if a whole
     generation fails, the next one searches around the same parents again.
     """
-    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed = {seed!r} is outside the valid range: integers in [0, inf)")
+    check_seed(seed)
     if timeout is not None and (isinstance(timeout, (bool, np.bool_))
                                 or not isinstance(timeout, (int, float, np.integer, np.floating))
                                 or not 0 < timeout < math.inf):
@@ -290,6 +289,13 @@ def minimize(objective: Callable, constraints: Constraints, config: RandomSearch
     finally:
         if log is not None:
             log.close()
+
+
+def check_seed(seed) -> None:
+    """Refuse a seed that is not an integer >= 0 (a bool, a float, a negative one), for every search method:
+    numpy and cma would each take a negative seed their own way (cma's 0 seeds from the clock)."""
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed = {seed!r} is outside the valid range: integers in [0, inf)")
 
 
 class _Run:
