@@ -137,6 +137,14 @@ class SearchResult:
         """Best value after each evaluation, in (generation, index) order."""
         return np.minimum.accumulate([p.value for p in self.history])
 
+    def nothing_succeeded(self) -> str | None:
+        """None if some evaluation succeeded, else why there is no best: 'no evaluation succeeded: all N
+        failed (the first: REASON)', the first line of the first failure's reason."""
+        if self.failed < self.evaluations:
+            return None
+        reason = (self.failures[0]["reason"].splitlines() or [""])[0]
+        return f"no evaluation succeeded: all {self.evaluations} failed (the first: {reason})"
+
 
 def generate_candidate(constraints: Constraints, parent: np.ndarray, radius: float,
                        rng: np.random.Generator, max_pivots: int = 500,

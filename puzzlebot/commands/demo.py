@@ -103,10 +103,8 @@ def _optimize(args: argparse.Namespace, out: Path, done: dict) -> dict:
         for position in POSITIONS:
             res = minimize(functools.partial(evaluate, position=position, params=params), constraints, config,
                            seed=0, executor=executor, log_path=out / f"{position}.jsonl")
-            if res.failed == res.evaluations:  # best_x is then X0, which failed too
-                reason = (res.failures[0]["reason"].splitlines() or [""])[0]
-                raise StageFailed(f"{position}: no evaluation succeeded: all {res.evaluations} failed (the first: "
-                                  f"{reason})")
+            if (why := res.nothing_succeeded()) is not None:  # best_x is then X0, which failed too
+                raise StageFailed(f"{position}: {why}")
             best[position] = {"best_x": res.best_x, "best_value": res.best_value,
                               "best_by_generation": res.best_by_generation, "evaluations": res.evaluations}
             design = Design.from_vector(res.best_x)

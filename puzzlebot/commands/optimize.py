@@ -125,7 +125,7 @@ def run(args: argparse.Namespace) -> dict:
         except ExecutorError as exc:  # the workers', not the designs': nothing of it is in the log
             log.error("%s", exc)  # after the bar has closed, on a line of its own
             return {"error": str(exc), "log": str(out / LOG_NAME), "_exit_code": 1}
-        found = res.failed < res.evaluations  # else res.best_x is X0, which failed: there is no best to check
+        found = res.nothing_succeeded() is None  # else res.best_x is X0, which failed: there is no best to check
         half_mesh = check_half_mesh(args.position, docking_options, res.best_x, constraints.x0(), executor,
                                     args.timeout) if args.check_half_mesh and found else None
         wires = check_wire_spread(args.position, docking_options, res.best_x, constraints.x0(), executor,
@@ -151,9 +151,7 @@ def run(args: argparse.Namespace) -> dict:
         result["wire_spread"] = wires
     write_json_atomic(out / "result.json", result)
     if not found:
-        reason = (res.failures[0]["reason"].splitlines() or [""])[0]
-        log.error("no evaluation succeeded: all %d failed (the first: %s); best_x is null", res.evaluations,
-                  reason)
+        log.error("%s; best_x is null", res.nothing_succeeded())
         result["_exit_code"] = 1
         return result
     log.info("best_x = %s mm", [round(float(v), 4) for v in res.best_x])
