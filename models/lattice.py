@@ -62,7 +62,7 @@ class LatticeSpec:
                                                ("w_bounds", self.w_bounds, self.cols, self.L, "L")):
             if not 0 < lo <= hi:
                 raise ParameterError(name, (lo, hi), "0 < lower <= upper")
-            if not n * lo <= total <= n * hi:
+            if not (n * lo <= total * (1 + _SUM_TOL) and total * (1 - _SUM_TOL) <= n * hi):
                 raise ParameterError(name, (lo, hi), f"bounds that {n} variables summing to {what} = {total:g} mm "
                                      f"can meet: lower <= {total / n:g} <= upper")
 

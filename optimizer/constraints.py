@@ -48,6 +48,11 @@ class SumGroup:
             raise ValueError(f"group {self.name!r}: lower = {self.lower} is outside the valid range [0, inf) "
                              "(Eq. 5 requires X >= 0)")
         mean = self.total / self.size
+        # A bound typed as total / size (w_lower = 23.9 / 5 written 4.78) can miss the
+        # quotient by a rounding; within the tolerance it is that quotient, a pinned group.
+        for field in ("lower", "upper"):
+            if abs(getattr(self, field) - mean) <= TOLERANCE:
+                object.__setattr__(self, field, mean)
         if not self.lower <= mean:
             raise ValueError(f"group {self.name!r}: lower = {self.lower} is outside the valid range "
                              f"[0, total / size] = [0, {mean}]: infeasible bounds, "

@@ -95,3 +95,9 @@ def test_bounds_no_design_can_meet_are_refused():
         LatticeSpec(h_bounds=(6, 8))
     with pytest.raises(ParameterError, match="w_bounds"):
         LatticeSpec(w_bounds=(3.5, 4.5))  # five widths of at most 4.5 mm fall short of 25 mm
+    # A bound equal to total / size up to a rounding is the pinned group, not a refusal:
+    # 5 x 4.78 = 23.900000000000002 > 23.9 in floating point.
+    spec = LatticeSpec(L=23.9, w_bounds=(4.78, 11.0))
+    check_design(Design((5.0, 5.0, 5.0), (4.78,) * 5), spec)
+    with pytest.raises(ParameterError, match="w_bounds"):
+        LatticeSpec(L=23.9, w_bounds=(4.7801, 11.0))

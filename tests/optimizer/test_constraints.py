@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from optimizer.baselines import sample_uniform
 from optimizer.constraints import TOLERANCE, Constraints, SumGroup, paper_constraints
 
 BOUNDS = [
@@ -123,3 +124,17 @@ def test_a_bound_or_sum_that_is_not_finite_is_refused_naming_it(field):
     with pytest.raises(ValueError, match=rf"group 'h': {field} = inf is outside the valid range: a finite"):
         SumGroup("h", 3, **values)
 
+
+
+def test_a_bound_typed_as_the_groups_mean_is_the_mean_not_a_rounding_refusal():
+    # 23.9 / 5 is 4.779999999999999 in floating point, so 5 x 4.78 > 23.9 by 4e-15.
+    g = SumGroup("w", 5, 23.9, 4.78, 6.0)
+    assert g.lower == 23.9 / 5
+    c = Constraints((SumGroup("h", 3, 15.0, 3.5, 8.0), g))
+    x = sample_uniform(c, np.random.default_rng(0))
+    assert c.contains(x) and np.all(x[3:] == 23.9 / 5) and np.ptp(x[:3]) > 0
+    # beyond the tolerance the bound is still infeasible, and named
+    with pytest.raises(ValueError, match=r"lower = 4.78001 is outside the valid range"):
+        SumGroup("w", 5, 23.9, 4.78001, 6.0)
+    with pytest.raises(ValueError, match=r"upper = 4.77999 is outside the valid range"):
+        SumGroup("w", 5, 23.9, 3.5, 4.77999)
