@@ -53,6 +53,8 @@ def main(argv=None):
         p.exit(2, f"{p.prog}: error: {exc}\n")
     finally:
         executor.close()
+    if (why := res.nothing_succeeded()) is not None:
+        raise SystemExit(why)
     uniform = res.best_by_generation[0]  # generation 0 is the uniform design X0 alone
     best = Design.from_vector(res.best_x)
     print(f"{args.position}: uniform design {uniform:.3f} mm^2 -> best {res.best_value:.3f} mm^2 "

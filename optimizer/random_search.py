@@ -116,8 +116,9 @@ class Point:
 class SearchResult:
     """Outcome of `minimize`."""
 
-    best_x: np.ndarray
-    """The best successful design; X0 if none succeeded (`failed == evaluations`, `best_value` inf)."""
+    best_x: np.ndarray | None
+    """The best successful design; None if none succeeded (`best_value` is then inf, and
+    `nothing_succeeded()` says why)."""
     best_value: float
     evaluations: int
     """Evaluations the run consists of (logged ones included)."""
@@ -125,6 +126,7 @@ class SearchResult:
     """Evaluations made by this call (fewer than `evaluations` after a resume)."""
     failed: int
     seconds: float
+    """Wall time of this call, s (after a resume, the logged evaluations' time is not in it)."""
     best_by_generation: list[float]
     """Best value among each generation's candidates (generation 0 is X0)."""
     history: list[Point] = field(repr=False)
@@ -290,7 +292,7 @@ def minimize(objective: Callable, constraints: Constraints, config: RandomSearch
         ok = [p for p in history if p.ok]
         best = min(ok, key=lambda p: p.value) if ok else None
         return SearchResult(
-            best_x=best.x if best else x0, best_value=best.value if best else math.inf,
+            best_x=best.x if best else None, best_value=best.value if best else math.inf,
             evaluations=len(history), evaluated=state.evaluated, failed=len(history) - len(ok),
             seconds=time.perf_counter() - t0, best_by_generation=by_generation, history=history,
             failures=state.failures, survivors=kept)

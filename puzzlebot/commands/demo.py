@@ -103,7 +103,7 @@ def _optimize(args: argparse.Namespace, out: Path, done: dict) -> dict:
         for position in POSITIONS:
             res = minimize(functools.partial(evaluate, position=position, params=params), constraints, config,
                            seed=0, executor=executor, log_path=out / f"{position}.jsonl")
-            if (why := res.nothing_succeeded()) is not None:  # best_x is then X0, which failed too
+            if (why := res.nothing_succeeded()) is not None:  # and best_x is None
                 raise StageFailed(f"{position}: {why}")
             best[position] = {"best_x": res.best_x, "best_value": res.best_value,
                               "best_by_generation": res.best_by_generation, "evaluations": res.evaluations}

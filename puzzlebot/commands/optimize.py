@@ -125,7 +125,7 @@ def run(args: argparse.Namespace) -> dict:
         except ExecutorError as exc:  # the workers', not the designs': nothing of it is in the log
             log.error("%s", exc)  # after the bar has closed, on a line of its own
             return {"error": str(exc), "log": str(out / LOG_NAME), "_exit_code": 1}
-        found = res.nothing_succeeded() is None  # else res.best_x is X0, which failed: there is no best to check
+        found = res.best_x is not None
         half_mesh = check_half_mesh(args.position, docking_options, res.best_x, constraints.x0(), executor,
                                     args.timeout) if args.check_half_mesh and found else None
         wires = check_wire_spread(args.position, docking_options, res.best_x, constraints.x0(), executor,
@@ -135,7 +135,7 @@ def run(args: argparse.Namespace) -> dict:
     png = _plot(res, out / "convergence.png", f"{args.objective} ({args.position}), seed {args.seed}")
     result = {
         "objective": args.objective, "position": args.position, "seed": args.seed,
-        "best_x": res.best_x if found else None, "best_value": res.best_value,
+        "best_x": res.best_x, "best_value": res.best_value,
         "evaluations": res.evaluations, "evaluated": res.evaluated, "failed": res.failed,
         "seconds": res.seconds, "best_by_generation": res.best_by_generation,
         "failures": res.failures, "config": dataclasses.asdict(config),

@@ -215,7 +215,8 @@ def test_a_run_where_every_evaluation_fails_has_no_survivors():
     c = paper_constraints()
     config = RandomSearchConfig(generations=2, children=4, population=2)
     res = minimize(lambda x: float("nan"), c, config)
-    assert res.failed == res.evaluations == 9 and res.best_value == math.inf
+    assert res.failed == res.evaluations == 9 and res.best_value == math.inf and res.best_x is None
+    assert res.nothing_succeeded().startswith("no evaluation succeeded: all 9 failed (the first: ")
     assert res.survivors == [[], []]  # not the failed X0
     # the failed X0 is still the parent: generation 2 searches around it, within its radius
     second = [p for p in res.history if p.generation == 2]
