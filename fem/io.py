@@ -5,12 +5,49 @@ Lengths in mm; displacements are written as 3-vectors with z = 0, as ParaView ex
 
 from __future__ import annotations
 
+import contextlib
+import os
+import uuid
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 
 from fem.mesh import Mesh
 from fem.result import Result
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | Path) -> Iterator[Path]:
+    """A temporary path beside `path` to write to; renamed onto `path` when the block ends without error.
+
+    A reader never sees a half-written file, and a killed writer leaves the previous
+    version in place. The temporary name keeps the suffix, so writers that choose a
+    format by it (matplotlib, meshio, ffmpeg) write the one `path` asks for; it is
+    created by the writer with the umask's mode. The folder is made if missing.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.parent / f".{path.stem}.{os.getpid()}.{uuid.uuid4().hex}{path.suffix}"
+    try:
+        yield tmp
+        with open(tmp, "rb") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def save_figure(fig, path: str | Path, **savefig_kw) -> Path:
+    """Write a matplotlib figure to `path` atomically (`atomic_path`), close it, return the path."""
+    import matplotlib.pyplot as plt
+
+    try:
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, **savefig_kw)
+    finally:
+        plt.close(fig)
+    return Path(path)
 
 
 def write_vtu(path: str | Path, mesh: Mesh, displacement: np.ndarray | None = None,
@@ -22,7 +59,6 @@ def write_vtu(path: str | Path, mesh: Mesh, displacement: np.ndarray | None = No
     import meshio
 
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     points = np.column_stack([mesh.points, np.zeros(mesh.n_nodes)])
     pdata = {}
     if displacement is not None:
@@ -40,7 +76,8 @@ def write_vtu(path: str | Path, mesh: Mesh, displacement: np.ndarray | None = No
     for name, value in (cell_data or {}).items():
         cdata[name] = [np.asarray(value)]
     cell_type = "triangle" if mesh.order == 1 else "triangle6"  # VTK's node order is the mesh's
-    meshio.Mesh(points, [(cell_type, mesh.triangles)], point_data=pdata, cell_data=cdata).write(path)
+    with atomic_path(path) as tmp:
+        meshio.Mesh(points, [(cell_type, mesh.triangles)], point_data=pdata, cell_data=cdata).write(tmp)
     return path
 
 
@@ -63,8 +100,6 @@ def plot_deformed(path: str | Path, mesh: Mesh, displacement: np.ndarray, title:
     import matplotlib.pyplot as plt
     from matplotlib.tri import Triangulation
 
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     x = mesh.points + scale * np.asarray(displacement)
     fig, ax = plt.subplots(figsize=(6, 4.5), dpi=120)
     ax.triplot(Triangulation(*mesh.points.T, mesh.linear_triangles), color="0.75", lw=0.4)
@@ -75,6 +110,4 @@ def plot_deformed(path: str | Path, mesh: Mesh, displacement: np.ndarray, title:
     if title:
         ax.set_title(title)
     fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)

@@ -11,15 +11,13 @@ import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 import numpy as np  # noqa: E402
 
+from fem.io import save_figure  # noqa: E402
+
 ARROW_GAIN = 10.0  # error arrows are drawn this many times longer than they are
 
 
 def _save(fig, path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=130, bbox_inches="tight")
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=130, bbox_inches="tight")
 
 
 def plot_compare(model, values: dict, path: Path, level: int = -1) -> Path:

@@ -11,6 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
 
+from fem.io import save_figure  # noqa: E402
 from models.export import spherical_module_mesh  # noqa: E402
 from models.topology import Topology  # noqa: E402
 
@@ -20,11 +21,7 @@ _KIND_COLOUR = {"male": "tab:red", "female": "tab:blue"}
 def save(fig, path: Path, dpi: int = 130) -> Path:
     """Lay out, write (making the folder) and close a figure; return its path."""
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=dpi)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=dpi)
 
 
 def plot_topology(topo: Topology, path: Path) -> Path:

@@ -8,11 +8,12 @@ import logging
 import os
 import platform
 import sys
-import uuid
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from fem.io import atomic_path
 
 log = logging.getLogger("puzzlebot")
 
@@ -118,19 +119,6 @@ def write_text_atomic(path: str | os.PathLike, text: str) -> Path:
     A reader never sees a half-written file, and a killed writer leaves the
     previous version in place.
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    # Not mkstemp: it makes the file for its owner alone (0600), and the rename keeps that. Created with
-    # 0666 the file gets the umask's mode, as the PNG and VTU beside it do.
-    tmp = path.parent / f".{path.name}.{os.getpid()}.{uuid.uuid4().hex}.tmp"
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-    try:
-        with os.fdopen(fd, "w", newline="") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    with atomic_path(path) as tmp, open(tmp, "x", newline="") as fh:
+        fh.write(text)
+    return Path(path)

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import subprocess
 import sys
 import warnings
 from pathlib import Path
+
+from fem.io import atomic_path
 
 
 def _ffmpeg() -> str | None:
@@ -89,9 +92,12 @@ class Recorder:
         self.path, self.fps, self.frames = Path(path), fps, 0
         self._renderer = mujoco.Renderer(model, height, width)
         self._camera = camera()
+        # ffmpeg writes a temporary file, renamed onto `path` by a close that succeeds
+        self._file = contextlib.ExitStack()
+        tmp = self._file.enter_context(atomic_path(self.path))
         self._ffmpeg = subprocess.Popen([_ffmpeg(), "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24",
                                          "-s", f"{width}x{height}", "-r", str(fps), "-i", "-", "-pix_fmt", "yuv420p",
-                                         str(self.path)], stdin=subprocess.PIPE)
+                                         str(tmp)], stdin=subprocess.PIPE)
 
     def __call__(self, runner) -> None:
         # A frame each time the simulated time reaches the next multiple of 1 / fps.
@@ -101,10 +107,11 @@ class Recorder:
             self.frames += 1
 
     def close(self) -> Path:
-        self._renderer.close()
-        self._ffmpeg.stdin.close()
-        if self._ffmpeg.wait() != 0:
-            raise RuntimeError(f"ffmpeg failed to encode {self.path} (exit code {self._ffmpeg.returncode})")
+        with self._file:  # an error here leaves no file, and any earlier one at `path` in place
+            self._renderer.close()
+            self._ffmpeg.stdin.close()
+            if self._ffmpeg.wait() != 0:
+                raise RuntimeError(f"ffmpeg failed to encode {self.path} (exit code {self._ffmpeg.returncode})")
         return self.path
 
     def __enter__(self) -> Recorder:

@@ -191,6 +191,8 @@ def _plot(curves, objectives, path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from fem.io import save_figure
+
     fig, axes = plt.subplots(1, len(objectives), figsize=(4.5 * len(objectives), 4), squeeze=False)
     n = np.arange(1, BUDGET + 1)
     for ax, o in zip(axes[0], objectives):
@@ -210,9 +212,7 @@ def _plot(curves, objectives, path):
             ax.axvline(k, color="0.8", lw=0.8, zorder=0)
     axes[0][0].legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=120)
 
 
 def _docking_paper_run(constraints) -> float:

@@ -142,6 +142,8 @@ def _plot(res, path: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from fem.io import save_figure
+
     fig, ax = plt.subplots(figsize=(6, 4))
     for j, n in enumerate(res.names):
         ax.plot(res.slip_fraction[:, j], "-" if n.startswith("outer") else "--", label=n)
@@ -150,6 +152,4 @@ def _plot(res, path: Path) -> Path:
     ax.set_ylabel("slip / lock height")
     ax.legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=110)

@@ -302,6 +302,8 @@ def _plot(res, path, title):
     import matplotlib.pyplot as plt
     import numpy as np
 
+    from fem.io import save_figure
+
     values = np.array([p.value for p in res.history])
     gens = np.array([p.generation for p in res.history])
     ok = np.isfinite(values)
@@ -319,6 +321,4 @@ def _plot(res, path, title):
     ax.set_title(title)
     ax.legend(loc="upper right", fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=120)

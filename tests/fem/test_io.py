@@ -28,3 +28,30 @@ def test_vtu_round_trip_and_png(tmp_path):
     image = imread(png)
     assert image.ndim == 3 and image.shape[0] > 100 and image.shape[1] > 100
     assert image[..., :3].std() > 0.01  # something was drawn
+
+
+def test_a_writer_that_fails_leaves_the_previous_file_and_no_temporary(tmp_path):
+    import matplotlib.pyplot as plt
+    import pytest
+
+    from fem.io import atomic_path, save_figure
+
+    mesh = mesh_polygon(box(0, 0, 2, 1), size=0.5)
+    first = write_vtu(tmp_path / "a.vtu", mesh)
+    before = first.read_bytes()
+    with pytest.raises(ValueError, match="displacement has shape"):  # fails before writing anything
+        write_vtu(tmp_path / "a.vtu", mesh, np.zeros((3, 2)))
+    with pytest.raises(RuntimeError, match="killed"), atomic_path(tmp_path / "a.vtu") as tmp:
+        assert tmp.suffix == ".vtu" and tmp.parent == tmp_path
+        meshio.write(tmp, meshio.read(first))
+        tmp.write_bytes(tmp.read_bytes()[:100])  # half written, as a killed writer leaves it
+        raise RuntimeError("killed")
+    assert first.read_bytes() == before
+    fig = plt.figure()
+    with pytest.raises(ValueError):  # a negative dpi: savefig fails part-way
+        save_figure(fig, tmp_path / "b.png", dpi=-5)
+    assert not plt.fignum_exists(fig.number)  # closed even so
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.vtu"]
+    # and a writer that succeeds replaces the file
+    write_vtu(tmp_path / "a.vtu", mesh, np.full((mesh.n_nodes, 2), 0.5))
+    assert np.allclose(meshio.read(tmp_path / "a.vtu").point_data["displacement"][:, :2], 0.5)

@@ -51,6 +51,7 @@ def test_video_renders_one_frame_per_tenth_of_a_simulated_second(tmp_path, capsy
     # frames per simulated second.
     out = json.loads(capsys.readouterr().out)
     assert frames == 25 == round(out["sim_seconds"] * 10) and str(video) in out["files"]
+    assert not list(tmp_path.glob(".*"))  # ffmpeg wrote a temporary, renamed onto gait.mp4
 
 
 @pytest.mark.parametrize("argv, message", [
