@@ -54,7 +54,7 @@ class ElasticModel:
     thickness: out-of-plane thickness, mm (for plane strain, the depth).
 
     Derived, read-only: area (m,) mm^2, shear_modulus (largest initial mu,
-    MPa), pattern (the CSR sparsity of the Hessian), lumped_mass (n,) t. The
+    MPa), pattern (the CSR sparsity of the Hessian), element_mass (m,) t, lumped_mass (n,) t. The
     Warp buffers are allocated here once; `energy` and `assemble` reuse them,
     so one model serves one solve at a time.
     """
@@ -85,7 +85,8 @@ class ElasticModel:
         self.area = weights.sum(axis=1)
         self.shear_modulus = mu
         self.pattern, slots = sparsity(mesh.triangles, mesh.n_nodes)
-        self.lumped_mass = mesh.lump(density * self.area * self.thickness)
+        self.element_mass = density * self.area * self.thickness
+        self.lumped_mass = mesh.lump(self.element_mass)
         self._x = wp.zeros(mesh.n_nodes, dtype=wp.vec2d, device=_DEVICE)
         self._tri = wp.array(mesh.triangles, dtype=wp.int32, device=_DEVICE)
         self._grads = wp.array(grads, dtype=wp.vec2d, device=_DEVICE)

@@ -151,9 +151,9 @@ class EdgeTraction:
 class BodyForce:
     """Force per undeformed volume, N/mm^3, at t = 1. For gravity use `Gravity`.
 
-    Lumped onto the nodes by `Mesh.lump` (on quadratic elements 1/12 of an element's volume to each corner
-    and 1/4 to each mid node, not the consistent 0 and 1/3): the resultant is exact, its distribution within
-    an element is not."""
+    Its consistent nodal load (`Mesh.consistent_shares`: on quadratic elements nothing to the corners
+    and a third of the element's volume to each mid node), so that a field quadratic in x and y is
+    reproduced exactly (a plate hanging under its own weight, tests/fem/test_closed_forms.py)."""
 
     force: tuple[float, float]
     ramp: str = "constant"
@@ -161,8 +161,8 @@ class BodyForce:
 
 @dataclass(frozen=True)
 class Gravity:
-    """Gravitational acceleration, mm/s^2, acting on each material's density (default -9810 in y), on the
-    lumped nodal masses (`Mesh.lump`, as `BodyForce`)."""
+    """Gravitational acceleration, mm/s^2, acting on each material's density (default -9810 in y), as the
+    consistent load of the elements' masses (as `BodyForce`; the inertia of a dynamic solve stays lumped)."""
 
     acceleration: tuple[float, float] = (0.0, -9810.0)
     ramp: str = "constant"
@@ -319,11 +319,11 @@ def _patch_centroid(mesh: Mesh, nodes: np.ndarray) -> np.ndarray:
     return (lengths[:, None] * mids).sum(axis=0) / lengths.sum()
 
 
-def build_loads(mesh: Mesh, loads: Sequence[Load], thickness: float, nodal_mass: np.ndarray,
+def build_loads(mesh: Mesh, loads: Sequence[Load], thickness: float, element_mass: np.ndarray,
                 element_volume: np.ndarray) -> LoadSet:
     """Check `loads` against the mesh and reduce them to unknowns.
 
-    thickness: mm (edge tractions); nodal_mass: (n,) lumped mass, t (gravity);
+    thickness: mm (edge tractions); element_mass: (m,) mass, t (gravity);
     element_volume: (m,) undeformed volume, mm^3 (body forces).
     """
     n = mesh.n_nodes
@@ -412,10 +412,10 @@ def build_loads(mesh: Mesh, loads: Sequence[Load], thickness: float, nodal_mass:
             f = forces.setdefault(load.ramp, np.zeros(2 * n))
             if isinstance(load, Gravity):
                 g = _vector(f"{name}.acceleration", load.acceleration)
-                w = nodal_mass
+                w = mesh.consistent_shares(element_mass)
             else:
                 g = _vector(f"{name}.force", load.force)
-                w = mesh.lump(element_volume)
+                w = mesh.consistent_shares(element_volume)
             f[0::2] += w * g[0]
             f[1::2] += w * g[1]
 

@@ -172,12 +172,28 @@ class Mesh:
         Linear elements give a third to each corner. Quadratic ones share
         through their four sub-triangles: 1/12 to each corner and 1/4 to each
         mid-side node, all positive (the consistent row sum would give the
-        corners nothing).
+        corners nothing). For masses; loads use `consistent_shares`.
         """
         v = np.asarray(element_values, dtype=np.float64)
         if v.shape != (self.n_elements,):
             raise MeshError(f"element_values has shape {v.shape}; expected ({self.n_elements},)")
         share = np.full(3, 1.0 / 3.0) if self.order == 1 else np.array([1, 1, 1, 3, 3, 3]) / 12.0
+        out = np.zeros(self.n_nodes)
+        np.add.at(out, self.triangles.ravel(), (v[:, None] * share[None, :]).ravel())
+        return out
+
+    def consistent_shares(self, element_values: np.ndarray) -> np.ndarray:
+        """Nodal shares (n,) of a quantity uniform over each element (m,): the integrals of the shape
+        functions, the consistent load of a uniform body force.
+
+        Linear elements give a third to each corner, as `lump`; quadratic ones
+        (straight-sided) give nothing to the corners and a third to each mid-side
+        node.
+        """
+        v = np.asarray(element_values, dtype=np.float64)
+        if v.shape != (self.n_elements,):
+            raise MeshError(f"element_values has shape {v.shape}; expected ({self.n_elements},)")
+        share = np.full(3, 1.0 / 3.0) if self.order == 1 else np.array([0, 0, 0, 1, 1, 1]) / 3.0
         out = np.zeros(self.n_nodes)
         np.add.at(out, self.triangles.ravel(), (v[:, None] * share[None, :]).ravel())
         return out

@@ -257,7 +257,7 @@ def solve(model: ElasticModel, loads: Sequence[Load], potentials: Sequence[Poten
         return options.max_seconds is not None and time.perf_counter() - t_begin > options.max_seconds
 
     mesh = model.mesh
-    ls = build_loads(mesh, loads, model.thickness, model.lumped_mass, model.area * model.thickness)
+    ls = build_loads(mesh, loads, model.thickness, model.element_mass, model.area * model.thickness)
     red = ls.reduction
     if red.n_unknowns == 0:
         raise LoadError("loads constrain every DOF; valid: at least one free DOF")

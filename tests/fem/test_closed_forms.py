@@ -1,9 +1,10 @@
-"""Homogeneous large stretches against the closed forms of incompressible Neo-Hookean and Mooney-Rivlin."""
+"""Closed forms: homogeneous large stretches of incompressible Neo-Hookean and Mooney-Rivlin, a plate under its own weight."""
 
 import numpy as np
 import pytest
 
-from fem import Displacement, ElasticModel, Fixed, MooneyRivlin, NeoHookean, SolverOptions, rectangle_mesh, solve
+from fem import (BodyForce, Displacement, EdgeTraction, ElasticModel, Fixed, MooneyRivlin, NeoHookean, SolverOptions,
+                 rectangle_mesh, solve)
 
 LENGTH, HEIGHT, THICKNESS = 10.0, 4.0, 2.0
 OPTIONS = SolverOptions(steps=4, rtol=1e-10)
@@ -99,3 +100,26 @@ def test_simple_shear_stress_is_linear_in_the_shear(shear):
     assert res.converged, res.reason
     p12 = res.reactions[-1][top, 0].sum() / (LENGTH * THICKNESS)
     assert p12 == pytest.approx(2 * mat.c10 * shear, rel=5e-3)
+
+
+def test_a_plate_hanging_under_its_own_weight_is_reproduced_exactly_by_quadratic_elements():
+    # Plane stress, x from the centre line, y up from the free lower edge, the top edge carrying the
+    # weight: sigma_yy = b y, and the displacement is quadratic (Timoshenko & Goodier, art. 100),
+    #   u_x = -nu b x y / E,   u_y = b (y^2 + nu x^2 - L^2) / (2 E),
+    # which quadratic elements hold exactly once the body force is their consistent load; lumped
+    # (1/12 to a corner, 1/4 to a mid node) it was 2.4 % off on this mesh. Incompressible: E = 6 C10,
+    # nu = 1/2; a strain of 1e-6 keeps the large-deformation law within 1e-6 of the linear one.
+    width, length = 2.0, 4.0
+    mesh = rectangle_mesh(width, length, 2, 4).quadratic()
+    mat = NeoHookean()
+    E, nu = 6 * mat.c10, 0.5
+    b = 1e-6 * E / length
+    top = mesh.nodes_where(lambda x, y: np.isclose(y, length))
+    hang = mesh.nodes_where(lambda x, y: np.isclose(x, width / 2) & np.isclose(y, length))
+    below = mesh.nodes_where(lambda x, y: np.isclose(x, width / 2) & np.isclose(y, 0))
+    loads = [BodyForce((0.0, -b)), EdgeTraction(top, (0.0, b * length)), Fixed(hang), Fixed(below, (0,))]
+    res = solve(ElasticModel(mesh, mat, THICKNESS), loads, options=SolverOptions(steps=1, rtol=1e-12))
+    assert res.converged
+    x, y = (mesh.points - [width / 2, 0.0]).T
+    exact = np.column_stack([-nu * b * x * y / E, b * (y ** 2 + nu * x ** 2 - length ** 2) / (2 * E)])
+    assert np.abs(res.displacement - exact).max() < 1e-5 * np.abs(exact).max()
