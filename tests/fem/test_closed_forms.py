@@ -1,13 +1,15 @@
-"""Closed forms: homogeneous large stretches of incompressible Neo-Hookean and Mooney-Rivlin, a plate under its own weight."""
+"""Closed forms: homogeneous large stretches of incompressible Neo-Hookean, Mooney-Rivlin and Yeoh, a plate under
+its own weight."""
 
 import numpy as np
 import pytest
 
 from fem import (BodyForce, Displacement, EdgeTraction, ElasticModel, Fixed, MooneyRivlin, NeoHookean, SolverOptions,
-                 rectangle_mesh, solve)
+                 Yeoh, rectangle_mesh, solve)
 
 LENGTH, HEIGHT, THICKNESS = 10.0, 4.0, 2.0
 OPTIONS = SolverOptions(steps=4, rtol=1e-10)
+EXACT = 1e-8  # every case but the last is homogeneous, which linear triangles hold: what is left is the solver's rtol
 
 
 def _strip():
@@ -32,10 +34,10 @@ def test_uniaxial_tension_incompressible_plane_stress(stretch):
     assert res.converged, res.reason
     mu = 2 * mat.c10
     p = _nominal_stress_x(res, right, HEIGHT * THICKNESS)
-    assert p == pytest.approx(mu * (stretch - stretch**-2), rel=5e-3)
+    assert p == pytest.approx(mu * (stretch - stretch**-2), rel=EXACT)
     # free lateral contraction of an incompressible sheet: lambda2 = lambda^-1/2
     width = np.ptp(mesh.points[:, 1] + res.displacement[:, 1])
-    assert width / HEIGHT == pytest.approx(stretch**-0.5, rel=5e-3)
+    assert width / HEIGHT == pytest.approx(stretch**-0.5, rel=EXACT)
 
 
 def test_dragon_skin_reference_value():
@@ -56,13 +58,14 @@ def test_plane_strain_tension(stretch):
              Displacement(right, ((stretch - 1) * LENGTH, 0.0), (0,))]
     res = solve(ElasticModel(mesh, mat, THICKNESS), loads, options=OPTIONS)
     assert res.converged, res.reason
-    assert _nominal_stress_x(res, right, HEIGHT * THICKNESS) == pytest.approx(mu * (stretch - stretch**-3), rel=5e-3)
+    assert _nominal_stress_x(res, right, HEIGHT * THICKNESS) == pytest.approx(mu * (stretch - stretch**-3), rel=EXACT)
     # The same through the compressible plane-strain law, nearly incompressible (K = 5000 mu), laterally free.
     near = NeoHookean(c10=mat.c10, d1=2.0 / (5000 * mu), plane="strain")
     loads = [Fixed(left, (0,)), Fixed(bottom[:1], (1,)), Displacement(right, ((stretch - 1) * LENGTH, 0.0), (0,))]
     res = solve(ElasticModel(mesh, near, THICKNESS), loads, options=OPTIONS)
     assert res.converged, res.reason
-    assert _nominal_stress_x(res, right, HEIGHT * THICKNESS) == pytest.approx(mu * (stretch - stretch**-3), rel=5e-3)
+    # it differs from the limit by O(mu / K) = O(2e-4)
+    assert _nominal_stress_x(res, right, HEIGHT * THICKNESS) == pytest.approx(mu * (stretch - stretch**-3), rel=1e-3)
 
 
 @pytest.mark.parametrize("stretch", [1.3, 2.0])
@@ -75,7 +78,7 @@ def test_equibiaxial_tension(stretch):
              Displacement(top, (0.0, d * HEIGHT), (1,))]
     res = solve(ElasticModel(mesh, mat, THICKNESS), loads, options=OPTIONS)
     assert res.converged, res.reason
-    assert _nominal_stress_x(res, right, HEIGHT * THICKNESS) == pytest.approx(mu * (stretch - stretch**-5), rel=5e-3)
+    assert _nominal_stress_x(res, right, HEIGHT * THICKNESS) == pytest.approx(mu * (stretch - stretch**-5), rel=EXACT)
 
 
 def test_mooney_rivlin_uniaxial():
@@ -86,7 +89,21 @@ def test_mooney_rivlin_uniaxial():
     loads = [Fixed(left, (0,)), Fixed(bottom[:1], (1,)), Displacement(right, ((stretch - 1) * LENGTH, 0.0), (0,))]
     res = solve(ElasticModel(mesh, mat, THICKNESS), loads, options=OPTIONS)
     exact = 2 * (stretch - stretch**-2) * (mat.c10 + mat.c01 / stretch)
-    assert _nominal_stress_x(res, right, HEIGHT * THICKNESS) == pytest.approx(exact, rel=5e-3)
+    assert _nominal_stress_x(res, right, HEIGHT * THICKNESS) == pytest.approx(exact, rel=EXACT)
+
+
+@pytest.mark.parametrize("stretch", [1.5, 2.0, 3.0])
+def test_yeoh_uniaxial(stretch):
+    # P = 2 (l - l^-2) (C10 + 2 C20 (I1 - 3) + 3 C30 (I1 - 3)^2), I1 = l^2 + 2 / l, incompressible; a
+    # negative C20, as fits of silicones give, and C30 > 0 (the calibration's stiffening effect is a C20).
+    mesh, left, right, bottom, _ = _strip()
+    mat = Yeoh(c10=0.0778, c20=-0.004, c30=0.001)
+    loads = [Fixed(left, (0,)), Fixed(bottom[:1], (1,)), Displacement(right, ((stretch - 1) * LENGTH, 0.0), (0,))]
+    res = solve(ElasticModel(mesh, mat, THICKNESS), loads, options=OPTIONS)
+    assert res.converged, res.reason
+    i1 = stretch**2 + 2 / stretch
+    exact = 2 * (stretch - stretch**-2) * (mat.c10 + 2 * mat.c20 * (i1 - 3) + 3 * mat.c30 * (i1 - 3) ** 2)
+    assert _nominal_stress_x(res, right, HEIGHT * THICKNESS) == pytest.approx(exact, rel=EXACT)
 
 
 @pytest.mark.parametrize("shear", [0.5, 1.5])
@@ -99,7 +116,7 @@ def test_simple_shear_stress_is_linear_in_the_shear(shear):
     res = solve(ElasticModel(mesh, mat, THICKNESS), loads, options=OPTIONS)
     assert res.converged, res.reason
     p12 = res.reactions[-1][top, 0].sum() / (LENGTH * THICKNESS)
-    assert p12 == pytest.approx(2 * mat.c10 * shear, rel=5e-3)
+    assert p12 == pytest.approx(2 * mat.c10 * shear, rel=EXACT)
 
 
 def test_a_plate_hanging_under_its_own_weight_is_reproduced_exactly_by_quadratic_elements():

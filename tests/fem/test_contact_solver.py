@@ -105,8 +105,8 @@ def test_lattice_collapsing_under_compression_stays_intersection_free():
     assert contact.energy(x) > 0
     # Without the barrier the same compression pushes the slot faces through each other.
     free = solve(ElasticModel(mesh, MATERIAL), loads, options=SolverOptions(steps=6, max_iterations=80))
-    if free.converged:
-        assert _crossings(mesh, free.positions), "the case must need contact to stay intersection-free"
+    assert free.converged, free.reason  # so that the crossings below are of an equilibrium
+    assert _crossings(mesh, free.positions), "the case must need contact to stay intersection-free"
     print(f"lattice: {mesh.n_nodes} nodes, {len(mesh.boundary_edges)} boundary edges, Newton "
           f"{res.newton_iterations} {list(res.iterations)}, min gap {contact.min_distance(x):.2e} mm")
 

@@ -1,13 +1,10 @@
 """Side by side with scikit-fem: the same mesh, material and load ramp give the same displacement field."""
 
 import numpy as np
-import pytest
 from shapely.geometry import Point, box
 
 from fem import Displacement, ElasticModel, Fixed, NeoHookean, SolverOptions, mesh_polygon, solve
-
-pytest.importorskip("skfem")
-from puzzlebot.benchmarks.skfem_peer import solve_neo_hookean  # noqa: E402
+from puzzlebot.benchmarks.skfem_peer import solve_neo_hookean  # scikit-fem is a test dependency: no skip
 
 
 def test_displacement_matches_scikit_fem_neo_hookean():

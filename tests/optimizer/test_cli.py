@@ -84,7 +84,7 @@ def test_resume_after_sigkill_mid_generation_gives_the_same_run(tmp_path):
 
 
 def test_the_scheduler_option_runs_on_a_dask_cluster_with_the_same_result(tmp_path, capsys):
-    distributed = pytest.importorskip("dask.distributed")
+    from dask import distributed  # a dependency of the package: no skip
     assert main(["optimize", *RUN, "--out", str(tmp_path / "pool"), "--workers", "2"]) == 0
     pool = json.loads(capsys.readouterr().out)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,

@@ -40,7 +40,7 @@ def test_process_pool_matches_serial(serial_run):
 
 
 def test_dask_local_cluster_matches_the_process_pool(serial_run):
-    distributed = pytest.importorskip("dask.distributed")
+    from dask import distributed  # a dependency of the package: no skip
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
                                   dashboard_address=":0") as cluster, distributed.Client(cluster) as client:
         dask_run = _run(DaskExecutor(client))
