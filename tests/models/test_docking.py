@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import shapely
 
+import fem
 from fem import NeoHookean
 from models.docking import (REVISION, DockingParams, _interpolate, coarse, contact_potentials, current_changes,
                             current_spread, evaluate, marker_spread, mesh_mechanism, mesh_spread, model_record,
@@ -229,6 +230,30 @@ def test_the_crushed_lower_lattice_overlaps_nowhere_and_folds_no_element_at_its_
         d = elements.barycentric_derivatives(mesh.order, lam)  # (points, nodes, 3)
         f = np.einsum("mae,mpad->mped", x[mesh.triangles], np.einsum("pai,mid->mpad", d, grad_lam))
         assert np.linalg.det(f).min() > 0.0
+
+
+@pytest.mark.parametrize("position", POSITIONS)
+def test_the_actuated_tab_moves_the_way_eq4_and_eq6_score_it(position):
+    sim = solved(position)
+    mech, u = sim.mechanism, sim.result.displacement
+    # Eq. 4: the wires pull each side inward, toward u_des (left +x, right -x), which lowers the objective
+    # well below its value at rest, sum u_des^2 (measured: 17.4 against 49.4 mm^2 upper, 27.7 against 75.0 lower)
+    assert np.array_equal(np.sign(sim.marker_u[:, 0]), np.sign(mech.u_des))
+    assert sim.objective < 0.5 * objective(np.zeros(len(mech.u_des)), mech.u_des)
+    # Eq. 6's corners: the free end's, interpolated at their reference points rather than taken from the
+    # nearest node, both move inward (measured 0.88 / 1.33 mm upper, 0.50 / 2.13 mm lower)
+    tips = fem.interpolate(sim.mesh, u, np.asarray(mech.tab.tip), tolerance=1e-6)
+    np.testing.assert_allclose(sim.tip_inward, [tips[0, 0], -tips[1, 0]], rtol=0, atol=1e-9)
+    assert np.all(sim.tip_inward > 0.3)
+    # the width is the deformed boundary's extent; at rest the clearance is the undeformed interference
+    # (neck minus head), and actuation gains at least the narrowing, at most that plus the corners' motion
+    boundary = np.unique(np.asarray(sim.mesh.boundary_edges))
+    assert sim.max_width == pytest.approx(np.ptp(sim.mesh.points[boundary, 0] + u[boundary, 0]), abs=1e-9)
+    rest = simulate(Design.uniform(), position, replace(COARSE, current=0.0))
+    undeformed = np.ptp(mech.tab.outline[:, 0])
+    assert rest.clearance == pytest.approx(mech.tab.female_neck_width - undeformed, abs=1e-9) and rest.clearance < 0
+    gained, narrowing = sim.clearance - rest.clearance, undeformed - sim.max_width
+    assert narrowing - 1e-9 <= gained <= narrowing + sim.tip_inward.sum() + 1e-9
 
 
 def test_pair_clearances_follow_eq6():

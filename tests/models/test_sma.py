@@ -23,8 +23,22 @@ def test_parallel_wires_without_leads_pull_equally_and_share_the_current_inverse
 
 
 def test_lead_resistance_makes_the_longer_wire_pull_harder():
-    f = wire_forces(1.0, [20.0, 35.0], SMAParams(lead_resistance=2.0))
+    # Branch k conducts 1 / (r L_k + R_lead) of the total 1 / (r L_j + R_lead) summed: Ohm's law in parallel.
+    r, lead, lengths = 0.05, 2.0, np.array([20.0, 35.0])
+    f = wire_forces(1.0, lengths, SMAParams(resistance_per_length=r, lead_resistance=lead))
+    g = 1 / (r * lengths + lead)
+    np.testing.assert_allclose(f, 0.18 * 1.0 * g / g.sum() * lengths, rtol=1e-14)
     assert f[1] > f[0]
+
+
+def test_a_gain_scales_its_wires_conductance_so_the_stronger_wire_takes_more_current():
+    # gains (1.2, 0.8) on equal wires: currents I g_k / sum(g), so F = k I L g_k / sum(g) = (1.62, 1.08) N
+    f = wire_forces(0.5, [30.0, 30.0], gains=(1.2, 0.8))
+    np.testing.assert_allclose(f, 0.18 * 0.5 * 30.0 * np.array([1.2, 0.8]) / 2.0, rtol=1e-14)
+    # with unequal lengths the gain multiplies the branch's conductance 1 / (r L_k)
+    lengths, gains = np.array([20.0, 35.0]), np.array([1.1, 0.7])
+    g = gains / (0.05 * lengths)
+    np.testing.assert_allclose(wire_currents(1.0, lengths, gains=gains), g / g.sum(), rtol=1e-14)
 
 
 def test_thermal_lag_is_the_exact_first_order_response():
