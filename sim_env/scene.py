@@ -266,19 +266,28 @@ def build_pair(params: SceneParams = SceneParams(), module: int = 0, slot: int =
     positions = []
     modules = []
     tab_masks = [np.zeros(len(m[3]), bool) for m in meshes]
-    for feat in (f for f in a.features if f.slot == slot):
+    in_tab = [np.zeros(len(m[2]), bool) for m in meshes]  # vertices of each module's male tabs on this edge
+    features = [f for f in a.features if f.slot == slot]
+    insides = []
+    for feat in features:
         male = 0 if feat.kind == "male" else 1
         pts, tris = meshes[male][2], meshes[male][3]
         # A female slot of module a is exactly the region of the neighbour's male tab.
         outline = Polygon(frame(feat.outline)).buffer(0.3 - params.gap / 2, join_style="mitre")
-        inside = shapely.contains_xy(outline, pts[:, 0], pts[:, 1])
+        insides.append(shapely.contains_xy(outline, pts[:, 0], pts[:, 1]))
+        in_tab[male] |= insides[-1]
         cen = pts[tris].mean(axis=1)
         tab_masks[male] |= shapely.contains_xy(outline, cen[:, 0], cen[:, 1])
+    for feat, inside in zip(features, insides):
+        male = 0 if feat.kind == "male" else 1
         neck_mid, bottom_mid = frame(feat.neck).mean(axis=0), frame(feat.bottom).mean(axis=0)
         # Pull-out: from the male's free end toward its neck (for a slot of a: from its bottom to its opening).
         axis = neck_mid - bottom_mid
+        # The slot's frame: the female module's vertices around it, but not those of its own male tabs
+        # there, which slip in their slots of the other module (they had made a neighbour's slip read as
+        # a quarter of it here).
         fpts = meshes[1 - male][2]
-        around = np.linalg.norm(fpts - (neck_mid + bottom_mid) / 2, axis=1) < _SLOT_FRAME_RADIUS
+        around = (np.linalg.norm(fpts - (neck_mid + bottom_mid) / 2, axis=1) < _SLOT_FRAME_RADIUS) & ~in_tab[1 - male]
         positions.append(DockPosition(
             name=f"{feat.row}_{feat.k}", k=feat.k, row=feat.row, male=male, tab=np.flatnonzero(inside),
             slot=np.flatnonzero(around), axis=axis / np.linalg.norm(axis),
