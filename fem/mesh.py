@@ -174,13 +174,7 @@ class Mesh:
         mid-side node, all positive (the consistent row sum would give the
         corners nothing). For masses; loads use `consistent_shares`.
         """
-        v = np.asarray(element_values, dtype=np.float64)
-        if v.shape != (self.n_elements,):
-            raise MeshError(f"element_values has shape {v.shape}; expected ({self.n_elements},)")
-        share = np.full(3, 1.0 / 3.0) if self.order == 1 else np.array([1, 1, 1, 3, 3, 3]) / 12.0
-        out = np.zeros(self.n_nodes)
-        np.add.at(out, self.triangles.ravel(), (v[:, None] * share[None, :]).ravel())
-        return out
+        return self._share(element_values, (1, 1, 1, 3, 3, 3), 12.0)
 
     def consistent_shares(self, element_values: np.ndarray) -> np.ndarray:
         """Nodal shares (n,) of a quantity uniform over each element (m,): the integrals of the shape
@@ -190,10 +184,14 @@ class Mesh:
         (straight-sided) give nothing to the corners and a third to each mid-side
         node.
         """
+        return self._share(element_values, (0, 0, 0, 1, 1, 1), 3.0)
+
+    def _share(self, element_values, quadratic: tuple, denominator: float) -> np.ndarray:
+        """Each element's value split over its nodes, quadratic elements by `quadratic / denominator`."""
         v = np.asarray(element_values, dtype=np.float64)
         if v.shape != (self.n_elements,):
             raise MeshError(f"element_values has shape {v.shape}; expected ({self.n_elements},)")
-        share = np.full(3, 1.0 / 3.0) if self.order == 1 else np.array([0, 0, 0, 1, 1, 1]) / 3.0
+        share = np.full(3, 1.0 / 3.0) if self.order == 1 else np.array(quadratic) / denominator
         out = np.zeros(self.n_nodes)
         np.add.at(out, self.triangles.ravel(), (v[:, None] * share[None, :]).ravel())
         return out
