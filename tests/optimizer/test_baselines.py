@@ -1,4 +1,4 @@
-"""Baselines: exact budgets, feasible points only, seeded, and an exactly uniform sampler."""
+"""Baselines: exact budgets, feasible points only, seeded, an exactly uniform sampler, and known optima found."""
 
 import contextlib
 import math
@@ -168,3 +168,32 @@ def test_the_sampler_gives_up_on_a_group_it_cannot_draw_and_names_it(monkeypatch
 def test_a_seed_outside_the_integers_from_0_is_refused(method, seed):
     with pytest.raises(ValueError, match=rf"seed = {seed!r} is outside the valid range: integers in \[0, inf\)"):
         METHODS[method](make_objective("quadratic"), C, 4, seed=seed)
+
+
+# CMA-ES and DE minimise: on the synthetic quadratic (optimum PAPER_OPTIMUM, value 0; f(X0) = 5.96) they end
+# near the optimum. Measured at 512 evaluations, seeds 0-29: CMA-ES ends 0.0012-0.023 mm from it (seeds 0-4 at
+# most 0.014), best value at most 5.3e-4; DE ends 0.0085-0.144 mm from it (seeds 0-4 at most 0.126), best at
+# most 0.021; the best after 64 evaluations is at least 27 times the final one for both. Told to maximise (the
+# objective handed to cma / scipy negated), CMA-ES ends 1.4-2.9 mm and DE 1.3-3.4 mm away, best 1.7-11.
+# At 256 evaluations CMA-ES is still 0.06-0.23 mm away and DE 0.19-0.82 mm (seeds 0-9), hence the 512.
+@pytest.mark.parametrize("method, distance, fraction", [("cmaes", 0.05, 1e-3),
+                                                        ("differential_evolution", 0.3, 1e-2)])
+def test_cmaes_and_de_find_the_quadratic_optimum(method, distance, fraction):
+    f = make_objective("quadratic")
+    f_x0 = f(C.x0())
+    for seed in range(5):
+        trace = METHODS[method](f, C, 512, seed=seed)
+        assert np.linalg.norm(trace.best_x - np.array(PAPER_OPTIMUM)) < distance, seed
+        assert trace.best_value < fraction * f_x0, seed
+        # the best value is reached near the end, not at a lucky first draw
+        assert trace.best_so_far()[63] > trace.best_value, seed
+
+
+def test_de_beats_uniform_sampling_at_the_same_budget_on_every_seed():
+    # DE is a search, not a sampler: measured at 512 evaluations, seeds 0-29, DE's best is 7e-5-0.021 and
+    # uniform sampling's 0.58-2.0 (maximising, DE's best is 1.7-11).
+    f = make_objective("quadratic")
+    for seed in range(5):
+        de = METHODS["differential_evolution"](f, C, 512, seed=seed)
+        uniform = METHODS["uniform_sampling"](f, C, 512, seed=seed)
+        assert de.best_value < 0.1 * uniform.best_value, seed

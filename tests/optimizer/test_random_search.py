@@ -1,4 +1,4 @@
-"""Algorithms 1-3: feasibility of every candidate, convergence, determinism, failures."""
+"""Algorithms 1-3: feasibility of every candidate, convergence, determinism, failures, survivor spacing, elitism."""
 
 import json
 import math
@@ -221,3 +221,110 @@ def test_a_run_where_every_evaluation_fails_has_no_survivors():
     # the failed X0 is still the parent: generation 2 searches around it, within its radius
     second = [p for p in res.history if p.generation == 2]
     assert all(np.linalg.norm(p.x - c.x0()) <= config.radius(c.r_max(), 2) for p in second)
+
+
+def _points_of(res):
+    """The survivors after each generation as Points, best first (the order Algorithm 3 keeps them in)."""
+    by_key = {(p.generation, p.index): p for p in res.history}
+    return [[by_key[key] for key in keys] for keys in res.survivors]
+
+
+# Algorithm 3 with r_next = r_max phi^-g: the survivors after generation g are pairwise at least
+# r_max phi^-g apart, whichever decay the candidates use (Algorithm 3 uses phi^-g in both readings; r_max is
+# the distance, or with squared_radius the squared distance). Measured (seed 0, 6-8 survivors): the closest pair
+# sits at 1.003-3.0 r_max phi^-g, mostly below 1.1, so the thinning binds; with radius 0 survivors are closer.
+@pytest.mark.parametrize("config", [RandomSearchConfig(), RandomSearchConfig(decay="algorithm"),
+                                    RandomSearchConfig(generations=3, children=32, population=6,
+                                                       squared_radius=True, evaluate_x0=False)])
+@pytest.mark.parametrize("kind", SYNTHETIC_KINDS)
+def test_survivors_of_generation_g_are_at_least_r_max_phi_to_the_minus_g_apart(kind, config):
+    c = paper_constraints()
+    res = minimize(make_objective(kind), c, config, seed=0)
+    r_max = c.r_max(squared=config.squared_radius)
+    survivors = _points_of(res)
+    assert len(survivors) == config.generations
+    for g, kept in enumerate(survivors, start=1):
+        assert 1 <= len(kept) <= config.population
+        for a in range(len(kept)):
+            for b in range(a):
+                assert np.linalg.norm(kept[a].x - kept[b].x) >= r_max * INV_PHI ** g, (g, a, b)
+    # With squared_radius, r_max^2 phi^-g = 58.5 phi^-g "mm" is near the feasible set's diameter (at most
+    # 2 r_max = 15.3 mm): measured, one survivor per generation.
+    if not config.squared_radius:
+        assert max(len(kept) for kept in survivors) > 1
+
+
+# Algorithm 1 lines 23-25: the survivors after generation g are Algorithm 3 applied to A = P u C (the previous
+# survivors and generation g's successful children) sorted by value: every point of A left out lies closer than
+# r_max phi^-g to a survivor at least as good, or ranks no better than the last of N_pop survivors.
+@pytest.mark.parametrize("config", [RandomSearchConfig(), RandomSearchConfig(generations=6, children=32,
+                                                                             population=3)])
+@pytest.mark.parametrize("kind", SYNTHETIC_KINDS)
+def test_every_point_of_survivors_and_children_left_out_is_redundant_or_beyond_n_pop(kind, config):
+    c = paper_constraints()
+    res = minimize(make_objective(kind), c, config, seed=1)
+    r_max = c.r_max()
+    previous = [p for p in res.history if p.generation == 0 and p.ok]
+    for g, kept in enumerate(_points_of(res), start=1):
+        pool = previous + [p for p in res.history if p.generation == g and p.ok]
+        assert [p.value for p in kept] == sorted(p.value for p in kept)
+        assert kept[0].value == min(p.value for p in pool)
+        for p in pool:
+            if any(p is q for q in kept):
+                continue
+            redundant = any(q.value <= p.value and np.linalg.norm(p.x - q.x) < r_max * INV_PHI ** g for q in kept)
+            beyond = len(kept) == config.population and p.value >= kept[-1].value
+            assert redundant or beyond, (g, p.generation, p.index)
+        previous = kept
+
+
+# Elitism (Algorithm 1 line 23 ranks P u C, and Algorithm 3 keeps the first of the ranking): the best point
+# found so far always survives, so the best survivor's value never rises, and after a generation with no child
+# better than the previous best, the best survivor is an older point. The runs are chosen to contain such a
+# generation (measured: generations 2 and 3 of the quadratic's seed 0; 3, 4 and 6 of rastrigin's, population 1).
+@pytest.mark.parametrize("kind, config", [("quadratic", RandomSearchConfig()),
+                                          ("rastrigin", RandomSearchConfig(generations=6, children=32,
+                                                                           population=1))])
+def test_the_best_point_so_far_survives_every_generation(kind, config):
+    c = paper_constraints()
+    res = minimize(make_objective(kind), c, config, seed=0)
+    best = [kept[0] for kept in _points_of(res)]
+    for g, b in enumerate(best, start=1):
+        assert b.value == min(p.value for p in res.history if p.generation <= g and p.ok)
+    assert all(later.value <= earlier.value for earlier, later in zip(best, best[1:]))
+    stalled = [g for g in range(2, config.generations + 1) if res.best_by_generation[g] >= best[g - 2].value]
+    assert stalled, "the run must have a generation with no better child; choose another seed"
+    for g in stalled:
+        assert best[g - 1] is best[g - 2] and best[g - 1].generation < g
+
+
+class _WorseInGeneration:
+    """The quadratic, except that every candidate of one generation scores `worse` (counts the calls: the
+    serial executor evaluates X0 first, then each generation's candidates in order)."""
+
+    def __init__(self, generation, config, worse=1e6):
+        self.f, self.worse, self.calls = make_objective("quadratic"), worse, 0
+        start = int(config.evaluate_x0) + (generation - 1) * config.children
+        self.calls_of_generation = range(start, start + config.children)
+
+    def __call__(self, x):
+        call, self.calls = self.calls, self.calls + 1
+        return self.worse if call in self.calls_of_generation else self.f(x)
+
+
+# Elitism, constructed: generation 2 has no child better than generation 1's survivors, so all of those
+# survive generation 2 (in order, ahead of any child: they rank first and are already r_max phi^-1 >= r_max
+# phi^-2 apart) and generation 3 searches around them, not around generation 2's children.
+@pytest.mark.parametrize("population", [1, 4])
+def test_a_generation_with_no_better_child_keeps_the_previous_survivors(population):
+    c = paper_constraints()
+    config = RandomSearchConfig(generations=3, children=16, population=population)
+    res = minimize(_WorseInGeneration(2, config), c, config, seed=0)
+    assert [p.value == 1e6 for p in res.history] == [p.generation == 2 for p in res.history]
+    first, second, _ = res.survivors
+    assert res.best_by_generation[2] == 1e6 > res.best_by_generation[1]
+    assert second[:len(first)] == first
+    parents = _points_of(res)[1]
+    assert parents[0].value == min(p.value for p in res.history if p.generation <= 1)
+    assert all(any(np.linalg.norm(p.x - q.x) <= config.radius(c.r_max(), 3) for q in parents)
+               for p in res.history if p.generation == 3)
