@@ -59,6 +59,14 @@ def _output_dir(text: str) -> Path:
     return path
 
 
+def output_file(text: str) -> Path:
+    """An `--out FILE` argument: refused before any work if it names a directory."""
+    path = Path(text)
+    if path.is_dir():
+        raise argparse.ArgumentTypeError(f"--out {text} is a directory; valid: a file path, e.g. m.json")
+    return path
+
+
 def add_output_arguments(parser: argparse.ArgumentParser, default_out: str) -> None:
     """The `--out DIR` and `--json` pair shared by every computing command."""
     parser.add_argument("--out", type=_output_dir, default=Path(default_out),

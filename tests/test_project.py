@@ -164,6 +164,17 @@ def test_result_files_get_the_mode_the_umask_gives_every_file(tmp_path):
         os.umask(previous)
 
 
+@pytest.mark.parametrize("action", [["synthesize"], ["import", "--csv", "m.csv"]])
+def test_a_measurement_file_out_that_is_a_directory_is_refused_before_any_work(tmp_path, capsys, action):
+    # It had failed with an IsADirectoryError traceback once the file was written, after the solves.
+    from puzzlebot.cli import main
+
+    with pytest.raises(SystemExit) as exit_:
+        main(["calibrate", *action, "--out", str(tmp_path)])
+    assert exit_.value.code == 2
+    assert f"--out {tmp_path} is a directory; valid: a file path, e.g. m.json" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("command", [["topology"], ["simulate"], ["demo", "--quick"], ["optimize"]])
 def test_an_output_directory_that_is_a_file_is_refused_before_any_work(tmp_path, capsys, command):
     from puzzlebot.cli import main

@@ -27,7 +27,7 @@ def _kind_arg(p) -> None:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from puzzlebot.cli import add_output_arguments
+    from puzzlebot.cli import add_output_arguments, output_file
 
     sub = parser.add_subparsers(dest="action", required=True, metavar="ACTION")
     p = sub.add_parser("effects", help="list the registry of effects")
@@ -50,7 +50,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help="element order of the data's mesh (default 2, quadratic)")
     _gait_args(p)
     p.add_argument("--cycles", type=int, default=4, help="slip: gait cycles, one reading after each (default 4)")
-    p.add_argument("--out", required=True, help="measurement file to write")
+    p.add_argument("--out", required=True, type=output_file, help="measurement file to write")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout and nothing else there")
     p.set_defaults(_action=_synthesize)
 
@@ -62,7 +62,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--noise-mm", type=float, default=None, help="default sigma, mm, for rows without one "
                                                                 "(slip: required)")
     _gait_args(p, scenario_default=None)
-    p.add_argument("--out", required=True, help="measurement file to write")
+    p.add_argument("--out", required=True, type=output_file, help="measurement file to write")
     p.add_argument("--json", action="store_true")
     p.set_defaults(_action=_import)
 
