@@ -13,6 +13,7 @@ import argparse
 import importlib
 import logging
 import sys
+import traceback
 from pathlib import Path
 
 from puzzlebot import __version__
@@ -40,7 +41,7 @@ class UsageError(Exception):
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="puzzlebot", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"puzzlebot {__version__}")
-    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging on stderr")
+    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging on stderr, and the traceback of an input error")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name, module_name in COMMANDS.items():
         module = importlib.import_module(module_name)
@@ -102,7 +103,10 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         # Input validation at the library boundary raises ValueError with the
         # parameter, its value and the valid range; show that, not a traceback.
+        # A ValueError can also be a bug deep inside: -v shows where it came from.
         sys.stdout = real_stdout
+        if args.verbose:
+            traceback.print_exc()
         print(f"puzzlebot {args.command}: error: {exc}", file=sys.stderr)
         return 2
     finally:

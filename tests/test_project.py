@@ -184,3 +184,16 @@ def test_an_output_directory_that_is_a_file_is_refused_before_any_work(tmp_path,
         main([*command, "--out", str(tmp_path / "taken")])
     assert exit_.value.code == 2
     assert f"--out {tmp_path / 'taken'} is a file; valid: a directory" in capsys.readouterr().err
+
+
+def test_an_input_error_is_one_line_and_with_v_its_traceback_too(capsys):
+    from puzzlebot.cli import main
+
+    assert main(["simulate", "--design", "9,3,3:5,5,5,5,5"]) == 2
+    err = capsys.readouterr().err
+    assert err.strip().splitlines() == ["puzzlebot simulate: error: design violates 'bounds of heights': "
+                                        "h1 = 9 mm is outside [3.5, 8] mm"]
+    assert main(["-v", "simulate", "--design", "9,3,3:5,5,5,5,5"]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback (most recent call last)" in err and 'models/lattice.py", line' in err
+    assert err.strip().splitlines()[-1].startswith("puzzlebot simulate: error: design violates")
