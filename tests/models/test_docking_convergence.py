@@ -1,5 +1,8 @@
 """Mesh convergence of the docking objective (issue 4): default resolution against half the element size.
 
+The issue's 2 % on the objective holds frictionless and short of the lower position's cascade; with the
+paper's friction at 0.5 A it does not, and the last test records that as a strict expected failure.
+
 Apart from the other docking tests so that the test runner can give these minutes of FEM a worker of
 their own.
 """
@@ -19,6 +22,7 @@ pytestmark = pytest.mark.heavy(seconds=470)
 MARKER_TOLERANCE = 0.5 * 0.2949  # mm
 
 
+@functools.cache
 def _default_and_halved(position, params):
     """The uniform design solved at `params` and at half its element size, both converged, the refinement real."""
     default = _solved(position, params)
@@ -110,3 +114,14 @@ def test_past_the_lower_cascade_a_millionth_of_the_current_moves_the_objective_a
     # six) and 0.64 % 0.019 mm, against 1e-6 mm at 0.3 A; at most a seventh of the paper's model error
     assert 0.01 < spread["marker_spread_mm"] < 0.1, spread
     assert spread["states"] == [[0, 1, 2]]  # one state at the paper's resolution (models.docking.states)
+
+
+@pytest.mark.xfail(strict=True, reason="issue 4's 2 % does not hold at 0.5 A with the paper's friction: "
+                   "12.011 / 12.456 mm^2 upper (3.7 %), 16.749 / 17.288 lower (3.2 %); docs/docking.md")
+@pytest.mark.parametrize("position", ["upper", "lower"])
+def test_issue_4s_objective_changes_less_than_2_percent_at_its_current_when_the_element_size_is_halved(position):
+    """Issue 4's own check, at the default model and current, kept as the known failure it is: the solves
+    are the marker tests' above (cached), and if a change makes this pass, strict xfail says so, and the
+    docs and the issue's note have to change with it."""
+    default, fine = _default_and_halved(position, DockingParams())
+    assert abs(default.objective - fine.objective) < 0.02 * fine.objective, (default.objective, fine.objective)
