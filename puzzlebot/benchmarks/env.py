@@ -15,11 +15,16 @@ from __future__ import annotations
 import argparse
 
 HELP = "the docked-pair Gymnasium env: steps per second, single and vector (sync, async), against the bare Runner"
+REPEATS_HELP = "timed rounds of --steps steps, the cases in turns after one untimed round; medians are reported"
+EXTRA_PACKAGES = ("gymnasium",)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--steps", type=int, default=20, help="env steps per repeat (default 20)")
-    p.add_argument("--envs", type=int, default=2, help="copies in the vector envs (default 2, one per core)")
+    from puzzlebot.commands.bench import int_at_least
+
+    p.add_argument("--steps", type=int_at_least(1), default=20, help="env steps per repeat (default 20)")
+    p.add_argument("--envs", type=int_at_least(1), default=2,
+                   help="copies in the vector envs (default 2, one per core)")
     p.add_argument("--control-period", type=float, default=0.2, help="seconds per env step (default 0.2)")
 
 
@@ -29,7 +34,6 @@ def run(args: argparse.Namespace) -> dict:
     import numpy as np
 
     from puzzlebot.cli import UsageError
-    from puzzlebot.io import write_json_atomic
     from puzzlebot.timing import interleaved_medians
     from sim_env.env import PuzzleDockEnv
     from sim_env.envs import make_vector
@@ -38,7 +42,10 @@ def run(args: argparse.Namespace) -> dict:
     if args.steps < 1 or args.envs < 1:
         raise UsageError(f"--steps = {args.steps}, --envs = {args.envs}: both must be in [1, inf)")
     kwargs = {"control_period": args.control_period}
-    env = PuzzleDockEnv(**kwargs)
+    try:
+        env = PuzzleDockEnv(**kwargs)
+    except ValueError as exc:  # checked by the env, before any vector env is built
+        raise UsageError(f"--control-period {args.control_period}: {exc}") from None
     actions = np.random.default_rng(0).uniform(0.0, 1.0, (args.steps, args.envs, *env.action_space.shape))
 
     # No TimeLimit: the repeats continue one episode and never autoreset (an untimed settle).
@@ -88,5 +95,4 @@ def run(args: argparse.Namespace) -> dict:
         "gymnasium": version("gymnasium"),
     }
     env.close()
-    write_json_atomic(args.out / "bench_env.json", result)
     return result

@@ -15,12 +15,23 @@ Cases (all Warp CPU kernels, float64, warm: the kernel module is loaded before t
 - docking_*: one docking evaluation (issue 4), at the default and other settings.
 Warp's first-use compile of the kernels is measured apart, in a subprocess
 with an empty kernel cache.
+
+Repeats: block-5k, block-5k-splu and the scikit-fem peer take turns (one untimed round, then
+`--repeats` rounds; the peer joins the first `--skfem-repeats` of them), so that their ratios come
+from the same minutes; cook and the contact lattice `--repeats` after one warm-up; the cantilever and
+the docking cases `--repeats // 2` (at least 1) after one warm-up; max_step_300mm in turns,
+`--repeats // 2` rounds, the cheap "pieces" side warmed up once and the 5 s "whole" side not;
+docking_upper_graded once, no warm-up. Every case records its `repeats`, `warmup` and `times`.
+`--cases` (or `--no-docking`) runs a subset: `--cases block-5k,cook` takes seconds.
 """
 
 from __future__ import annotations
 
 import argparse
+import logging
 import os
+import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -29,13 +40,45 @@ import time
 import numpy as np
 
 HELP = "FEM solver: warm solve times, Newton iterations, linear-solve share, scikit-fem ratio, accuracy"
+EXTRA_PACKAGES = ("scikit-fem",)
+REPEATS_HELP = ("timed runs of block-5k (and its splu and scikit-fem peers, in turns), cook and the contact lattice, "
+                "after one untimed; the cantilever, max_step_300mm and docking cases take half (at least 1); "
+                "docking_upper_graded one, no warm-up; every case records its repeats, warm-up and times")
+
+log = logging.getLogger("puzzlebot")
+
+DEFAULT_SIZE = 0.2
+DOCKING_CASES = ("docking_upper", "docking_upper_frictionless", "docking_upper_slip_0.004",
+                 "docking_upper_linear_0.4", "docking_upper_graded")
+CASES = ("block-5k", "block-5k-splu", "skfem", "cook", "cantilever", "lattice-3k-contact", "max_step_300mm",
+         *DOCKING_CASES)
+"""The names `--cases` takes (block-5k: the block at `--size`; skfem: the scikit-fem peer of block-5k)."""
+SKFEM_MISSING = "skfem peer skipped: scikit-fem not installed (pip install puzzlebot[test])"
+
+
+def _case_list(text: str) -> tuple[str, ...]:
+    names = tuple(n.strip() for n in text.split(",") if n.strip())
+    unknown = [n for n in names if n not in CASES]
+    if unknown or not names:
+        raise argparse.ArgumentTypeError(f"{unknown[0] if unknown else text!r} is not a case; valid: "
+                                         f"comma-separated names among {', '.join(CASES)}")
+    return names
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--size", type=float, default=0.2, help="element size of block-5k, mm (0.2: about 5k DOF)")
-    parser.add_argument("--skfem-repeats", type=int, default=2, help="timed scikit-fem runs (median)")
+    from puzzlebot.commands.bench import int_at_least, positive_float
+
+    parser.add_argument("--size", type=positive_float(), default=DEFAULT_SIZE,
+                        help="element size of block-5k, mm (0.2: about 5k DOF; another size names the case "
+                             "by its DOFs and drops its time target)")
+    parser.add_argument("--skfem-repeats", type=int_at_least(1), default=2,
+                        help="rounds of the block's turns that the scikit-fem peer joins (median; default 2)")
     parser.add_argument("--no-cold-compile", action="store_true",
-                        help="skip timing Warp's compile with an empty cache (about 10-20 s)")
+                        help="skip timing Warp's compile of the kernels with an empty cache in a subprocess "
+                             "(a few seconds)")
+    parser.add_argument("--cases", type=_case_list, default=None,
+                        help=f"comma-separated cases to run (default: all): {', '.join(CASES)}")
+    parser.add_argument("--no-docking", action="store_true", help="leave out the docking_* cases (minutes)")
 
 
 def _block(size):
@@ -50,7 +93,7 @@ def _block(size):
     return mesh, bottom, top, shift, [Fixed(bottom), Displacement(top, shift)]
 
 
-def _case(name, fn, repeats, dofs, extra=None):
+def _case(name, fn, repeats, dofs, extra=None, warmup=1):
     from puzzlebot.timing import median_seconds
 
     cpu = []
@@ -62,8 +105,9 @@ def _case(name, fn, repeats, dofs, extra=None):
         cpu.append(time.process_time() - c0)
         return r
 
-    seconds, times, res = median_seconds(timed, repeats)
-    out = {"name": name, "seconds": seconds, "cpu_seconds": float(np.median(cpu[1:])),
+    seconds, times, res = median_seconds(timed, repeats, warmup=warmup)
+    out = {"name": name, "seconds": seconds, "repeats": repeats, "warmup": warmup, "times": times,
+           "cpu_seconds": float(np.median(cpu[warmup:])),
            "newton_iterations": res.newton_iterations,
            "linear_solve_share": res.stats["linear_solve_seconds"] / times[-1],
            "assembly_share": res.stats["assembly_seconds"] / times[-1],
@@ -72,17 +116,29 @@ def _case(name, fn, repeats, dofs, extra=None):
     return out, res
 
 
-def _cold_compile_seconds() -> float | None:
-    code = ("import time, warp as wp\n"
-            f"wp.config.kernel_cache_dir = {tempfile.mkdtemp(prefix='warp-cold-')!r}\n"
-            "import fem.kernels as k\n"
-            "t = time.perf_counter(); wp.load_module(k, device='cpu'); print(time.perf_counter() - t)\n")
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+def _cold_compile_seconds() -> tuple[float | None, str | None]:
+    """Seconds of Warp's compile of `fem.kernels` with an empty kernel cache, in a subprocess; and None with
+    the reason (the subprocess' exit code and its last stderr lines) when it failed. The cache directory is
+    removed afterwards."""
+    cache = tempfile.mkdtemp(prefix="warp-cold-")
     try:
-        return float(out.stdout.strip().splitlines()[-1])
+        code = ("import time, warp as wp\n"
+                f"wp.config.kernel_cache_dir = {cache!r}\n"
+                "import fem.kernels as k\n"
+                "t = time.perf_counter(); wp.load_module(k, device='cpu'); print(time.perf_counter() - t)\n")
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    finally:
+        shutil.rmtree(cache, ignore_errors=True)
+    try:
+        if out.returncode != 0:
+            raise ValueError
+        return float(out.stdout.strip().splitlines()[-1]), None
     except (IndexError, ValueError):
-        return None
+        tail = " | ".join(out.stderr.strip().splitlines()[-3:])
+        why = f"cold compile failed (exit {out.returncode}): {tail or out.stdout.strip()[-200:]}"
+        log.warning("bench fem: %s", why)
+        return None, why
 
 
 def _contact_lattice_case(repeats: int) -> dict:
@@ -138,15 +194,19 @@ def _long_step_case(repeats: int, length: float = 300.0) -> dict:
         # The fraction is kept from the timed calls: one more call in one piece would cost seconds.
         return lambda: fractions.__setitem__(name, contact.max_step(mesh.points, dx))
 
+    # One call in one piece costs about 5 s: only the cheap side is warmed up (untimed), then both in turns.
+    query("pieces", pieces)()
+    rounds = max(1, repeats // 2)
     medians = interleaved_medians({"pieces": query("pieces", pieces), "whole": query("whole", whole)},
-                                  max(1, repeats // 2), warmup=0)
+                                  rounds, warmup=0)
     return {"name": "max_step_300mm", "seconds": medians["pieces"], "one_piece_seconds": medians["whole"],
+            "repeats": rounds, "warmup": {"pieces": 1, "whole": 0},
             "one_piece_over_pieces": medians["whole"] / medians["pieces"], "sweep_mm": pieces.sweep,
             "step_mm": length, "fraction": fractions["pieces"], "one_piece_fraction": fractions["whole"],
             "dofs": 2 * mesh.n_nodes}
 
 
-def _docking_case(name: str, position: str, repeats: int, **changes) -> dict:
+def _docking_case(name: str, position: str, repeats: int, warmup: int = 1, **changes) -> dict:
     """One docking evaluation at the model's default resolution (issue 4's target: under 0.5 s warm),
     or with `changes` to its DockingParams."""
     from dataclasses import replace
@@ -156,9 +216,11 @@ def _docking_case(name: str, position: str, repeats: int, **changes) -> dict:
     from puzzlebot.timing import median_seconds
 
     params = replace(DockingParams(), **changes)
-    seconds, times, sim = median_seconds(lambda: simulate(Design.uniform(), position, params), repeats)
+    seconds, times, sim = median_seconds(lambda: simulate(Design.uniform(), position, params), repeats,
+                                         warmup=warmup)
     r = sim.result
-    return {"name": name, "seconds": seconds, "newton_iterations": r.newton_iterations,
+    return {"name": name, "seconds": seconds, "repeats": repeats, "warmup": warmup, "times": times,
+            "newton_iterations": r.newton_iterations,
             "linear_solve_share": r.stats["linear_solve_seconds"] / times[-1],
             "assembly_share": r.stats["assembly_seconds"] / times[-1], "dofs": 2 * sim.mesh.n_nodes,
             "converged": r.converged, "objective": sim.objective, "mesh_size": params.mesh_size,
@@ -167,107 +229,180 @@ def _docking_case(name: str, position: str, repeats: int, **changes) -> dict:
             "unsettled_lags": r.stats["unsettled_lags"]}
 
 
+def _in_turns(cases: dict, warmup: int = 1) -> dict:
+    """`name -> (fn, repeats)`: one untimed call of each, then rounds in which every case with repeats left
+    is timed once, in turn (`puzzlebot.timing.interleaved_medians`, with a repeat count per case).
+    Returns `name -> (times, the last result, CPU seconds of the timed calls)`."""
+    out = {name: ([], None, []) for name in cases}
+    for _ in range(warmup):
+        for name, (fn, _) in cases.items():
+            out[name] = (out[name][0], fn(), out[name][2])
+    for k in range(max(n for _, n in cases.values())):
+        for name, (fn, n) in cases.items():
+            if k < n:
+                c0, t0 = time.process_time(), time.perf_counter()
+                res = fn()
+                out[name][0].append(time.perf_counter() - t0)
+                out[name][2].append(time.process_time() - c0)
+                out[name] = (out[name][0], res, out[name][2])
+    return out
+
+
+def _solve_case(name, times, res, cpu, dofs, warmup=1) -> dict:
+    return {"name": name, "seconds": statistics.median(times), "repeats": len(times), "warmup": warmup,
+            "times": times, "cpu_seconds": statistics.median(cpu), "newton_iterations": res.newton_iterations,
+            "linear_solve_share": res.stats["linear_solve_seconds"] / times[-1],
+            "assembly_share": res.stats["assembly_seconds"] / times[-1],
+            "dofs": dofs, "converged": res.converged, "linear_solver": res.stats["linear_solver"]}
+
+
+def _selected(args) -> list[str]:
+    names = list(args.cases) if args.cases else list(CASES)
+    if args.no_docking:
+        names = [n for n in names if n not in DOCKING_CASES]
+    return names
+
+
 def run(args: argparse.Namespace) -> dict:
     import warp as wp
 
     import fem.kernels
     from fem import EdgeTraction, ElasticModel, Fixed, NeoHookean, SolverOptions, map_mesh, rectangle_mesh, solve
-    from puzzlebot.io import software_record, write_json_atomic
+
+    logging.getLogger("skfem").setLevel(logging.WARNING)  # an INFO line per assembly would drown the log
+    selected = _selected(args)
+    notes = []
+    skfem_version = None
+    if "skfem" in selected:
+        try:
+            import skfem
+
+            from puzzlebot.benchmarks.skfem_peer import solve_neo_hookean
+            skfem_version = getattr(skfem, "__version__", None)
+        except ImportError:
+            log.warning("bench fem: %s; skfem_ratio is null", SKFEM_MISSING)
+            notes.append(SKFEM_MISSING)
+            selected.remove("skfem")
 
     t0 = time.perf_counter()
     wp.load_module(fem.kernels, device="cpu")
     warp_load = time.perf_counter() - t0
     cases = []
+    block = splu = skfem = upper = slip = None
 
-    # block-5k, with both linear solvers
-    mesh, bottom, top, shift, loads = _block(args.size)
-    model = ElasticModel(mesh, NeoHookean(), 2.0)
-    options = SolverOptions(steps=5, rtol=1e-9)
-    block, res = _case("block-5k", lambda: solve(model, loads, options=options), args.repeats, 2 * mesh.n_nodes)
-    cases.append(block)
-    splu, _ = _case("block-5k-splu", lambda: solve(model, loads, options=SolverOptions(steps=5, rtol=1e-9,
-                                                                                        linear_solver="splu")),
-                    args.repeats, 2 * mesh.n_nodes)
-    cases.append(splu)
+    # block-5k, with both linear solvers, and the scikit-fem peer: in turns
+    block_name = "block-5k"
+    if {"block-5k", "block-5k-splu", "skfem"} & set(selected):
+        mesh, bottom, top, shift, loads = _block(args.size)
+        dofs = 2 * mesh.n_nodes
+        if args.size != DEFAULT_SIZE:
+            block_name = f"block-{dofs / 1000:.3g}k"  # by its DOFs: it is not the 5k block
+        model = ElasticModel(mesh, NeoHookean(), 2.0)
+        turns = {}
+        # The peers need our displacement: block-5k runs whenever one of them does.
+        turns["block-5k"] = (lambda: solve(model, loads, options=SolverOptions(steps=5, rtol=1e-9)), args.repeats)
+        if "block-5k-splu" in selected:
+            turns["block-5k-splu"] = (lambda: solve(model, loads, options=SolverOptions(steps=5, rtol=1e-9,
+                                                                                         linear_solver="splu")),
+                                      args.repeats)
+        if "skfem" in selected:
+            fixed = np.concatenate([2 * bottom, 2 * bottom + 1, 2 * top, 2 * top + 1])
+            value = np.concatenate([np.zeros(2 * len(bottom)), np.full(len(top), shift[0]),
+                                    np.full(len(top), shift[1])])
+            turns["skfem"] = (lambda: solve_neo_hookean(mesh.points, mesh.triangles, NeoHookean().c10, 2.0, fixed,
+                                                        value, steps=5, rtol=1e-9), args.skfem_repeats)
+        timed = _in_turns(turns)
+        block = _solve_case(block_name, *timed["block-5k"], dofs)
+        cases.append(block)
+        if "block-5k-splu" in timed:
+            splu = _solve_case(f"{block_name}-splu", *timed["block-5k-splu"], dofs)
+            cases.append(splu)
+        if "skfem" in timed:
+            times, (u_sk, sk_iters), _ = timed["skfem"]
+            res = timed["block-5k"][1]
+            skfem = {"seconds": statistics.median(times), "repeats": len(times), "warmup": 1, "times": times,
+                     "newton_iterations": sk_iters, "version": skfem_version,
+                     "field_difference": float(np.linalg.norm(res.displacement - u_sk) / np.linalg.norm(u_sk))}
 
-    skfem = None
-    try:
-        from puzzlebot.benchmarks.skfem_peer import solve_neo_hookean
-        from puzzlebot.timing import median_seconds
+    if "cook" in selected:
+        # Cook's membrane, linear-elastic limit
+        n = 32
+        cook_mesh = map_mesh(rectangle_mesh(1, 1, n, n), [(0, 0), (48, 44), (48, 60), (0, 44)])
+        left = cook_mesh.nodes_where(lambda x, y: np.isclose(x, 0))
+        right = cook_mesh.nodes_where(lambda x, y: np.isclose(x, 48))
+        point = cook_mesh.nodes_where(lambda x, y: np.isclose(x, 48) & np.isclose(y, 52))[0]
+        scale = 1e-4
+        cook_model = ElasticModel(cook_mesh, NeoHookean.from_lame(1.0, 1.0 / 3.0, plane="stress"), 1.0)
+        cook_loads = [Fixed(left), EdgeTraction(right, (0.0, scale / 16.0))]
+        cook, _ = _case("cook", lambda: solve(cook_model, cook_loads, options=SolverOptions(steps=1, rtol=1e-10)),
+                        args.repeats, 2 * cook_mesh.n_nodes,
+                        lambda r: {"displacement": r.displacement[point, 1] / scale,
+                                   "error": r.displacement[point, 1] / scale / 23.96 - 1})
+        cases.append(cook)
 
-        fixed = np.concatenate([2 * bottom, 2 * bottom + 1, 2 * top, 2 * top + 1])
-        value = np.concatenate([np.zeros(2 * len(bottom)), np.full(len(top), shift[0]), np.full(len(top), shift[1])])
-        sk_seconds, _, (u_sk, sk_iters) = median_seconds(
-            lambda: solve_neo_hookean(mesh.points, mesh.triangles, NeoHookean().c10, 2.0, fixed, value, steps=5,
-                                      rtol=1e-9), max(1, args.skfem_repeats))
-        skfem = {"seconds": sk_seconds, "newton_iterations": sk_iters,
-                 "field_difference": float(np.linalg.norm(res.displacement - u_sk) / np.linalg.norm(u_sk))}
-    except ImportError:
-        pass
+    if "cantilever" in selected:
+        # Cantilever to alpha = 5
+        length, depth = 40.0, 2.0
+        c_mesh = rectangle_mesh(length, depth, 240, 12)
+        mat = NeoHookean()
+        ei = 6 * mat.c10 * depth**3 / 12
+        c_left = c_mesh.nodes_where(lambda x, y: np.isclose(x, 0))
+        c_right = c_mesh.nodes_where(lambda x, y: np.isclose(x, length))
+        tip = c_right[np.argmin(np.abs(c_mesh.points[c_right, 1] - depth / 2))]
+        c_model = ElasticModel(c_mesh, mat, 1.0)
+        c_loads = [Fixed(c_left), EdgeTraction(c_right, (0.0, -5 * ei / length**2 / depth))]
 
-    # Cook's membrane, linear-elastic limit
-    n = 32
-    cook_mesh = map_mesh(rectangle_mesh(1, 1, n, n), [(0, 0), (48, 44), (48, 60), (0, 44)])
-    left = cook_mesh.nodes_where(lambda x, y: np.isclose(x, 0))
-    right = cook_mesh.nodes_where(lambda x, y: np.isclose(x, 48))
-    point = cook_mesh.nodes_where(lambda x, y: np.isclose(x, 48) & np.isclose(y, 52))[0]
-    scale = 1e-4
-    cook_model = ElasticModel(cook_mesh, NeoHookean.from_lame(1.0, 1.0 / 3.0, plane="stress"), 1.0)
-    cook_loads = [Fixed(left), EdgeTraction(right, (0.0, scale / 16.0))]
-    cook, _ = _case("cook", lambda: solve(cook_model, cook_loads, options=SolverOptions(steps=1, rtol=1e-10)),
-                    args.repeats, 2 * cook_mesh.n_nodes,
-                    lambda r: {"displacement": r.displacement[point, 1] / scale,
-                               "error": r.displacement[point, 1] / scale / 23.96 - 1})
-    cases.append(cook)
+        def elastica(r):
+            d1 = -r.displacements[np.argmin(np.abs(r.times - 0.2))][tip, 1] / length
+            d5 = -r.displacements[-1][tip, 1] / length
+            return {"deflection_alpha1": d1, "error_alpha1": d1 / 0.30172 - 1,
+                    "deflection_alpha5": d5, "error_alpha5": d5 / 0.71379 - 1}
 
-    # Cantilever to alpha = 5
-    length, depth = 40.0, 2.0
-    c_mesh = rectangle_mesh(length, depth, 240, 12)
-    mat = NeoHookean()
-    ei = 6 * mat.c10 * depth**3 / 12
-    c_left = c_mesh.nodes_where(lambda x, y: np.isclose(x, 0))
-    c_right = c_mesh.nodes_where(lambda x, y: np.isclose(x, length))
-    tip = c_right[np.argmin(np.abs(c_mesh.points[c_right, 1] - depth / 2))]
-    c_model = ElasticModel(c_mesh, mat, 1.0)
-    c_loads = [Fixed(c_left), EdgeTraction(c_right, (0.0, -5 * ei / length**2 / depth))]
+        cant, _ = _case("cantilever", lambda: solve(c_model, c_loads, options=SolverOptions(steps=10)),
+                        max(1, args.repeats // 2), 2 * c_mesh.n_nodes, elastica)
+        cases.append(cant)
 
-    def elastica(r):
-        d1 = -r.displacements[np.argmin(np.abs(r.times - 0.2))][tip, 1] / length
-        d5 = -r.displacements[-1][tip, 1] / length
-        return {"deflection_alpha1": d1, "error_alpha1": d1 / 0.30172 - 1,
-                "deflection_alpha5": d5, "error_alpha5": d5 / 0.71379 - 1}
+    if "lattice-3k-contact" in selected:
+        cases.append(_contact_lattice_case(args.repeats))
+    if "max_step_300mm" in selected:
+        cases.append(_long_step_case(args.repeats))
+    half = max(1, args.repeats // 2)
+    if "docking_upper" in selected:
+        upper = _docking_case("docking_upper", "upper", half)
+        cases.append(upper)
+    if "docking_upper_frictionless" in selected:
+        # What the paper's self-contact friction (the default, mu = 1) costs.
+        cases.append(_docking_case("docking_upper_frictionless", "upper", half, friction=0.0))
+    if "docking_upper_slip_0.004" in selected:
+        # The friction's stick 8 times the default, Abaqus' default elastic slip for a 0.8 mm face: a third
+        # fewer Newton iterations, the objective 0.2 % off the default's (docs/docking.md).
+        slip = _docking_case("docking_upper_slip_0.004", "upper", half, slip_length=0.004)
+        cases.append(slip)
+    if "docking_upper_linear_0.4" in selected:
+        # The previous default, linear triangles at 0.4 mm: faster, but stiff in the beams' bending.
+        cases.append(_docking_case("docking_upper_linear_0.4", "upper", half, element_order=1, mesh_size=0.4))
+    if "docking_upper_graded" in selected:
+        # The convergence check's mesh, graded to a quarter at the singular points (docs/docking.md): one solve,
+        # no warm-up (about 7 times the default's; the cases before it have warmed the code up).
+        cases.append(_docking_case("docking_upper_graded", "upper", 1, warmup=0, corner_size=0.25))
 
-    cant, _ = _case("cantilever", lambda: solve(c_model, c_loads, options=SolverOptions(steps=10)),
-                    max(1, args.repeats // 2), 2 * c_mesh.n_nodes, elastica)
-    cases.append(cant)
-
-    cases.append(_contact_lattice_case(args.repeats))
-    cases.append(_long_step_case(args.repeats))
-    upper = _docking_case("docking_upper", "upper", max(1, args.repeats // 2))
-    cases.append(upper)
-    # What the paper's self-contact friction (the default, mu = 1) costs.
-    cases.append(_docking_case("docking_upper_frictionless", "upper", max(1, args.repeats // 2), friction=0.0))
-    # The friction's stick 8 times the default, Abaqus' default elastic slip for a 0.8 mm face: a third fewer
-    # Newton iterations, the objective 0.2 % off the default's (docs/docking.md).
-    slip = _docking_case("docking_upper_slip_0.004", "upper", max(1, args.repeats // 2), slip_length=0.004)
-    cases.append(slip)
-    # The previous default, linear triangles at 0.4 mm: faster, but stiff in the beams' bending.
-    cases.append(_docking_case("docking_upper_linear_0.4", "upper", max(1, args.repeats // 2), element_order=1,
-                               mesh_size=0.4))
-    # The convergence check's mesh, graded to a quarter at the singular points (docs/docking.md): once.
-    cases.append(_docking_case("docking_upper_graded", "upper", 1, corner_size=0.25))
-
-    result = {
+    compile_seconds, compile_error = (None, None) if args.no_cold_compile else _cold_compile_seconds()
+    if compile_error:
+        notes.append(compile_error)
+    targets = {"skfem_ratio_min": 5.0}
+    if args.size == DEFAULT_SIZE:
+        targets["block-5k_seconds_max"] = 0.3
+    return {
         "cases": cases,
+        "cases_run": [c["name"] for c in cases],
         "skfem_ratio": None if skfem is None else skfem["seconds"] / block["seconds"],
         "skfem": skfem,
-        "splu_over_qdldl": splu["seconds"] / block["seconds"],
-        "slip_0.004_speedup": upper["seconds"] / slip["seconds"],
+        "splu_over_qdldl": None if splu is None else splu["seconds"] / block["seconds"],
+        "slip_0.004_speedup": None if upper is None or slip is None else upper["seconds"] / slip["seconds"],
+        "ratios": "skfem_ratio and splu_over_qdldl: timed in turns with block-5k; slip_0.004_speedup: cases timed "
+                  "one after the other (each solve takes 10-90 s)",
         "warp_load_seconds": warp_load,
-        "warp_compile_seconds": None if args.no_cold_compile else _cold_compile_seconds(),
-        "targets": {"block-5k_seconds_max": 0.3, "skfem_ratio_min": 5.0},
-        "software": software_record(),
+        "warp_compile_seconds": compile_seconds,
+        "targets": targets,
+        "notes": notes,
     }
-    path = write_json_atomic(args.out / "bench-fem.json", result)
-    result["files"] = [str(path)]
-    return result

@@ -32,6 +32,10 @@ import time
 import numpy as np
 
 HELP = "random search (Algorithms 1-3) vs CMA-ES, DE, uniform sampling, Nelder-Mead at equal budget"
+REPEATS = 3
+REPEATS_HELP = ("timed runs of the executor case (serial, process pool, Dask, in turns, after one untimed round); "
+                "the methods' runs are the seeds, after one untimed call each")
+EXTRA_PACKAGES = ("cma", "dask", "distributed")
 
 BUDGET = 256
 CHECKPOINTS = (64, 128, 256)
@@ -41,8 +45,11 @@ log = logging.getLogger("puzzlebot")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--seeds", type=int, default=20, help="seeds per method and objective (default: 20)")
-    parser.add_argument("--docking-seeds", type=int, default=3,
+    from puzzlebot.commands.bench import int_at_least
+
+    parser.add_argument("--seeds", type=int_at_least(1), default=20,
+                        help="seeds per method and objective (default: 20)")
+    parser.add_argument("--docking-seeds", type=int_at_least(1), default=3,
                         help="seeds per method on the docking objective, a simulation each (default: 3)")
     parser.add_argument("--skip-executor-timings", action="store_true",
                         help="do not time the serial, process-pool and Dask executors")
@@ -58,9 +65,8 @@ def run(args: argparse.Namespace) -> dict:
     from optimizer.objectives import DOCKING_MISSING, SYNTHETIC_KINDS, docking_available, make_objective
     from optimizer.random_search import RandomSearchConfig, minimize
 
-    for name in ("seeds", "docking_seeds"):
-        if getattr(args, name) < 1:
-            raise ValueError(f"{name} = {getattr(args, name)} is outside the valid range [1, inf)")
+    from puzzlebot.cli import UsageError
+
     constraints = paper_constraints()
     notes = []
     names = list(args.objectives or SYNTHETIC_KINDS)
@@ -70,7 +76,10 @@ def run(args: argparse.Namespace) -> dict:
         else:
             notes.append(f"docking skipped: {DOCKING_MISSING}")
     for name in names:
-        make_objective(name, constraints=constraints)  # rejects unknown names before any run
+        try:
+            make_objective(name, constraints=constraints)  # rejects unknown names before any run
+        except ValueError as exc:
+            raise UsageError(f"--objectives {name}: {exc}") from None
     if "docking" in names:
         import logging
 
@@ -98,16 +107,23 @@ def run(args: argparse.Namespace) -> dict:
     curves: dict[str, dict[str, np.ndarray]] = {m: {} for m in methods}
     seconds: dict[str, list[float]] = {m: [] for m in methods}
     objectives = names
+    # One untimed call of each method first, on a synthetic instance (cheap even when docking is benchmarked):
+    # a method's first call carries its imports and set-up (CMA-ES: ~10x a warm run).
+    warm = _instance(next((n for n in names if n != "docking"), SYNTHETIC_KINDS[0]), constraints, 0)
+    for fn in methods.values():
+        fn(warm, constraints, BUDGET, 0)
     for obj_name in names:
-        for m, fn in methods.items():
-            rows = []
-            for seed in range(args.docking_seeds if obj_name == "docking" else args.seeds):
-                f = _instance(obj_name, constraints, seed)
+        rows = {m: [] for m in methods}
+        # The methods take turns on each seed, so that a load that comes and goes falls on all of them.
+        for seed in range(args.docking_seeds if obj_name == "docking" else args.seeds):
+            f = _instance(obj_name, constraints, seed)
+            for m, fn in methods.items():
                 t0 = time.perf_counter()
                 values = fn(f, constraints, BUDGET, seed)
                 seconds[m].append(time.perf_counter() - t0)
-                rows.append(np.minimum.accumulate(values))
-            curves[m][obj_name] = np.array(rows)
+                rows[m].append(np.minimum.accumulate(values))
+        for m in methods:
+            curves[m][obj_name] = np.array(rows[m])
             log.info("%s on %s: median best after %d = %.4g", m, obj_name, BUDGET,
                      np.median(curves[m][obj_name][:, -1]))
 
@@ -118,6 +134,9 @@ def run(args: argparse.Namespace) -> dict:
         entry = _stats(pooled)
         entry["per_objective"] = {o: per_objective[o][m] for o in objectives}
         entry["median_seconds_per_run"] = float(np.median(seconds[m]))
+        entry["seconds_per_run_all"] = seconds[m]
+        # Per run, against the paper's method on the same instance in the same turn; the median of the ratios.
+        entry[f"seconds_per_run_over_{PAPER}"] = float(np.median(np.array(seconds[m]) / np.array(seconds[PAPER])))
         entry["mean_rank_at_256"] = float(np.mean([_ranks(per_objective[o])[m] for o in objectives]))
         out_methods[m] = entry
     summary = {o: {"ranking_at_256": sorted(methods, key=lambda m: per_objective[o][m]["median_best_at_256"]),
@@ -125,22 +144,20 @@ def run(args: argparse.Namespace) -> dict:
 
     args.out.mkdir(parents=True, exist_ok=True)
     png = _plot(curves, list(objectives), args.out / "convergence.png")
-    executors = {} if args.skip_executor_timings else _executor_timings(constraints, max(1, min(args.repeats, 3)))
+    executors = {} if args.skip_executor_timings else _executor_timings(constraints, args.repeats)
     if "docking" in names:
         executors["docking_paper_run_seconds"] = _docking_paper_run(constraints)
         executors["docking_paper_run_target_seconds"] = 180.0
     result = {
         "methods": out_methods, "objectives": summary, "seeds": args.seeds,
+        "timing": "seconds per run: every seed of every objective timed, the methods in turns on each seed, "
+                  "after one untimed call of each method",
         "docking_seeds": args.docking_seeds if "docking" in names else 0, "budget": BUDGET,
         "checkpoints": list(CHECKPOINTS), "executors": executors, "notes": notes,
         "table": _table(per_objective),
         "pooled": "methods[NAME] statistics pool all objectives and seeds; per_objective has each objective",
         "files": [png],
     }
-    from puzzlebot.io import write_json_atomic
-
-    write_json_atomic(args.out / "bench.json", result)
-    result["files"].append(args.out / "bench.json")
     log.info("\n%s", result["table"])
     return result
 
@@ -230,34 +247,39 @@ def _docking_paper_run(constraints) -> float:
 
 
 def _executor_timings(constraints, repeats: int) -> dict:
-    """Wall time of a 2 x 16 run with a 20 ms objective through each executor."""
+    """Wall time of a 2 x 16 run with a 20 ms objective through each executor, the executors in turns
+    (one untimed round first), and the speedups over the serial run from the same repeats."""
     from optimizer.evaluation import DaskExecutor, ProcessExecutor, SerialExecutor
     from optimizer.objectives import Synthetic
     from optimizer.random_search import RandomSearchConfig, minimize
-    from puzzlebot.timing import median_seconds
+    from puzzlebot.timing import interleaved_medians
 
     config = RandomSearchConfig(generations=2, children=16, population=2)
     f = Synthetic("quadratic", constraints=constraints, sleep=0.02)
-    out = {"case": f"{config.evaluations} evaluations of a 20 ms objective (2 generations x 16 + X0)"}
+    out = {"case": f"{config.evaluations} evaluations of a 20 ms objective (2 generations x 16 + X0)",
+           "repeats": repeats, "warmup": 1}
     best = {}
 
-    def timed(name, executor):
-        t, _, res = median_seconds(lambda: minimize(f, constraints, config, seed=0, executor=executor),
-                                   repeats=repeats, warmup=1)
-        out[f"{name}_seconds"] = t
-        best[name] = res.best_value
+    def case(name, executor):
+        def go():
+            best[name] = minimize(f, constraints, config, seed=0, executor=executor).best_value
+        return go
 
-    timed("serial", SerialExecutor())
-    pool = ProcessExecutor(2)
-    try:
-        timed("process_pool_2", pool)
-    finally:
-        pool.close()
     from dask import distributed
 
     logging.getLogger("distributed").setLevel(logging.WARNING)  # its INFO lines would drown the table
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=":0") as cluster, distributed.Client(cluster) as client:
-        timed("dask_local_2", DaskExecutor(client))
+    pool = ProcessExecutor(2)
+    try:
+        with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                      dashboard_address=":0") as cluster, distributed.Client(cluster) as client:
+            medians = interleaved_medians({"serial": case("serial", SerialExecutor()),
+                                           "process_pool_2": case("process_pool_2", pool),
+                                           "dask_local_2": case("dask_local_2", DaskExecutor(client))}, repeats)
+    finally:
+        pool.close()
+    for name, t in medians.items():
+        out[f"{name}_seconds"] = t
+    out["process_pool_2_speedup"] = medians["serial"] / medians["process_pool_2"]
+    out["dask_local_2_speedup"] = medians["serial"] / medians["dask_local_2"]
     out["same_best_everywhere"] = len(set(best.values())) == 1
     return out

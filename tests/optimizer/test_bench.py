@@ -24,7 +24,7 @@ def test_bench_optimizer_smoke(tmp_path, capsys):
             assert s["median_best_at_256"] >= 0.0  # every synthetic optimum is 0
     assert out["executors"] == {}
     assert (tmp_path / "convergence.png").stat().st_size > 1000
-    assert json.loads((tmp_path / "bench.json").read_text())["seeds"] == 1
+    assert json.loads((tmp_path / "bench_optimizer.json").read_text())["seeds"] == 1
 
 
 def test_bench_rejects_an_unknown_objective(tmp_path, capsys):
