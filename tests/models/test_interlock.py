@@ -1,10 +1,13 @@
 """The lattice makes the male tab more compliant than the solid tab, by a factor the FEM gives."""
 
+import numpy as np
 import pytest
+import shapely
 
+import fem
 from models.interlock import InterlockParams, tab_stiffness_scale
 from models.lattice import Design, LatticeSpec
-from models.mechanism import MechanismParams
+from models.mechanism import MechanismParams, build_mechanism
 
 
 @pytest.mark.parametrize("position", ["upper", "lower"])
@@ -27,3 +30,23 @@ def test_thicker_beams_bring_the_tab_closer_to_solid_and_the_solid_reference_ign
     assert thick["lattice_mm"] < uniform["lattice_mm"] and thick["scale"] > uniform["scale"] + 0.03  # 0.662, 0.609
     other = tab_stiffness_scale(Design.parse("6,4,5:4,6,5,5,5"), "upper")
     assert other["solid_mm"] == uniform["solid_mm"] == thick["solid_mm"]  # the tab without voids: one body
+
+
+@pytest.mark.parametrize("position", ["upper", "lower"])
+def test_the_solid_reference_is_the_tab_alone_squeezed_by_the_load(position):
+    # Built here apart from models.interlock: the tab's own polygon meshed by fem.mesh_polygon, the neck
+    # fixed, the load as a uniform inward traction on each side, the corners' approach read at the nodes
+    # nearest them. Measured: 0.2-0.3 % from the reference the scale divides by (the meshes differ).
+    p = InterlockParams()
+    tab = build_mechanism(Design.uniform(), position, p.mechanism).tab
+    lines = {"neck": shapely.LineString(tab.neck), **{s: shapely.LineString(tab.side(s)) for s in ("left", "right")}}
+    mesh = fem.mesh_polygon(tab.polygon, p.mesh_size, regions=lines)
+    loads = [fem.Fixed(mesh.nodes("neck"))]
+    for side, sign in (("left", 1.0), ("right", -1.0)):
+        loads.append(fem.EdgeTraction(mesh.nodes(side), (sign * p.load / (lines[side].length * p.thickness), 0.0)))
+    res = fem.solve(fem.ElasticModel(mesh, fem.NeoHookean(), thickness=p.thickness), loads, (),
+                    fem.SolverOptions(steps=2))
+    assert res.converged, res.reason
+    left, right = (int(np.argmin(np.linalg.norm(mesh.points - c, axis=1))) for c in tab.tip)
+    approach = res.displacement[left, 0] - res.displacement[right, 0]
+    assert tab_stiffness_scale(Design.uniform(), position)["solid_mm"] == pytest.approx(approach, rel=0.02)
