@@ -60,6 +60,17 @@ def _output_dir(text: str) -> Path:
     return path
 
 
+def input_file(option: str):
+    """An argparse type for an input file: refused at parse time if it is not an existing file."""
+    def parse(text: str) -> Path:
+        path = Path(text)
+        if not path.is_file():
+            raise argparse.ArgumentTypeError(f"{option} {text}: no such file")
+        return path
+    parse.__name__ = "file"
+    return parse
+
+
 def output_file(text: str) -> Path:
     """An `--out FILE` argument: refused before any work if it names a directory."""
     path = Path(text)
@@ -86,6 +97,12 @@ def print_summary(result: dict) -> None:
                 print(f"wrote {f}")
 
 
+def _prog(args: argparse.Namespace) -> str:
+    """The command as argparse names it in its own errors: 'puzzlebot bench fem', 'puzzlebot simulate'."""
+    sub = getattr(args, "target", None) or getattr(args, "action", None)
+    return f"puzzlebot {args.command}" + (f" {sub}" if sub else "")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -98,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
         result = args._run(args)
     except UsageError as exc:
         sys.stdout = real_stdout
-        print(f"puzzlebot {args.command}: error: {exc}", file=sys.stderr)
+        print(f"{_prog(args)}: error: {exc}", file=sys.stderr)
         return 2
     except ValueError as exc:
         # Input validation at the library boundary raises ValueError with the
@@ -107,7 +124,7 @@ def main(argv: list[str] | None = None) -> int:
         sys.stdout = real_stdout
         if args.verbose:
             traceback.print_exc()
-        print(f"puzzlebot {args.command}: error: {exc}", file=sys.stderr)
+        print(f"{_prog(args)}: error: {exc}", file=sys.stderr)
         return 2
     finally:
         sys.stdout = real_stdout

@@ -133,12 +133,19 @@ def test_the_full_demo_calls_calibrate_with_every_option_its_cli_has(tmp_path, m
     from puzzlebot.commands import calibrate, demo
 
     calls = []
+
+    def record(ns, action):
+        calls.append((action, ns))
+        if action == "synthesize":  # the file the next calls read (checked at parse time)
+            Path(ns.out).write_text("{}")
+        return {"files": []}
+
     for action in ("synthesize", "compare", "diagnose"):
-        monkeypatch.setattr(calibrate, f"_{action}",
-                            lambda ns, action=action: calls.append((action, ns)) or {"files": []})
+        monkeypatch.setattr(calibrate, f"_{action}", lambda ns, action=action: record(ns, action))
     demo._calibrate(argparse.Namespace(quick=False), tmp_path, {})
     assert [a for a, _ in calls] == ["synthesize", "compare", "diagnose"]
-    required = {"synthesize": ["--out", "x.json"], "compare": ["--data", "x.json"], "diagnose": ["--data", "x.json"]}
+    data = str(tmp_path / "specimen.json")
+    required = {"synthesize": ["--out", "x.json"], "compare": ["--data", data], "diagnose": ["--data", data]}
     for action, ns in calls:
         cli = build_parser().parse_args(["calibrate", action, *required[action]])
         missing = set(vars(cli)) - set(vars(ns)) - {"command", "verbose", "_run"}  # the top-level parser's
@@ -165,10 +172,12 @@ def test_result_files_get_the_mode_the_umask_gives_every_file(tmp_path):
 
 
 @pytest.mark.parametrize("action", [["synthesize"], ["import", "--csv", "m.csv"]])
-def test_a_measurement_file_out_that_is_a_directory_is_refused_before_any_work(tmp_path, capsys, action):
+def test_a_measurement_file_out_that_is_a_directory_is_refused_before_any_work(tmp_path, capsys, monkeypatch, action):
     # It had failed with an IsADirectoryError traceback once the file was written, after the solves.
     from puzzlebot.cli import main
 
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "m.csv").write_text("")
     with pytest.raises(SystemExit) as exit_:
         main(["calibrate", *action, "--out", str(tmp_path)])
     assert exit_.value.code == 2
@@ -197,3 +206,32 @@ def test_an_input_error_is_one_line_and_with_v_its_traceback_too(capsys):
     err = capsys.readouterr().err
     assert "Traceback (most recent call last)" in err and 'models/lattice.py", line' in err
     assert err.strip().splitlines()[-1].startswith("puzzlebot simulate: error: design violates")
+
+
+def test_an_error_after_parsing_names_the_subcommand_as_argparse_does(tmp_path, capsys):
+    from puzzlebot.cli import main
+
+    bad = tmp_path / "bad.json"
+    bad.write_text("{")
+    assert main(["calibrate", "compare", "--data", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert capsys.readouterr().err.strip().splitlines() == [
+        f"puzzlebot calibrate compare: error: measurement field '(file)': {bad} is not valid JSON: "
+        "Expecting property name enclosed in double quotes: line 1 column 2 (char 1)"]
+
+
+@pytest.mark.parametrize("argv, option", [
+    (["compare", "--data", "{missing}"], "--data"),
+    (["diagnose", "--data", "{tmp}/m.json", "--config", "{missing}"], "--config"),
+    (["import", "--csv", "{missing}", "--out", "{tmp}/m.json"], "--csv"),
+])
+def test_an_input_file_that_does_not_exist_is_refused_at_parse_time(tmp_path, capsys, argv, option):
+    # It had been a FileNotFoundError traceback, exit 1.
+    from puzzlebot.cli import main
+
+    (tmp_path / "m.json").write_text("{}")
+    missing = tmp_path / "none"
+    argv = [a.format(missing=missing, tmp=tmp_path) for a in argv]
+    with pytest.raises(SystemExit) as exit_:
+        main(["calibrate", *argv])
+    assert exit_.value.code == 2
+    assert f"error: argument {option}: {option} {missing}: no such file" in capsys.readouterr().err

@@ -16,9 +16,11 @@ KINDS = ("docking", "slip")
 
 
 def _data_args(p) -> None:
-    p.add_argument("--data", required=True, help="measurement file (JSON, format puzzlebot-measurement v1 "
+    from puzzlebot.cli import input_file
+
+    p.add_argument("--data", required=True, type=input_file("--data"), help="measurement file (JSON, format puzzlebot-measurement v1 "
                                                  "for markers or puzzlebot-slip v1 for gait slip)")
-    p.add_argument("--config", default=None, help="model configuration (TOML: [model], [effects.NAME])")
+    p.add_argument("--config", default=None, type=input_file("--config"), help="model configuration (TOML: [model], [effects.NAME])")
 
 
 def _kind_arg(p) -> None:
@@ -27,7 +29,7 @@ def _kind_arg(p) -> None:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from puzzlebot.cli import add_output_arguments, output_file
+    from puzzlebot.cli import add_output_arguments, input_file, output_file
 
     sub = parser.add_subparsers(dest="action", required=True, metavar="ACTION")
     p = sub.add_parser("effects", help="list the registry of effects")
@@ -56,7 +58,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     p = sub.add_parser("import", help="convert a CSV marker table (or a gait_<scenario>.csv) to the JSON format")
     _kind_arg(p)
-    p.add_argument("--csv", required=True)
+    p.add_argument("--csv", required=True, type=input_file("--csv"))
     p.add_argument("--position", default=None, choices=("upper", "lower"), help="docking: required")
     p.add_argument("--design", default=None, help="docking: required, 'h1,h2,h3:w1,...,w5', mm")
     p.add_argument("--noise-mm", type=float, default=None, help="default sigma, mm, for rows without one "

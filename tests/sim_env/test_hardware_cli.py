@@ -55,7 +55,7 @@ def test_bad_input_exits_2_with_one_line(tmp_path, capsys, argv, message):
     code = main(["hardware", "play", *argv, "--out", str(tmp_path)])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2
-    assert err[-1].startswith("puzzlebot hardware: error: ") and message in err[-1]
+    assert err[-1].startswith("puzzlebot hardware play: error: ") and message in err[-1]
 
 
 @pytest.mark.parametrize("argv, message", [
@@ -73,7 +73,7 @@ def test_bad_numbers_are_refused_before_anything_is_opened(tmp_path, capsys, arg
     log = tmp_path / "s.jsonl"
     code = main(["hardware", "play", *argv, "--log", str(log), "--out", str(tmp_path)])
     err = capsys.readouterr().err.strip().splitlines()
-    assert code == 2 and err[-1].startswith("puzzlebot hardware: error: ") and message in err[-1]
+    assert code == 2 and err[-1].startswith("puzzlebot hardware play: error: ") and message in err[-1]
     assert not log.exists(), "Bridge.open opens the log first: no log, no port, no HELLO"
 
 
@@ -160,5 +160,5 @@ def test_python_m_puzzlebot_hardware_bad_port_exits_2(tmp_path):
                            "--out", str(tmp_path)], cwd=ROOT, capture_output=True, text=True)
     assert proc.returncode == 2
     errors = [line for line in proc.stderr.splitlines() if "error" in line]
-    assert errors == ["puzzlebot hardware: error: cannot open port '/dev/puzzlebot-nope': [Errno 2] could not open "
+    assert errors == ["puzzlebot hardware play: error: cannot open port '/dev/puzzlebot-nope': [Errno 2] could not open "
                       "port /dev/puzzlebot-nope: [Errno 2] No such file or directory: '/dev/puzzlebot-nope'"]
