@@ -33,25 +33,26 @@ class WireParams:
     """Distance of the wire from the edge chord, as a fraction of the chord-to-centre distance."""
     span: float = 0.6
     """Length of the wire as a fraction of the chord at its inset."""
-    anchor_radius: float = 20.0
-    """Radius of each end's anchor patch, mm."""
 
     def __post_init__(self):
         check_range("current", self.current, 0.0, self.sma.max_current)
         check_range("inset", self.inset, 0.0, 1.0, lo_open=True, hi_open=True)
         check_range("span", self.span, 0.0, 1.0, lo_open=True)
-        check_range("anchor_radius", self.anchor_radius, 0.0, np.inf, lo_open=True, hi_open=True)
 
 
 @dataclass(frozen=True)
 class Wire:
-    """One limb's wire: its module, limb slot, anchor vertex ids and free length."""
+    """One limb's wire: its module, limb slot, the vertices around each end and the free length.
+
+    Each end is a point of the flex: the three vertices of the rest triangle that holds it and its
+    barycentric coordinates there, so that the end moves with the material and the force acts at it (its
+    resultant and moment are the force's at the end), whatever the mesh."""
 
     module: int
     slot: int
     ends: tuple[np.ndarray, np.ndarray]
     weights: tuple[np.ndarray, np.ndarray]
-    """Mass fractions of each anchor's vertices (the force is shared in proportion to mass)."""
+    """Barycentric coordinates of each end in its triangle (the force is shared in these proportions)."""
     length_mm: float
 
 
@@ -70,15 +71,41 @@ def limb_wires(scene: Scene, params: WireParams = WireParams()) -> tuple[Wire, .
             e0, e1 = qm + params.span * (q0 - qm), qm + params.span * (q1 - qm)
             ends, weights = [], []
             for e in (e0, e1):
-                ids = np.flatnonzero(np.linalg.norm(pts_mm - e, axis=1) < params.anchor_radius)
-                if len(ids) == 0:
-                    ids = np.array([int(np.argmin(np.linalg.norm(pts_mm - e, axis=1)))])
-                mass = scene.vertex_mass[i][ids]
-                ends.append(ids)
-                weights.append(mass / mass.sum())
+                tri, lam = _containing_triangle(pts_mm, m.triangles, e)
+                ends.append(tri)
+                weights.append(lam)
             wires.append(Wire(module=i, slot=k, ends=tuple(ends), weights=tuple(weights),
                               length_mm=float(np.linalg.norm(e1 - e0))))
     return tuple(wires)
+
+
+def _containing_triangle(points: np.ndarray, triangles: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The vertices of the triangle holding the point x and x's barycentric coordinates in it (all >= 0).
+
+    A point outside the material (the docked limb's inner end falls in a slot of the jigsaw edge, 8.8 mm
+    from the flex) is taken at the nearest point of the flex instead."""
+    lam = _barycentric(points, triangles, x)
+    k = int(np.argmax(lam.min(axis=1)))  # inside: every coordinate >= 0
+    if lam[k].min() < -1e-9:
+        import shapely
+
+        flex = shapely.unary_union([shapely.Polygon(points[t]) for t in triangles])
+        x = np.asarray(shapely.ops.nearest_points(flex, shapely.Point(x))[0].coords[0])
+        lam = _barycentric(points, triangles, x)
+        k = int(np.argmax(lam.min(axis=1)))
+    w = np.clip(lam[k], 0.0, 1.0)
+    return triangles[k].copy(), w / w.sum()
+
+
+def _barycentric(points: np.ndarray, triangles: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Barycentric coordinates (m, 3) of the point x in every triangle."""
+    p = points[triangles]  # (m, 3, 2)
+    d = p[:, 1:] - p[:, :1]  # the two edge vectors from vertex 0
+    det = d[:, 0, 0] * d[:, 1, 1] - d[:, 0, 1] * d[:, 1, 0]
+    r = x - p[:, 0]
+    l1 = (r[:, 0] * d[:, 1, 1] - r[:, 1] * d[:, 1, 0]) / det
+    l2 = (d[:, 0, 0] * r[:, 1] - d[:, 0, 1] * r[:, 0]) / det
+    return np.stack([1 - l1 - l2, l1, l2], axis=1)
 
 
 class Actuator:

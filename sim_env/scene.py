@@ -26,7 +26,11 @@ because MuJoCo's contact softness acts on accelerations, i.e. force over
 mass). The modules here weigh about 0.5 kg over 230 vertices (2 g each, not
 milligrams), and the gait is quasi-static, so every vertex mass is
 multiplied by `mass_scale` and gravity divided by it: weight, and with it
-ground friction, is unchanged; inertia grows, contacts get stiffer in force
+the ground's Coulomb limit mu N, is unchanged. Below that limit MuJoCo's soft
+friction does not stick but creeps, at a speed proportional to the force over
+`mass_scale` (a flex square pushed at half its limit: 2.1 / 0.36 / 0.036 mm/s
+at x5 / x30 / x300), so `mass_scale` is a friction parameter too: the ground
+acts as a viscous drag below the limit. Inertia grows, contacts get stiffer in force
 terms, and the flex runs stably at a 20 ms timestep. Contact softness is set
 by `solref` (time constant >= 2 timesteps, MuJoCo's rule; damping ratio 1).
 Measured on the pull-out test (`sim_env.pullout`, frictionless ground):
@@ -100,6 +104,14 @@ class SceneParams:
     solref_timeconst: float = 0.04
     """Contact time constant, s (>= 2 timesteps)."""
     solref_dampratio: float = 1.0
+    cone: str = "pyramidal"
+    """MuJoCo's friction cone. "pyramidal" (the default, what the gait and the pull-out were measured and
+    matched to the FEM with) is a diamond in each contact's tangent axes, |f_1| + |f_2| <= mu N: on the
+    ground, whose axes are the world's, it holds mu N along x or y but 0.71 mu N at 45 degrees, and turning
+    the pair by 45 degrees in the world raised its 120-cycle slip by 22-33 % (docs/gait.md). "elliptic" is
+    Coulomb's |f_t| <= mu N in every direction, the same slip at any orientation; with it the pull-out
+    force falls from 0.18 to 0.055 N on the calibrated ramp, so `sim_env.pullout.PULL_RAMP` would have to
+    be found again."""
 
     def __post_init__(self):
         for name in ("dock_spacing", "free_spacing", "max_area", "radius", "thickness", "young",
@@ -107,6 +119,8 @@ class SceneParams:
                      "flex_friction", "solref_timeconst", "solref_dampratio"):
             check_range(name, getattr(self, name), 0.0, np.inf, lo_open=True, hi_open=True)
         check_range("poisson", self.poisson, 0.0, 0.5, hi_open=True)
+        if self.cone not in ("elliptic", "pyramidal"):
+            raise ParameterError("cone", self.cone, "'elliptic' or 'pyramidal'")
         if not self.gap > 2 * self.radius:
             raise ParameterError("gap", self.gap, f"(2 radius = {2 * self.radius:g}, inf) mm",
                                  why="the flex radius inflates the triangles in the plane")
@@ -348,7 +362,7 @@ def compile_scene(modules: tuple[ModuleMesh, ...], positions: tuple[DockPosition
     g = 9.81 / p.mass_scale
     xml = f"""<mujoco model="puzzlebot-pair">
 <compiler autolimits="true"/>
-<option timestep="{p.timestep:g}" gravity="0 0 {-g:g}" integrator="discrete" cone="pyramidal"/>
+<option timestep="{p.timestep:g}" gravity="0 0 {-g:g}" integrator="discrete" cone="{p.cone}"/>
 <size memory="200M"/>
 <worldbody>
 <geom name="ground" type="plane" size="2 2 0.1" rgba="0.85 0.85 0.8 1" contype="3" conaffinity="3" condim="3" priority="1"

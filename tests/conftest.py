@@ -17,6 +17,11 @@ from pathlib import Path
 
 import pytest
 
+# MuJoCo picks its OpenGL backend when it is first imported. `import sim_env` sets EGL (offscreen) unless
+# MUJOCO_GL says otherwise; a test file that imports mujoco first would leave it on GLFW, which needs a
+# display, and the render tests collected after it in that worker would fail.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
 
 @pytest.fixture
 def older_blas_kernels() -> str:
