@@ -1,5 +1,6 @@
 """The limbs' SMA wires: each end a material point of the flex at the documented place, the force k I L along
-the wire, equal and opposite at its ends (no net force, no net moment on the module)."""
+the wire, equal and opposite at its ends (no net force, no net moment on the module). And the scene's
+friction cone."""
 
 import mujoco
 import numpy as np
@@ -57,3 +58,12 @@ def test_a_wire_pulls_its_ends_together_with_k_i_l_and_no_net_force_or_moment(sc
     np.testing.assert_allclose(f.sum(axis=0), 0.0, atol=1e-12)
     moment = (m.points[:, 0] * f[:, 1] - m.points[:, 1] * f[:, 0]).sum()
     assert abs(moment) < 1e-12
+
+
+def test_the_friction_cone_is_a_choice_the_model_carries_and_a_bad_one_is_refused():
+    from models.errors import ParameterError
+
+    assert build_pair(SceneParams(cone="elliptic")).model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
+    assert build_pair(SceneParams()).model.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL  # the measured default
+    with pytest.raises(ParameterError, match="cone = 'round' is invalid; valid range: 'elliptic' or 'pyramidal'"):
+        SceneParams(cone="round")
