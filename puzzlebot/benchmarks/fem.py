@@ -93,25 +93,33 @@ def _block(size):
     return mesh, bottom, top, shift, [Fixed(bottom), Displacement(top, shift)]
 
 
-def _case(name, fn, repeats, dofs, extra=None, warmup=1):
-    from puzzlebot.timing import median_seconds
-
-    cpu = []
-
+def _with_cpu(fn, cpu: list):
+    """`fn`, appending each call's CPU seconds of this process to `cpu` (on the shared machine, wall time
+    includes waiting for a core)."""
     def timed():
-        # CPU time of this process too: on the shared machine, wall time includes waiting for a core.
         c0 = time.process_time()
         r = fn()
         cpu.append(time.process_time() - c0)
         return r
+    return timed
 
-    seconds, times, res = median_seconds(timed, repeats, warmup=warmup)
-    out = {"name": name, "seconds": seconds, "repeats": repeats, "warmup": warmup, "times": times,
-           "cpu_seconds": float(np.median(cpu[warmup:])),
-           "newton_iterations": res.newton_iterations,
-           "linear_solve_share": res.stats["linear_solve_seconds"] / times[-1],
-           "assembly_share": res.stats["assembly_seconds"] / times[-1],
-           "dofs": dofs, "converged": res.converged, "linear_solver": res.stats["linear_solver"]}
+
+def _record(name, times, res, cpu, dofs, warmup) -> dict:
+    """A solve case's entry: the median of `times`, the CPU seconds of the timed calls, what the last solve did."""
+    return {"name": name, "seconds": statistics.median(times), "repeats": len(times), "warmup": warmup,
+            "times": times, "cpu_seconds": float(np.median(cpu[warmup:])),
+            "newton_iterations": res.newton_iterations,
+            "linear_solve_share": res.stats["linear_solve_seconds"] / times[-1],
+            "assembly_share": res.stats["assembly_seconds"] / times[-1],
+            "dofs": dofs, "converged": res.converged, "linear_solver": res.stats["linear_solver"]}
+
+
+def _case(name, fn, repeats, dofs, extra=None, warmup=1):
+    from puzzlebot.timing import median_seconds
+
+    cpu = []
+    _, times, res = median_seconds(_with_cpu(fn, cpu), repeats, warmup=warmup)
+    out = _record(name, times, res, cpu, dofs, warmup)
     out.update(extra(res) if extra else {})
     return out, res
 
@@ -229,33 +237,6 @@ def _docking_case(name: str, position: str, repeats: int, warmup: int = 1, **cha
             "unsettled_lags": r.stats["unsettled_lags"]}
 
 
-def _in_turns(cases: dict, warmup: int = 1) -> dict:
-    """`name -> (fn, repeats)`: one untimed call of each, then rounds in which every case with repeats left
-    is timed once, in turn (`puzzlebot.timing.interleaved_medians`, with a repeat count per case).
-    Returns `name -> (times, the last result, CPU seconds of the timed calls)`."""
-    out = {name: ([], None, []) for name in cases}
-    for _ in range(warmup):
-        for name, (fn, _) in cases.items():
-            out[name] = (out[name][0], fn(), out[name][2])
-    for k in range(max(n for _, n in cases.values())):
-        for name, (fn, n) in cases.items():
-            if k < n:
-                c0, t0 = time.process_time(), time.perf_counter()
-                res = fn()
-                out[name][0].append(time.perf_counter() - t0)
-                out[name][2].append(time.process_time() - c0)
-                out[name] = (out[name][0], res, out[name][2])
-    return out
-
-
-def _solve_case(name, times, res, cpu, dofs, warmup=1) -> dict:
-    return {"name": name, "seconds": statistics.median(times), "repeats": len(times), "warmup": warmup,
-            "times": times, "cpu_seconds": statistics.median(cpu), "newton_iterations": res.newton_iterations,
-            "linear_solve_share": res.stats["linear_solve_seconds"] / times[-1],
-            "assembly_share": res.stats["assembly_seconds"] / times[-1],
-            "dofs": dofs, "converged": res.converged, "linear_solver": res.stats["linear_solver"]}
-
-
 def _selected(args) -> list[str]:
     names = list(args.cases) if args.cases else list(CASES)
     if args.no_docking:
@@ -268,6 +249,7 @@ def run(args: argparse.Namespace) -> dict:
 
     import fem.kernels
     from fem import EdgeTraction, ElasticModel, Fixed, NeoHookean, SolverOptions, map_mesh, rectangle_mesh, solve
+    from puzzlebot.timing import in_turns
 
     logging.getLogger("skfem").setLevel(logging.WARNING)  # an INFO line per assembly would drown the log
     selected = _selected(args)
@@ -298,27 +280,29 @@ def run(args: argparse.Namespace) -> dict:
         if args.size != DEFAULT_SIZE:
             block_name = f"block-{dofs / 1000:.3g}k"  # by its DOFs: it is not the 5k block
         model = ElasticModel(mesh, NeoHookean(), 2.0)
+        cpu = {"block-5k": [], "block-5k-splu": []}
         turns = {}
         # The peers need our displacement: block-5k runs whenever one of them does.
-        turns["block-5k"] = (lambda: solve(model, loads, options=SolverOptions(steps=5, rtol=1e-9)), args.repeats)
+        turns["block-5k"] = (_with_cpu(lambda: solve(model, loads, options=SolverOptions(steps=5, rtol=1e-9)),
+                                       cpu["block-5k"]), args.repeats)
         if "block-5k-splu" in selected:
-            turns["block-5k-splu"] = (lambda: solve(model, loads, options=SolverOptions(steps=5, rtol=1e-9,
-                                                                                         linear_solver="splu")),
-                                      args.repeats)
+            splu_options = SolverOptions(steps=5, rtol=1e-9, linear_solver="splu")
+            turns["block-5k-splu"] = (_with_cpu(lambda: solve(model, loads, options=splu_options),
+                                                cpu["block-5k-splu"]), args.repeats)
         if "skfem" in selected:
             fixed = np.concatenate([2 * bottom, 2 * bottom + 1, 2 * top, 2 * top + 1])
             value = np.concatenate([np.zeros(2 * len(bottom)), np.full(len(top), shift[0]),
                                     np.full(len(top), shift[1])])
             turns["skfem"] = (lambda: solve_neo_hookean(mesh.points, mesh.triangles, NeoHookean().c10, 2.0, fixed,
                                                         value, steps=5, rtol=1e-9), args.skfem_repeats)
-        timed = _in_turns(turns)
-        block = _solve_case(block_name, *timed["block-5k"], dofs)
+        timed = in_turns(turns)
+        block = _record(block_name, *timed["block-5k"], cpu["block-5k"], dofs, warmup=1)
         cases.append(block)
         if "block-5k-splu" in timed:
-            splu = _solve_case(f"{block_name}-splu", *timed["block-5k-splu"], dofs)
+            splu = _record(f"{block_name}-splu", *timed["block-5k-splu"], cpu["block-5k-splu"], dofs, warmup=1)
             cases.append(splu)
         if "skfem" in timed:
-            times, (u_sk, sk_iters), _ = timed["skfem"]
+            times, (u_sk, sk_iters) = timed["skfem"]
             res = timed["block-5k"][1]
             skfem = {"seconds": statistics.median(times), "repeats": len(times), "warmup": 1, "times": times,
                      "newton_iterations": sk_iters, "version": skfem_version,
