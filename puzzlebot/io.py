@@ -32,9 +32,9 @@ def setup_logging(verbose: bool = False) -> None:
 SOFTWARE_PACKAGES = ("puzzlebot", "numpy", "scipy", "warp-lang", "qdldl", "ipctk", "triangle", "shapely", "mujoco")
 
 
-def software_record() -> dict:
-    """What made a result file: Python, the platform and CPU, the versions of `SOFTWARE_PACKAGES` (None for
-    one not installed), the BLAS libraries loaded with the kernels each picked for this CPU, and the SIMD
+def software_record(extra_packages: tuple[str, ...] = ()) -> dict:
+    """What made a result file: Python, the platform and CPU, the versions of `SOFTWARE_PACKAGES` and of
+    `extra_packages` (None for one not installed), the BLAS libraries loaded with the kernels each picked for this CPU, and the SIMD
     code numpy picked for its ufuncs.
 
     A result past a snap is one machine's draw, and what told the machines apart was OpenBLAS' choice of
@@ -54,7 +54,7 @@ def software_record() -> dict:
             return None
 
     return {"python": platform.python_version(), "platform": platform.platform(), "cpu": _cpu_model(),
-            "cpu_count": os.cpu_count(), "packages": {name: installed(name) for name in SOFTWARE_PACKAGES},
+            "cpu_count": os.cpu_count(), "packages": {name: installed(name) for name in (*SOFTWARE_PACKAGES, *extra_packages)},
             "blas": [{"library": Path(lib["filepath"]).name, "api": lib["internal_api"], "version": lib["version"],
                       "kernels": lib.get("architecture"), "threads": lib["num_threads"]}
                      for lib in threadpool_info() if lib["user_api"] == "blas"],

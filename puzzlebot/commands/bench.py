@@ -97,17 +97,7 @@ def result_path(args: argparse.Namespace) -> Path:
 def _header(args: argparse.Namespace) -> dict:
     from puzzlebot.io import software_record
 
-    software = software_record()
-    module = getattr(args, "_bench_module", None)
-    extra = getattr(module, "EXTRA_PACKAGES", ())
-    if extra:
-        from importlib.metadata import PackageNotFoundError, version
-
-        for name in extra:
-            try:
-                software["packages"][name] = version(name)
-            except PackageNotFoundError:
-                software["packages"][name] = None
+    software = software_record(getattr(getattr(args, "_bench_module", None), "EXTRA_PACKAGES", ()))
     return {"bench": args.target, "started_at": datetime.now(timezone.utc).isoformat(timespec="seconds"),
             "options": options_of(args), "loadavg_before": list(os.getloadavg()), "software": software}
 
