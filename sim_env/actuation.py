@@ -16,10 +16,17 @@ from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
+import shapely
+import shapely.ops
 
+from fem.elements import locate
+from fem.mesh import Mesh
 from models.errors import check_range
 from models.sma import SMAParams, thermal_step, wire_forces
 from sim_env.scene import MM, Scene
+
+
+_ON_BOUNDARY = 1e-6  # mm: a wire end moved onto the flex's boundary lies on it to this, in `locate`
 
 
 @dataclass(frozen=True)
@@ -60,7 +67,8 @@ def limb_wires(scene: Scene, params: WireParams = WireParams()) -> tuple[Wire, .
     """The wires of every limb of every module in the scene."""
     wires = []
     for i, m in enumerate(scene.modules):
-        pts_mm = m.points / MM
+        flex = Mesh(m.points / MM, m.triangles)
+        region = shapely.unary_union([shapely.Polygon(p) for p in flex.points[flex.triangles]])
         centre = m.corners.mean(axis=0) / MM
         n = len(m.corners)
         for k in range(n):
@@ -69,43 +77,15 @@ def limb_wires(scene: Scene, params: WireParams = WireParams()) -> tuple[Wire, .
             q0, q1 = (c + params.inset * (centre - c) for c in (c0, c1))
             qm = (q0 + q1) / 2
             e0, e1 = qm + params.span * (q0 - qm), qm + params.span * (q1 - qm)
-            ends, weights = [], []
-            for e in (e0, e1):
-                tri, lam = _containing_triangle(pts_mm, m.triangles, e)
-                ends.append(tri)
-                weights.append(lam)
-            wires.append(Wire(module=i, slot=k, ends=tuple(ends), weights=tuple(weights),
+            ends = np.array([e0, e1])
+            for j in np.flatnonzero(~shapely.contains_xy(region, ends[:, 0], ends[:, 1])):
+                # The docked limb's inner end falls in a slot of the jigsaw edge, 8.8 mm from the flex:
+                # it is taken at the nearest point of the flex.
+                ends[j] = shapely.ops.nearest_points(region, shapely.Point(ends[j]))[0].coords[0]
+            tri, lam = locate(flex, ends, tolerance=_ON_BOUNDARY)
+            wires.append(Wire(module=i, slot=k, ends=tuple(flex.triangles[tri]), weights=tuple(lam),
                               length_mm=float(np.linalg.norm(e1 - e0))))
     return tuple(wires)
-
-
-def _containing_triangle(points: np.ndarray, triangles: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The vertices of the triangle holding the point x and x's barycentric coordinates in it (all >= 0).
-
-    A point outside the material (the docked limb's inner end falls in a slot of the jigsaw edge, 8.8 mm
-    from the flex) is taken at the nearest point of the flex instead."""
-    lam = _barycentric(points, triangles, x)
-    k = int(np.argmax(lam.min(axis=1)))  # inside: every coordinate >= 0
-    if lam[k].min() < -1e-9:
-        import shapely
-
-        flex = shapely.unary_union([shapely.Polygon(points[t]) for t in triangles])
-        x = np.asarray(shapely.ops.nearest_points(flex, shapely.Point(x))[0].coords[0])
-        lam = _barycentric(points, triangles, x)
-        k = int(np.argmax(lam.min(axis=1)))
-    w = np.clip(lam[k], 0.0, 1.0)
-    return triangles[k].copy(), w / w.sum()
-
-
-def _barycentric(points: np.ndarray, triangles: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """Barycentric coordinates (m, 3) of the point x in every triangle."""
-    p = points[triangles]  # (m, 3, 2)
-    d = p[:, 1:] - p[:, :1]  # the two edge vectors from vertex 0
-    det = d[:, 0, 0] * d[:, 1, 1] - d[:, 0, 1] * d[:, 1, 0]
-    r = x - p[:, 0]
-    l1 = (r[:, 0] * d[:, 1, 1] - r[:, 1] * d[:, 1, 0]) / det
-    l2 = (d[:, 0, 0] * r[:, 1] - d[:, 0, 1] * r[:, 0]) / det
-    return np.stack([1 - l1 - l2, l1, l2], axis=1)
 
 
 class Actuator:
