@@ -41,7 +41,8 @@ class UsageError(Exception):
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="puzzlebot", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"puzzlebot {__version__}")
-    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging on stderr, and the traceback of an input error")
+    parser.add_argument("-v", "--verbose", action="store_true",
+                        help="debug logging on stderr, and the traceback of an input error")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name, module_name in COMMANDS.items():
         module = importlib.import_module(module_name)
