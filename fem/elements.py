@@ -123,13 +123,32 @@ def _nearest(mesh: Mesh, points: np.ndarray, candidates: int = 8):
     best_k, best_lam, best_d = np.full(len(points), -1), np.zeros((len(points), 3)), np.full(len(points), np.inf)
     for j in range(near.shape[1]):
         k = near[:, j]
-        lam = np.clip(_barycentric(mesh, k, points), 0.0, None)
-        # Clipped into the triangle: a point of it next to the nearest one, whose distance bounds the true one.
-        lam /= lam.sum(axis=1, keepdims=True)
-        d = np.linalg.norm(np.einsum("pi,pid->pd", lam, corners[k]) - points, axis=1)
+        lam, d = _nearest_in_triangles(corners[k], _barycentric(mesh, k, points), points)
         better = d < best_d
         best_k[better], best_lam[better], best_d[better] = k[better], lam[better], d[better]
     return best_k, best_lam, best_d
+
+
+def _nearest_in_triangles(p: np.ndarray, lam: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The nearest point of each triangle p (k, 3, 2) to each point (k, 2), given the point's barycentric
+    coordinates lam (k, 3) there: its barycentric coordinates and the distance. A point inside is its own
+    nearest point; one outside is nearest to a side, at its foot on that side clipped to the side's ends."""
+    lam, d = lam.copy(), np.zeros(len(points))
+    outside = np.flatnonzero((lam < 0).any(axis=1))
+    if outside.size:
+        x, q = points[outside], p[outside]
+        side_lam, side_d = [], []
+        for i, j in _SIDES:
+            a, edge = q[:, i], q[:, j] - q[:, i]
+            t = np.clip(np.einsum("kd,kd->k", x - a, edge) / np.einsum("kd,kd->k", edge, edge), 0.0, 1.0)
+            on_side = np.zeros((len(x), 3))
+            on_side[:, i], on_side[:, j] = 1 - t, t
+            side_lam.append(on_side)
+            side_d.append(np.linalg.norm(a + t[:, None] * edge - x, axis=1))
+        nearest = np.argmin(side_d, axis=0)
+        lam[outside] = np.stack(side_lam)[nearest, np.arange(len(x))]
+        d[outside] = np.stack(side_d)[nearest, np.arange(len(x))]
+    return lam, d
 
 
 def interpolate(mesh: Mesh, field: np.ndarray, points: np.ndarray, tolerance: float = 0.0) -> np.ndarray:
