@@ -10,17 +10,20 @@ ground is frictionless here so that only the interlock holds, as in the
 2D FEM. The comparison with the FEM is a test
 (tests/sim_env/test_mujoco_pullout.py).
 
-Measured (default scene, frictionless ground; FEM 0.195 N at mesh 1.6 mm,
-friction 1.0): the MuJoCo pull-out force depends on the load rate, because
-the soft contacts let a loaded tab creep out of its slot. Ramps to 1 N over
-8, 16, 32, 64, 96, 128 and 256 s gave 0.49, 0.36, 0.27, 0.18, 0.16, 0.14
-and 0.10 N. The mass scale moves it most (the milligram-vertex trap): x5,
-x30, x300 held 0.18, 0.49 and > 2 N on the 8 s ramp to 2 N, and 0.064, 0.18
-and 0.73 N on the 64 s ramp; a contact time constant of 0.2 s instead of
-0.04 s gave 0.31 and 0.077 N. `PULL_RAMP` (64 s, 0.016 N/s) is where the
-default scene (x30, 0.04 s) matches the FEM (0.18 N, -8%). A gait cycle
-loads the interlock for about a second at a time, faster than that, so
-in the gait the interlock holds more per cycle and creeps under sustained load.
+Measured (default scene, elliptic cone, frictionless ground; FEM 0.196 N
+at mesh 1.6 mm, friction 1.0): the MuJoCo pull-out force depends on the load
+rate, because the soft contacts let a loaded tab creep out of its slot.
+Ramps to 1 N over 3.5, 4, 4.5, 5, 5.5, 8, 16, 32, 64 and 256 s gave 0.217,
+0.205, 0.191, 0.180, 0.171, 0.14, 0.10, 0.074, 0.055 and 0.033 N. The mass
+scale moves it most (the milligram-vertex trap): x5, x30, x300 held 0.093,
+0.19 and 0.45 N at 0.22 N/s, and 0.022, 0.055 and 0.15 N at 1/64 N/s; a
+contact time constant of 0.2 s instead of 0.04 s gave 0.16 N at 0.22 N/s.
+`PULL_RAMP` (4.5 s, 0.22 N/s) is where the default scene (x30, 0.04 s)
+matches the FEM (0.191 N, -2 %). With MuJoCo's pyramidal cone, the default
+until 2026-12-22, the same match needed a 64 s ramp (0.189 N), although on
+the ground its friction creeps more (`sim_env.scene`); why the interlock
+holds longer under it was not traced. A gait cycle loads the interlock for about a second at a
+time, and sustained loads creep further.
 """
 
 from __future__ import annotations
@@ -37,7 +40,7 @@ from shapely.geometry import LineString
 from sim_env.scene import MM, DockPosition, ModuleMesh, SceneParams, _mesh, compile_scene
 
 
-PULL_RAMP = 64.0
+PULL_RAMP = 4.5
 """Seconds of the force ramp from 0 to 1 N at which MuJoCo's pull-out force matches the FEM's (see above)."""
 
 
@@ -49,7 +52,7 @@ class PullResult:
     """True if the tab never disconnected over the ramp."""
     forces: np.ndarray
     slips: np.ndarray
-    """Slip (m) sampled along the ramp."""
+    """Slip (m) after each step of the ramp."""
 
 
 def pull_scene(scene: SceneParams, test: PulloutParams = PulloutParams()):
@@ -90,10 +93,9 @@ def pull(scene: SceneParams = SceneParams(), test: PulloutParams = PulloutParams
         d.qfrc_applied[adr[:, 0]] = f * pos.axis[0] * weights
         d.qfrc_applied[adr[:, 1]] = f * pos.axis[1] * weights
         mujoco.mj_step(m, d)
-        if i % 5 == 0:
-            s, _ = slip(sc, d, pos)
-            forces.append(f)
-            slips.append(s)
-            if s > DISCONNECT_FRACTION * pos.lock_height:
-                return PullResult(force=f, held=False, forces=np.array(forces), slips=np.array(slips))
+        s, _ = slip(sc, d, pos)
+        forces.append(f)
+        slips.append(s)
+        if s > DISCONNECT_FRACTION * pos.lock_height:
+            return PullResult(force=f, held=False, forces=np.array(forces), slips=np.array(slips))
     return PullResult(force=max_force, held=True, forces=np.array(forces), slips=np.array(slips))

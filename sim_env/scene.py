@@ -28,18 +28,20 @@ milligrams), and the gait is quasi-static, so every vertex mass is
 multiplied by `mass_scale` and gravity divided by it: weight, and with it
 the ground's Coulomb limit mu N, is unchanged. Below that limit MuJoCo's soft
 friction does not stick but creeps, at a speed proportional to the force over
-`mass_scale` (a flex square pushed at half its limit: 2.1 / 0.36 / 0.036 mm/s
-at x5 / x30 / x300), so `mass_scale` is a friction parameter too: the ground
-acts as a viscous drag below the limit. Inertia grows, contacts get stiffer in force
+`mass_scale` (a flex square pushed at half its limit: 1.31 / 0.244 / 0.0245 mm/s
+at x5 / x30 / x300 with the default elliptic cone; 2.1 / 0.36 / 0.036 with the
+pyramidal), so `mass_scale` is a friction parameter too: the ground acts as a
+viscous drag below the limit. Inertia grows, contacts get stiffer in force
 terms, and the flex runs stably at a 20 ms timestep. Contact softness is set
 by `solref` (time constant >= 2 timesteps, MuJoCo's rule; damping ratio 1).
-Measured on the pull-out test (`sim_env.pullout`, frictionless ground):
-mass x5, x30 and x300 held 0.18, 0.49 and > 2 N on an 8 s ramp, and 0.064,
-0.18 and 0.73 N on a 64 s ramp; a contact time constant of 0.2 s instead of
-0.04 s lowered them to 0.31 and 0.077 N. The load rate matters as much: a
-loaded tab creeps out of its slot through the soft contacts (0.49 N at 8 s,
-0.18 N at 64 s, 0.10 N at 256 s). The default (x30, 0.04 s) matches the 2D
-FEM's 0.195 N at the 64 s ramp (tests/sim_env/test_mujoco_pullout.py).
+Measured on the pull-out test (`sim_env.pullout`, frictionless ground, the
+elliptic cone): the load rate matters, because a loaded tab creeps out of its
+slot through the soft contacts (0.19 N on a ramp to 1 N over 4.5 s, 0.14 N
+over 8 s, 0.055 N over 64 s, 0.033 N over 256 s); mass x5, x30 and x300 held
+0.093, 0.19 and 0.45 N at 0.22 N/s, and 0.022, 0.055 and 0.15 N at 1/64 N/s;
+a contact time constant of 0.2 s instead of 0.04 s lowered 0.19 N to 0.16 N.
+The default (x30, 0.04 s) matches the 2D FEM's 0.196 N on the 4.5 s ramp
+(`sim_env.pullout.PULL_RAMP`, tests/sim_env/test_mujoco_pullout.py).
 """
 
 from __future__ import annotations
@@ -104,14 +106,13 @@ class SceneParams:
     solref_timeconst: float = 0.04
     """Contact time constant, s (>= 2 timesteps)."""
     solref_dampratio: float = 1.0
-    cone: str = "pyramidal"
-    """MuJoCo's friction cone. "pyramidal" (the default, what the gait and the pull-out were measured and
-    matched to the FEM with) is a diamond in each contact's tangent axes, |f_1| + |f_2| <= mu N: on the
-    ground, whose axes are the world's, it holds mu N along x or y but 0.71 mu N at 45 degrees, and turning
-    the pair by 45 degrees in the world raised its 120-cycle slip by 22-33 % (docs/gait.md). "elliptic" is
-    Coulomb's |f_t| <= mu N in every direction, the same slip at any orientation; with it the pull-out
-    force falls from 0.18 to 0.055 N on the calibrated ramp, so `sim_env.pullout.PULL_RAMP` would have to
-    be found again."""
+    cone: str = "elliptic"
+    """MuJoCo's friction cone. "elliptic" (the default) is Coulomb's |f_t| <= mu N in every direction.
+    "pyramidal" is a diamond in each contact's tangent axes, |f_1| + |f_2| <= mu N: on the ground, whose
+    axes are the world's, it holds mu N along x or y but 0.71 mu N at 45 degrees (tests/sim_env/
+    test_ground_friction.py), and turning the pair by 45 degrees in the world raised its 120-cycle slip by
+    22-33 % (docs/gait.md). The gait and the pull-out were measured with the pyramidal cone until
+    2026-12-22; `sim_env.pullout.PULL_RAMP` is the elliptic cone's."""
 
     def __post_init__(self):
         for name in ("dock_spacing", "free_spacing", "max_area", "radius", "thickness", "young",

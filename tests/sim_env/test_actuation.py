@@ -63,7 +63,7 @@ def test_a_wire_pulls_its_ends_together_with_k_i_l_and_no_net_force_or_moment(sc
 def test_the_friction_cone_is_a_choice_the_model_carries_and_a_bad_one_is_refused():
     from models.errors import ParameterError
 
-    assert build_pair(SceneParams(cone="elliptic")).model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
-    assert build_pair(SceneParams()).model.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL  # the measured default
+    assert build_pair(SceneParams(cone="pyramidal")).model.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL
+    assert build_pair(SceneParams()).model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC  # Coulomb's isotropic cone
     with pytest.raises(ParameterError, match="cone = 'round' is invalid; valid range: 'elliptic' or 'pyramidal'"):
         SceneParams(cone="round")

@@ -21,6 +21,10 @@ from sim_env.slip_calibration import GaitSlipModel, SlipConfig, synthesize_slip
 
 PERIOD = 2.0  # s: the shortest period of the gait_period bounds, for short runs
 NOISE = 0.02  # mm
+# The ground friction hidden in the recovery tests' data. Under the elliptic cone 1.1 (against the scene's
+# 0.8) moved two cycles' slips by less than the model's own error (baseline p = 0.08); 0.5 moves them by
+# 0.1 mm, five times the noise.
+HIDDEN_FRICTION = 0.5
 
 
 @functools.cache
@@ -136,7 +140,7 @@ def test_the_gait_model_config_reads_gait_effects_only(tmp_path):
 
 
 def test_the_model_runs_the_files_gait_and_says_which_position_it_lacks():
-    data = _data((("ground_friction.mu", 1.1),), 1, 2)  # the recovery test's: its runs are then cached
+    data = _data((("ground_friction.mu", HIDDEN_FRICTION),), 1, 2)  # the recovery test's: its runs are then cached
     bad = SlipMeasurement(scenario="collective", period=PERIOD, current=data.current, cycles=(1,),
                           positions=("outer_1", "middle"), slip=np.zeros((1, 2)), sigma=np.full(2, NOISE))
     with pytest.raises(MeasurementError, match=r"positions\[1\]\.name"):
@@ -153,7 +157,7 @@ def test_the_model_runs_the_files_gait_and_says_which_position_it_lacks():
 # -- recovery -------------------------------------------------------------------------------------
 
 def test_a_hidden_ground_friction_is_ranked_first_and_recovered():
-    truth = 1.1
+    truth = HIDDEN_FRICTION
     diag = _diagnose((("ground_friction.mu", truth),), 1, 2)
     best = diag["ranking"][0]
     assert best["effect"] == "ground_friction", [r["effect"] for r in diag["ranking"]]
@@ -178,13 +182,14 @@ def test_no_hidden_effect_is_consistent_with_the_noise():
 
 def test_cli_synthesize_compare_diagnose_slip(tmp_path, capsys):
     # the recovery test's data and model: every run is in the process cache
-    _diagnose((("ground_friction.mu", 1.1),), 1, 2)
+    _diagnose((("ground_friction.mu", HIDDEN_FRICTION),), 1, 2)
     f = tmp_path / "slip.json"
-    assert main(["calibrate", "synthesize", "--kind", "slip", "--effect", "ground_friction=1.1", "--cycles", "2",
-                 "--period", str(PERIOD), "--noise-mm", str(NOISE), "--seed", "1", "--out", str(f), "--json"]) == 0
+    assert main(["calibrate", "synthesize", "--kind", "slip", "--effect", f"ground_friction={HIDDEN_FRICTION}",
+                 "--cycles", "2", "--period", str(PERIOD), "--noise-mm", str(NOISE), "--seed", "1", "--out", str(f),
+                 "--json"]) == 0
     assert json.loads(capsys.readouterr().out) == {"file": str(f), "positions": 4, "cycles": 2}
     assert json.loads(f.read_text())["format"] == "puzzlebot-slip"
-    np.testing.assert_array_equal(load(f).slip, _data((("ground_friction.mu", 1.1),), 1, 2).slip)
+    np.testing.assert_array_equal(load(f).slip, _data((("ground_friction.mu", HIDDEN_FRICTION),), 1, 2).slip)
 
     assert main(["calibrate", "compare", "--data", str(f), "--out", str(tmp_path / "c"), "--json"]) == 0
     cmp = json.loads(capsys.readouterr().out)
@@ -193,8 +198,8 @@ def test_cli_synthesize_compare_diagnose_slip(tmp_path, capsys):
     for p in cmp["positions"]:
         assert p["mean_error_mm"] <= p["rms_error_mm"] <= p["max_error_mm"]
         assert len(p["measured_mm"]) == len(p["predicted_mm"]) == 2
-    # more friction than the model's: the model over-predicts the slip everywhere
-    assert all(np.mean(np.subtract(p["predicted_mm"], p["measured_mm"])) > 0 for p in cmp["positions"])
+    # less friction than the model's: the model under-predicts the slip everywhere
+    assert all(np.mean(np.subtract(p["predicted_mm"], p["measured_mm"])) < 0 for p in cmp["positions"])
 
     assert main(["calibrate", "diagnose", "--data", str(f), "--out", str(tmp_path / "d"), "--json"]) == 0
     diag = json.loads(capsys.readouterr().out)
