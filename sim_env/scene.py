@@ -113,11 +113,14 @@ class SceneParams:
     test_ground_friction.py), and turning the pair by 45 degrees in the world raised its 120-cycle slip by
     22-33 % (docs/gait.md). The gait and the pull-out were measured with the pyramidal cone until
     2026-12-22; `sim_env.pullout.PULL_RAMP` is the elliptic cone's."""
+    impratio: float = 1.0
+    """MuJoCo's ratio of the friction rows' impedance to the normal's, under the elliptic cone: above 1 the
+    soft friction creeps less below its limit."""
 
     def __post_init__(self):
         for name in ("dock_spacing", "free_spacing", "max_area", "radius", "thickness", "young",
                      "tab_young_scale", "density", "damping", "mass_scale", "timestep", "ground_friction",
-                     "flex_friction", "solref_timeconst", "solref_dampratio"):
+                     "flex_friction", "solref_timeconst", "solref_dampratio", "impratio"):
             check_range(name, getattr(self, name), 0.0, np.inf, lo_open=True, hi_open=True)
         check_range("poisson", self.poisson, 0.0, 0.5, hi_open=True)
         if self.cone not in ("elliptic", "pyramidal"):
@@ -363,7 +366,7 @@ def compile_scene(modules: tuple[ModuleMesh, ...], positions: tuple[DockPosition
     g = 9.81 / p.mass_scale
     xml = f"""<mujoco model="puzzlebot-pair">
 <compiler autolimits="true"/>
-<option timestep="{p.timestep:g}" gravity="0 0 {-g:g}" integrator="discrete" cone="{p.cone}"/>
+<option timestep="{p.timestep:g}" gravity="0 0 {-g:g}" integrator="discrete" cone="{p.cone}" impratio="{p.impratio:g}"/>
 <size memory="200M"/>
 <worldbody>
 <geom name="ground" type="plane" size="2 2 0.1" rgba="0.85 0.85 0.8 1" contype="3" conaffinity="3" condim="3" priority="1"

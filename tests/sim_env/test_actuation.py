@@ -65,5 +65,8 @@ def test_the_friction_cone_is_a_choice_the_model_carries_and_a_bad_one_is_refuse
 
     assert build_pair(SceneParams(cone="pyramidal")).model.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL
     assert build_pair(SceneParams()).model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC  # Coulomb's isotropic cone
+    assert build_pair(SceneParams(impratio=10.0)).model.opt.impratio == 10.0
+    with pytest.raises(ParameterError, match="impratio = 0"):
+        SceneParams(impratio=0.0)
     with pytest.raises(ParameterError, match="cone = 'round' is invalid; valid range: 'elliptic' or 'pyramidal'"):
         SceneParams(cone="round")
