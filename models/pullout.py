@@ -72,6 +72,9 @@ class Pullout:
     """(steps + 1,) clamp displacement along the pull-out direction, mm."""
     force: np.ndarray
     """(steps + 1,) clamp reaction along the pull-out direction, N."""
+    energy: np.ndarray
+    """(steps + 1,) the solve's total potential, N mm: strain energy plus contact barrier (plus friction's
+    dissipation potential of the step), the work the clamp has done on a frictionless pull."""
     lock_height: float
     """Tab depth from neck line to free end, mm."""
     axis: np.ndarray
@@ -148,5 +151,5 @@ def pullout(params: PulloutParams = PulloutParams()) -> Pullout:
     # The clamp's reaction on the male side, along the pull: what holds the tab back.
     force = res.reactions[:, clamp, :].sum(axis=1) @ g["axis"]
     return Pullout(params=params, pull=res.times * params.pull * g["lock_height"], force=force,
-                   lock_height=g["lock_height"], axis=g["axis"], converged=res.converged, reason=res.reason,
+                   energy=res.energies, lock_height=g["lock_height"], axis=g["axis"], converged=res.converged, reason=res.reason,
                    mesh=mesh)
