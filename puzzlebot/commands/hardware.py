@@ -49,6 +49,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                            "maximum) commands are clamped (default: the SMA's maximum)")
     play.add_argument("--max-on-time", type=float, default=None,
                       help="longest continuous on-time of a coil, s; then forced off (default: Limits')")
+    play.add_argument("--min-off-time", type=float, default=None,
+                      help="how long a coil forced off stays off before a switch-on is accepted, s "
+                           "(default: Limits', the SMA's cooling time constant)")
     play.add_argument("--max-duty", type=float, default=None,
                       help="largest on-fraction of a coil over the duty window; then forced off and turn-ons "
                            "refused (default: Limits')")
@@ -118,6 +121,8 @@ def _play(args: argparse.Namespace) -> dict:
         _check("--max-current", args.max_current, 0, MAX_MA / 1000, why=amps)
     if args.max_on_time is not None:
         _check("--max-on-time", args.max_on_time, 0, math.inf, lo_open=True, hi_open=True, why=" s")
+    if args.min_off_time is not None:
+        _check("--min-off-time", args.min_off_time, 0, math.inf, hi_open=True, why=" s")
     if args.max_duty is not None:
         _check("--max-duty", args.max_duty, 0, 1, lo_open=True)
     _check("--modules", args.modules, 1, math.inf, hi_open=True)
@@ -131,7 +136,8 @@ def _play(args: argparse.Namespace) -> dict:
         raise UsageError(f"--time-scale = {scale} is invalid; valid range: (0, inf]")
     cmap = ChannelMap(modules=args.modules, docked=_docked(args.docked, args.modules),
                       passive=(1,) if args.scenario == "single" and args.modules > 1 else ())
-    given = {"max_current": args.max_current, "max_on_time": args.max_on_time, "max_duty": args.max_duty}
+    given = {"max_current": args.max_current, "max_on_time": args.max_on_time, "min_off_time": args.min_off_time,
+             "max_duty": args.max_duty}
     limits = Limits(**{k: v for k, v in given.items() if v is not None})
     log_path = args.log or args.out / "hardware.jsonl"
     # SIGTERM (a kill, a CI timeout) takes the same way out as Ctrl-C: stop-all, then exit.

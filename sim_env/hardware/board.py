@@ -16,7 +16,7 @@ reply bytes), so it can sit behind any transport:
   process and 160 us over the pty; a timeout there costs real time, so the
   fault and watchdog tests use `SimPort` and virtual time.
 
-Outputs change only by SET, STOP_ALL and the watchdog; every change is recorded
+Outputs change only by SET, STOP_ALL, the watchdog and a disarming HELLO; every change is recorded
 in `history` as (time, source, currents in mA). Activation follows
 `models.sma.thermal_step` with the current over the board's maximum as command.
 """
@@ -36,9 +36,12 @@ from models.sma import SMAParams, thermal_step
 from sim_env.hardware import protocol as p
 from sim_env.hardware.clock import VirtualClock, WallClock
 
-FAULTS = ("drop", "corrupt", "unexpected", "silent")
-"""drop: the reply is lost (the command still acts); corrupt: one bit of the reply flipped;
-unexpected: an INFO frame instead of the reply; silent: no reply to anything from then on."""
+FAULTS = ("drop", "corrupt", "unexpected", "silent", "corrupt_request", "corrupt_length")
+"""Replies: drop: the reply is lost (the command still acts); corrupt: one bit of the reply flipped;
+unexpected: an INFO frame instead of the reply; silent: no reply to anything from then on.
+Host frames, on their way in: corrupt_request: one bit of the CRC flipped (answered NAK BAD_CRC);
+corrupt_length: bit 7 of LEN flipped (no frame start: no answer)."""
+_REQUEST_FAULTS = ("corrupt_request", "corrupt_length")
 
 
 @dataclass
@@ -86,14 +89,16 @@ class SimulatedBoard:
         """Take bytes from the host at time `now`; return the bytes of the replies."""
         with self._lock:
             self._advance(now)
-            self._rx += data
+            self._rx += self._corrupt(bytes(data))
             out = bytearray()
             while (raw := self._next_frame()) is not None:
                 out += self._fault(self._answer(raw, now))
             return bytes(out)
 
     def _advance(self, now: float) -> None:
-        if self.armed and self._last_rx is not None and now - self._last_rx > self.watchdog:
+        # The watchdog guards the outputs: armed, or disarmed with an output still on (a mismatched HELLO).
+        live = self.armed or self.current_ma.any()
+        if live and self._last_rx is not None and now - self._last_rx > self.watchdog:
             trip = self._last_rx + self.watchdog
             self._heat(trip)
             self.armed, self.tripped = False, True
@@ -110,24 +115,42 @@ class SimulatedBoard:
         self.current_ma = ma
         self.history.append((t, source, tuple(int(x) for x in ma)))
 
+    @property
+    def max_request(self) -> int:
+        """The longest payload a host frame can have: a SET of every channel."""
+        return 3 * self.channels
+
     def _next_frame(self) -> bytes | None:
-        start = self._rx.find(p.SOF)
-        if start < 0:
-            del self._rx[:-1]  # the last byte may be the first half of a SOF
-            return None
-        del self._rx[:start]
-        if len(self._rx) < p.HEADER or len(self._rx) < p.HEADER + self._rx[4] + 2:
-            return None
-        n = p.HEADER + self._rx[4] + 2
-        raw = bytes(self._rx[:n])
-        del self._rx[:n]
-        return raw
+        """The next candidate frame in the received bytes (None until one is complete).
+
+        A header whose LEN exceeds any request is not a frame start: the scan resumes after its SOF, so
+        that one corrupted LEN byte cannot swallow the frames behind it."""
+        while True:
+            start = self._rx.find(p.SOF)
+            if start < 0:
+                del self._rx[:-1]  # the last byte may be the first half of a SOF
+                return None
+            del self._rx[:start]
+            if len(self._rx) < p.HEADER:
+                return None
+            if self._rx[4] > self.max_request:
+                self.events.append({"t": self._t, "event": "bad_length", "hex": bytes(self._rx[:p.HEADER]).hex()})
+                del self._rx[:2]
+                continue
+            n = p.HEADER + self._rx[4] + 2
+            if len(self._rx) < n:
+                return None
+            raw = bytes(self._rx[:n])
+            del self._rx[:n]
+            return raw
 
     def _answer(self, raw: bytes, now: float) -> bytes:
         try:
             f = p.decode(raw)
         except p.FrameError:
             self.events.append({"t": now, "event": "bad_crc", "hex": raw.hex()})
+            # Not a frame after all: its bytes after the SOF may hold the start of the next one.
+            self._rx[:0] = raw[2:]
             return p.encode(raw[2], p.Type.NAK, p.pack_nak(p.Error.BAD_CRC))
         self._last_rx = now
         if f.type == p.Type.HELLO:
@@ -135,6 +158,8 @@ class SimulatedBoard:
                 return self._nak(f, p.Error.BAD_LENGTH)
             self.armed = f.payload[0] == self.version[0]
             self.tripped = False
+            if not self.armed and self.current_ma.any():  # a host of another version: nothing stays on for it
+                self._output(np.zeros(self.channels, int), now, "disarmed")
             return p.encode(f.seq, p.Type.INFO, p.pack_info(self.version, self.channels, self.max_ma,
                                                             round(self.watchdog * 1000)))
         if f.type == p.Type.SET:
@@ -171,17 +196,34 @@ class SimulatedBoard:
         self.events.append({"t": self._t, "event": "nak", "error": code.name, "detail": detail})
         return p.encode(f.seq, p.Type.NAK, p.pack_nak(code, detail))
 
+    def _hit(self, kinds) -> _Fault | None:
+        """The fault of one of `kinds` due now, counted (and removed when spent)."""
+        hit = next((f for f in self._faults if f.after == 0 and f.kind in kinds), None)
+        if hit is not None:
+            hit.count -= 1
+            if hit.count <= 0:
+                self._faults.remove(hit)
+            self.events.append({"t": self._t, "event": "fault", "kind": hit.kind})
+        return hit
+
+    def _corrupt(self, data: bytes) -> bytes:
+        hit = self._hit(_REQUEST_FAULTS) if len(data) >= p.HEADER + 2 else None
+        if hit is None:
+            return data
+        flipped = bytearray(data)
+        if hit.kind == "corrupt_request":
+            flipped[-1] ^= 0x01
+        else:
+            flipped[4] ^= 0x80
+        return bytes(flipped)
+
     def _fault(self, reply: bytes) -> bytes:
-        hit = next((f for f in self._faults if f.after == 0), None)
+        hit = self._hit([k for k in FAULTS if k not in _REQUEST_FAULTS])
         for f in self._faults:
             if f.after > 0:
                 f.after -= 1
         if hit is None:
             return reply
-        hit.count -= 1
-        if hit.count <= 0:
-            self._faults.remove(hit)
-        self.events.append({"t": self._t, "event": "fault", "kind": hit.kind})
         if hit.kind in ("drop", "silent"):
             return b""
         if hit.kind == "corrupt":
@@ -229,10 +271,12 @@ class SimPort:
 
 
 @contextlib.contextmanager
-def serve_pty(board: SimulatedBoard, poll: float = 0.005):
+def serve_pty(board: SimulatedBoard, poll: float = 0.005, unplug: threading.Event | None = None):
     """Serve `board` on a pseudo-terminal in a thread; yields the device path for `serial.Serial`.
 
     The board reads a wall clock (its own, if it has one), and its watchdog runs every `poll` seconds.
+    unplug: when set, the board's side of the terminal closes, which hangs the host's side up as a pulled
+    USB-serial adapter does (its writes fail with EIO, pyserial's flush with termios.error).
     """
     if not isinstance(board.clock, WallClock):
         raise ValueError("a board served on a pty runs in real time: give it a WallClock")
@@ -240,8 +284,14 @@ def serve_pty(board: SimulatedBoard, poll: float = 0.005):
     tty.setraw(slave)
     stop = threading.Event()
 
+    closed = threading.Event()
+
     def serve():
         while not stop.is_set():
+            if unplug is not None and unplug.is_set():
+                os.close(master)
+                closed.set()
+                return
             ready, _, _ = select.select([master], [], [], poll)
             now = board.clock.now()
             if ready:
@@ -258,5 +308,6 @@ def serve_pty(board: SimulatedBoard, poll: float = 0.005):
     finally:
         stop.set()
         thread.join()
-        os.close(master)
+        if not closed.is_set():
+            os.close(master)
         os.close(slave)

@@ -16,7 +16,8 @@ sent and again while a command is held:
   turn-on while the window is that full is **refused** (held at 0).
 
 A coil forced off stays off until its command goes to zero (a new switch-on
-is needed). Every clamp, refusal and forced off is logged (session log and
+is needed), and a switch-on within `min_off_time` of the forced off is
+**refused** (held at 0). Every clamp, refusal and forced off is logged (session log and
 the `puzzlebot.hardware` logger). The board has its own limit too: it
 refuses (NAK OVER_LIMIT) a current above its hardware maximum.
 
@@ -49,6 +50,18 @@ from sim_env.hardware.clock import VirtualClock, WallClock
 from sim_env.hardware.log import SessionLog
 
 log = logging.getLogger("puzzlebot.hardware")
+
+try:
+    import termios
+    _PORT_ERRORS: tuple[type[BaseException], ...] = (OSError, termios.error)
+except ImportError:  # not POSIX
+    _PORT_ERRORS = (OSError,)
+"""What a port raises when its device is gone: OSError (pyserial's SerialException is one), and termios.error,
+which is not, from pyserial's flush of a hung-up tty (a pulled USB-serial adapter)."""
+
+_REPLY_FIELDS = {p.Type.INFO: {"version", "channels", "max_current_ma", "watchdog_ms"},
+                 p.Type.ACK: {"armed", "tripped", "current_ma"}, p.Type.NAK: {"error", "detail"}}
+"""The fields the host reads of each reply: a reply without them is malformed (a FrameError, retried)."""
 
 SIM_PORTS = ("sim", "loop://")
 """Port URLs served by the in-process simulated board."""
@@ -138,6 +151,10 @@ class Limits:
     """A: one for every channel, or one per board channel; at most 65.535 A, what the protocol's u16 mA carries."""
     max_on_time: float = 2.0
     """Longest continuous on-time, s (tau_heat = 0.6 s: the coil is fully hot after about 2 s)."""
+    min_off_time: float = SMAParams().tau_cool
+    """After a forced off, how long a coil stays off before it may be switched on again, s (tau_cool = 2.5 s;
+    it must also be commanded 0 first). Without it a controller that answers a forced off with 0 and then on
+    again would keep a coil on for twice `max_on_time`, with no gap."""
     max_duty: float = 0.5
     """Largest fraction of `duty_window` a coil may be on (the rotation gait uses 0.25)."""
     duty_window: float = 8.0
@@ -147,6 +164,7 @@ class Limits:
         for m in np.atleast_1d(self.max_current):
             check_range("max_current", float(m), 0.0, p.MAX_MA / 1000)
         check_range("max_on_time", self.max_on_time, 0.0, np.inf, lo_open=True)
+        check_range("min_off_time", self.min_off_time, 0.0, np.inf, hi_open=True)
         check_range("max_duty", self.max_duty, 0.0, 1.0, lo_open=True)
         check_range("duty_window", self.duty_window, 0.0, np.inf, lo_open=True, hi_open=True)
 
@@ -163,6 +181,7 @@ class Guard:
         self.applied = np.zeros(channels)
         self.on_since = np.full(channels, np.nan)
         self.latched = np.zeros(channels, bool)
+        self.forced_off_at = np.full(channels, -np.inf)
         self._intervals: list[list[tuple[float, float]]] = [[] for _ in range(channels)]
 
     def on_in_window(self, c: int, now: float) -> float:
@@ -189,6 +208,7 @@ class Guard:
                 events.append({"limit": "max_current", "action": "clamped", "channel": c,
                                "requested": float(applied[c]), "applied": float(self.max[c])})
                 applied[c] = self.max[c]
+            cooling = now - self.forced_off_at[c] < self.limits.min_off_time - TIME_TOL
             if applied[c] == 0:
                 self.latched[c] = False
             elif self.latched[c]:
@@ -198,6 +218,10 @@ class Guard:
             elif self.applied[c] == 0 and self._duty_full(c, now):
                 events.append({"limit": "max_duty", "action": "refused", "channel": c,
                                "requested": float(applied[c]), "on_in_window": self.on_in_window(c, now)})
+                applied[c] = 0.0
+            elif self.applied[c] == 0 and cooling:
+                events.append({"limit": "min_off_time", "action": "refused", "channel": c,
+                               "requested": float(applied[c]), "off_for": now - self.forced_off_at[c]})
                 applied[c] = 0.0
         self._switch(now, applied)
         return applied, events
@@ -224,6 +248,7 @@ class Guard:
                 continue
             applied[c] = 0.0
             self.latched[c] = True
+            self.forced_off_at[c] = now
         self._switch(now, applied)
         return events
 
@@ -375,6 +400,7 @@ class Bridge:
 
     def hold(self, seconds: float) -> None:
         """Keep the present command for `seconds`: heartbeat, and force coils off at their limits on time."""
+        check_range("seconds", seconds, 0.0, np.inf, hi_open=True)
         end = self.clock.now() + seconds
         while (now := self.clock.now()) < end - TIME_TOL:
             wake = min(end, self._last_tx + self.heartbeat_interval, self.guard.deadline(now))
@@ -417,10 +443,10 @@ class Bridge:
         error = None
         try:
             if not self.dry_run:
-                self.port.reset_input_buffer()  # a reply to an interrupted command must not pass for ours
+                self._flush("STOP_ALL")  # a reply to an interrupted command must not pass for ours
             state = self._transact(p.Type.STOP_ALL)
             ok = state is None or not any(state["current_ma"])
-        except (p.HardwareError, OSError) as exc:
+        except Exception as exc:  # whatever the link does; KeyboardInterrupt and SystemExit still pass
             ok, error = False, f"{type(exc).__name__}: {exc}"
         self.log.event("stop_all", confirmed=ok, reason=reason, **({"error": error} if error else {}))
         (log.info if ok else log.error)("stop-all on %s %s%s", self.name, "confirmed" if ok else "NOT confirmed",
@@ -432,13 +458,21 @@ class Bridge:
         """Stop-all (unless just done), then close the port and the log. Idempotent."""
         if self._closed:
             return
-        if not self._stopped:
-            self.stop_all("close")
         self._closed = True
-        self.log.event("close", **self.summary())
-        if self.port is not None:
-            self.port.close()
-        self.log.close()
+        try:
+            if not self._stopped:
+                self.stop_all("close")
+        finally:
+            try:
+                self.log.event("close", **self.summary())
+            finally:
+                try:
+                    if self.port is not None:
+                        self.port.close()
+                except _PORT_ERRORS as exc:
+                    log.warning("closing %s: %s", self.name, exc)
+                finally:
+                    self.log.close()
 
     def summary(self) -> dict:
         return {"port": self.name, "dry_run": self.dry_run, **self.counts, "final_all_off": self.final_all_off,
@@ -494,7 +528,7 @@ class Bridge:
                 self.counts["retries"] += 1
                 self.log.event("retry", attempt=attempt + 1, error=type(exc).__name__, message=str(exc))
                 log.warning("retrying %s on %s: %s", what, self.name, exc)
-                self.port.reset_input_buffer()
+                self._flush(what)
                 continue
             f = p.fields(reply)
             if reply.type == p.Type.NAK:
@@ -510,13 +544,20 @@ class Bridge:
         try:
             self.port.write(raw)
             reply = self._read(what)
-        except OSError as exc:  # pyserial's SerialException too: unplugged, reset
+        except _PORT_ERRORS as exc:  # pyserial's SerialException too: unplugged, reset
             raise p.PortError(f"port {self.name!r} failed during {what}: {exc}") from None
         if reply is None:
             raise p.NoReply(f"no reply from {self.name!r} to {what} within {self.port.timeout} s")
         if reply.type == p.Type.NAK and reply.payload[:1] == bytes([p.Error.BAD_CRC]):
             raise p.FrameError(f"board on {self.name!r} received {what} corrupted (NAK BAD_CRC)")
         return reply
+
+    def _flush(self, what: str) -> None:
+        """Drop what the port has received (stale replies); PortError when the device is gone."""
+        try:
+            self.port.reset_input_buffer()
+        except _PORT_ERRORS as exc:
+            raise p.PortError(f"port {self.name!r} failed flushing its input before {what}: {exc}") from None
 
     def _read(self, what: str) -> p.Frame | None:
         """The reply frame (None when nothing came), logged; FrameError when it is not a frame."""
@@ -530,7 +571,11 @@ class Bridge:
         except p.FrameError as exc:
             self.log.write("rx", hex=raw.hex(), error=str(exc))
             raise p.FrameError(f"corrupted reply from {self.name!r} to {what}: {exc}") from None
-        self.log.write("rx", seq=frame.seq, type=frame.name, fields=p.fields(frame), hex=raw.hex())
+        f = p.fields(frame)
+        self.log.write("rx", seq=frame.seq, type=frame.name, fields=f, hex=raw.hex())
+        if frame.type in _REPLY_FIELDS and not _REPLY_FIELDS[frame.type] <= f.keys():
+            raise p.FrameError(f"malformed {frame.name} from {self.name!r} to {what} (CRC valid): payload "
+                               f"{frame.payload.hex() or 'empty'}")
         return frame
 
     def _limit(self, event: dict) -> None:

@@ -27,13 +27,17 @@ Board to host:
     ACK        0x82  flags u8, uptime u32 (ms), channels u8, then per channel:
                      current u16 (mA), activation u16 (0-65535 = cold-hot)
                      flags: bit 0 armed, bit 1 the watchdog has tripped since the last HELLO
-    NAK        0x83  code u8, detail u8 (the offending channel, or the board's major version)
+    NAK        0x83  code u8, detail u8 (the offending channel, else 0)
 
-A board is disarmed at power-up and after its watchdog trips: then it answers
+A board is disarmed at power-up, after its watchdog trips and by a HELLO of
+another major version (which also switches every output off): then it answers
 SET with NAK DISARMED until the next HELLO. The watchdog trips when no valid
-frame arrives within its timeout, and switches every output off. A frame with
-a bad CRC is answered with NAK BAD_CRC and otherwise ignored (it does not feed
-the watchdog). The host refuses a board whose major version differs from its
+frame arrives within its timeout while the board is armed or any output is
+on, and switches every output off. A frame with a bad CRC is answered with
+NAK BAD_CRC and otherwise ignored (it does not feed the watchdog); the board
+looks for the next frame from the byte after its SOF, and a header whose LEN
+is longer than any request (a SET of every channel) is no frame start, so a
+corrupted LEN cannot swallow the frames behind it. The host refuses a board whose major version differs from its
 own; minor versions only add messages or fields at the end of a payload.
 """
 

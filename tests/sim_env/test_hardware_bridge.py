@@ -3,6 +3,7 @@ every failure a clear error with the outputs off and the log intact, stop-all on
 
 import json
 import os
+import threading
 
 import numpy as np
 import pytest
@@ -164,7 +165,8 @@ def test_a_refused_nan_or_inf_is_logged_as_standard_json(tmp_path):
 
 def test_on_time_beyond_the_maximum_is_forced_off_and_latched(tmp_path):
     log, board = tmp_path / "s.jsonl", _board()
-    with Bridge.open("sim", log, board=board, limits=Limits(max_on_time=0.7)) as bridge:
+    # the latch alone: no cool-down after a forced off (test_a_coil_forced_off_stays_off_for_its_cool_down)
+    with Bridge.open("sim", log, board=board, limits=Limits(max_on_time=0.7, min_off_time=0.0)) as bridge:
         bridge.play(period=4.0, cycles=1)
         on = [0, 0.4, 0, 0, 0, 0, 0, 0]
         t0 = bridge.clock.now()
@@ -179,6 +181,29 @@ def test_on_time_beyond_the_maximum_is_forced_off_and_latched(tmp_path):
     assert len(forced) == 7 and all(e["limit"] == "max_on_time" for e in forced)
     assert all(e["on_for"] == pytest.approx(0.7) for e in forced)
     assert [e["limit"] for e in _events(log, "limit") if e["action"] == "refused"] == ["latched"]
+
+
+def test_a_coil_forced_off_stays_off_for_its_cool_down(tmp_path):
+    """A controller that answers a forced off with 0 and then on again, every 0.1 s: without the cool-down
+    the coil had run 4 s with no gap (the physics review); with it, no on-interval is longer than
+    max_on_time, and every forced off is followed by min_off_time off."""
+    log, board = tmp_path / "s.jsonl", _board()
+    limits = Limits(max_on_time=2.0, min_off_time=2.5, max_duty=1.0)
+    on = np.zeros(8)
+    on[2] = 1.0
+    with Bridge.open("sim", log, board=board, limits=limits) as bridge:
+        for _ in range(100):
+            if bridge.apply(on)[2] == 0:
+                bridge.apply(np.zeros(8))
+                bridge.apply(on)
+            bridge.hold(0.1)
+    ch2 = [(t, ma[2]) for t, ma in _sets(board)]
+    switches = [(t, ma) for (t, ma), (_, prev) in zip(ch2, [(0, 0)] + ch2) if ma != prev]
+    assert switches == [(pytest.approx(t), ma) for t, ma in [(0, 1000), (2.0, 0), (4.5, 1000), (6.5, 0), (9.0, 1000)]]
+    refused = [e for e in _events(log, "limit") if e["action"] == "refused"]
+    # the command still on after a forced off (the latch), then on again after its 0 (the cool-down)
+    assert {e["limit"] for e in refused} == {"latched", "min_off_time"}
+    assert max(e["off_for"] for e in refused if e["limit"] == "min_off_time") < 2.5
 
 
 def test_duty_cycle_beyond_the_maximum_forces_off_and_refuses(tmp_path):
@@ -275,6 +300,23 @@ def test_a_port_that_fails_mid_session_is_a_port_error_and_the_watchdog_switches
     assert board.all_off and board.history[-1][1] == "watchdog", "its watchdog switches it off"
 
 
+def test_stop_all_never_raises_whatever_the_port_raises(tmp_path):
+    """A port failing with something that is no link error (pyserial raises ValueError, e.g., on some
+    closed-port paths): the caller gets that error, and the stop-all and close after it do not raise."""
+    log, board = tmp_path / "s.jsonl", _board()
+
+    def broken(data):
+        raise ValueError("I/O operation on closed file")
+
+    with pytest.raises(ValueError, match="closed file"):
+        with Bridge.open("sim", log, board=board) as bridge:
+            bridge.port.write = broken
+            bridge.apply([0, 0.5, 0, 0, 0, 0, 0, 0])
+    stop = _events(log, "stop_all")[-1]
+    assert not stop["confirmed"] and stop["error"].startswith("ValueError")
+    assert read_log(log)[-1]["event"] == "close" and not bridge.port.is_open
+
+
 def test_error_and_stop_all_events_are_fsynced_once_written(tmp_path, monkeypatch):
     log, synced, fsync = tmp_path / "s.jsonl", [], os.fsync
 
@@ -344,6 +386,104 @@ def test_the_bridge_runs_over_a_real_serial_port(tmp_path):
             summary = bridge.play(period=0.2, cycles=2)
     assert [ma for _, ma in _sets(board)] == ROTATION_MA * 2
     assert summary["final_all_off"] and summary["retries"] == 0 and board.all_off
+
+
+def test_a_port_unplugged_mid_play_is_a_port_error_and_the_session_still_closes(tmp_path):
+    """A pulled USB-serial adapter, on a real pyserial port: the write fails (a PortError), and the stop-all
+    after it must neither raise (pyserial's flush of a hung-up tty raises termios.error, not an OSError)
+    nor keep the log and the port open."""
+    board, log, unplug = SimulatedBoard(clock=WallClock(), watchdog=5.0), tmp_path / "s.jsonl", threading.Event()
+    with serve_pty(board, unplug=unplug) as device:
+        bridge = Bridge.open(device, log, timeout=0.5)
+        timer = threading.Timer(0.3, unplug.set)
+        timer.start()
+        with pytest.raises(PortError, match="failed"):
+            with bridge:
+                bridge.play(period=0.8, cycles=20)  # 16 s: the unplug at 0.3 s ends it however slow the machine
+        timer.join()
+    events = [e["event"] for e in _events(log)]
+    assert events[-3:] == ["error", "stop_all", "close"], events
+    stop = _events(log, "stop_all")[-1]
+    assert not stop["confirmed"] and "PortError" in stop["error"]
+    assert bridge.summary()["final_all_off"] is False and not bridge.port.is_open
+    assert read_log(log)[-1]["event"] == "close"  # the log was closed after its last line
+
+
+def test_a_reply_with_a_valid_crc_but_a_short_payload_is_a_frame_error_and_retried(tmp_path):
+    class ShortAck(SimulatedBoard):
+        short = 0
+
+        def _ack(self, f, now):
+            if self.short:
+                self.short -= 1
+                return p.encode(f.seq, p.Type.ACK, b"\x01\x00\x00")  # flags and half an uptime
+            return super()._ack(f, now)
+
+    board, log = ShortAck(clock=VirtualClock()), tmp_path / "s.jsonl"
+    with Bridge.open("sim", log, board=board) as bridge:
+        board.short = 1
+        assert bridge.apply([0, 0, 0.5, 0, 0, 0, 0, 0])[2] == 0.5  # retried once, then acknowledged
+        assert bridge.counts["retries"] == 1
+        board.short = 10
+        with pytest.raises(FrameError, match="malformed ACK"):
+            bridge.apply([0, 0, 0.3, 0, 0, 0, 0, 0])
+        board.short = 0
+    assert _events(log, "stop_all")[-1]["confirmed"] and board.all_off
+
+
+@pytest.mark.parametrize("fault, error", [("corrupt_request", "FrameError"), ("corrupt_length", "NoReply")])
+def test_a_frame_corrupted_on_its_way_to_the_board_is_sent_again(tmp_path, fault, error):
+    """A bad CRC is answered NAK BAD_CRC, a bad length not at all: either way the SET is sent again."""
+    log, board = tmp_path / "s.jsonl", _board()
+    with Bridge.open("sim", log, board=board) as bridge:
+        board.inject(fault)
+        assert bridge.apply([0, 0, 0.5, 0, 0, 0, 0, 0])[2] == 0.5
+        summary = bridge.summary()
+    assert summary["retries"] == 1 and [e["error"] for e in _events(log, "retry")] == [error]
+    assert [ma for _, ma in _sets(board)] == [(0, 0, ON, 0, 0, 0, 0, 0)], "acted on once, when it arrived whole"
+
+
+def test_a_board_that_reports_other_currents_than_commanded_is_a_fault(tmp_path):
+    class Stuck(SimulatedBoard):
+        def _set(self, f, now):
+            reply = super()._set(f, now)
+            self.current_ma[2] = 0  # channel 2's driver does not follow
+            return self._ack(f, now) if p.decode(reply).type == p.Type.ACK else reply
+
+    log, board = tmp_path / "s.jsonl", Stuck(clock=VirtualClock())
+    with pytest.raises(BoardFault, match=r"reports currents \[0, 0, 0, 0, 0, 0, 0, 0\] mA; commanded \[0, 0, 500"):
+        with Bridge.open("sim", log, board=board) as bridge:
+            bridge.apply([0, 0, 0.5, 0, 0, 0, 0, 0])
+    assert _events(log, "stop_all")[-1]["confirmed"]
+
+
+def test_a_reply_to_another_sequence_number_is_unexpected(tmp_path):
+    class Late(SimulatedBoard):
+        def _ack(self, f, now):
+            return super()._ack(p.Frame((f.seq - 1) % 256, f.type), now)  # the reply to the frame before
+
+    board, log = Late(clock=VirtualClock()), tmp_path / "s.jsonl"
+    with pytest.raises(UnexpectedReply, match=r"expected ACK seq (\d+), got ACK seq (?!\1)"):
+        Bridge.open("sim", log, board=board)
+
+
+def test_stop_all_does_not_take_a_stale_reply_for_its_own(tmp_path):
+    """A reply still in the port's input from an interrupted command (an ACK with a coil on) must be
+    flushed: taken for STOP_ALL's, it would report the coil on after a stop-all that acted."""
+    log, board = tmp_path / "s.jsonl", _board()
+    with Bridge.open("sim", log, board=board) as bridge:
+        bridge.apply([0, 0, 0.5, 0, 0, 0, 0, 0])
+        stale = p.encode(bridge._seq, p.Type.ACK, p.pack_ack(p.ARMED, 0, [0, 0, ON, 0, 0, 0, 0, 0], [0.0] * 8))
+        bridge.port._rx += stale
+        assert bridge.stop_all("test")
+    assert board.all_off
+
+
+def test_hold_refuses_a_time_that_is_not_a_finite_duration(tmp_path):
+    with Bridge.open("sim", tmp_path / "s.jsonl", board=_board()) as bridge:
+        for bad in (float("nan"), -1.0, float("inf")):
+            with pytest.raises(ParameterError, match="seconds"):
+                bridge.hold(bad)
 
 
 def test_a_real_port_refuses_a_sped_up_clock(tmp_path):

@@ -120,3 +120,68 @@ def test_faults_act_on_the_chosen_replies():
     assert all(board.receive(p.encode(5 + i, p.Type.STATE), 0.0) == b"" for i in range(5))
     with pytest.raises(ValueError, match="valid: drop"):
         board.inject("fire")
+
+
+def test_a_hello_of_another_major_version_disarms_the_board_and_switches_it_off():
+    board = SimulatedBoard(watchdog=0.5)
+    _ask(board, 0, p.Type.HELLO, p.pack_version(p.VERSION))
+    _ask(board, 1, p.Type.SET, p.pack_set({3: 800}))
+    info = _ask(board, 2, p.Type.HELLO, p.pack_version((p.VERSION[0] + 1, 0)), now=0.1)
+    assert info.type == p.Type.INFO and not board.armed
+    assert board.all_off and board.history[-1] == (0.1, "disarmed", (0,) * 8)
+
+
+def test_a_corrupted_length_costs_one_frame_and_a_stop_all_behind_it_acts():
+    """LEN 0 of a HEARTBEAT read as 128 (bit 7 flipped): longer than any request, so no frame starts there,
+    and every frame behind it is answered (it had swallowed 17 frames, 4 STOP_ALLs among them, until the
+    watchdog tripped)."""
+    board = SimulatedBoard(watchdog=0.5)
+    _ask(board, 0, p.Type.HELLO, p.pack_version(p.VERSION))
+    _ask(board, 1, p.Type.SET, p.pack_set({2: 500}))
+    bad = bytearray(p.encode(2, p.Type.HEARTBEAT))
+    bad[4] ^= 0x80
+    assert board.receive(bytes(bad), 0.01) == b""
+    answered = [_ask(board, seq, p.Type.HEARTBEAT, now=0.02 * seq).seq for seq in range(3, 6)]
+    assert answered == [3, 4, 5] and board.current_ma[2] == 500
+    assert _ask(board, 6, p.Type.STOP_ALL, now=0.2).type == p.Type.ACK and board.all_off
+    assert not [e for e in board.events if e["event"] == "watchdog"]
+    # A corrupted CRC: NAK BAD_CRC, and the frame right behind it in the same write is answered too.
+    both = bytearray(p.encode(7, p.Type.STATE))
+    both[-1] ^= 0x01
+    replies = board.receive(bytes(both) + p.encode(8, p.Type.STATE), 0.3)
+    first = p.decode(replies[:p.HEADER + replies[4] + 2])
+    assert p.unpack_nak(first.payload)["error"] == "BAD_CRC"
+    assert p.decode(replies[p.HEADER + replies[4] + 2:]).seq == 8
+    # LEN 0 read as 4: the bad frame takes the first bytes of the one behind it; the scan resumes inside it.
+    short = bytearray(p.encode(9, p.Type.STATE))
+    short[4] ^= 0x04
+    replies = board.receive(bytes(short) + p.encode(10, p.Type.STATE), 0.4)
+    n = p.HEADER + replies[4] + 2
+    assert p.unpack_nak(p.decode(replies[:n]).payload)["error"] == "BAD_CRC"
+    assert p.decode(replies[n:]).seq == 10
+
+
+def test_frames_with_a_bad_crc_do_not_feed_the_watchdog_and_hello_clears_its_trip():
+    board = SimulatedBoard(watchdog=0.5)
+    _ask(board, 0, p.Type.HELLO, p.pack_version(p.VERSION))
+    _ask(board, 1, p.Type.SET, p.pack_set({1: 800}))
+    for k in range(1, 10):  # a bad frame every 0.1 s for 0.9 s
+        bad = bytearray(p.encode(1 + k, p.Type.HEARTBEAT))
+        bad[-1] ^= 0x01
+        board.receive(bytes(bad), 0.1 * k)
+    assert board.all_off and board.tripped and board.history[-1] == (0.5, "watchdog", (0,) * 8)
+    _ask(board, 20, p.Type.HELLO, p.pack_version(p.VERSION), now=1.0)
+    ack = p.unpack_ack(_ask(board, 21, p.Type.STATE, now=1.0).payload)
+    assert ack["armed"] and not ack["tripped"]
+
+
+def test_faults_on_the_host_frames_act_on_the_chosen_frames():
+    board = SimulatedBoard()
+    _ask(board, 0, p.Type.HELLO, p.pack_version(p.VERSION))
+    board.inject("corrupt_request", after=1)
+    board.inject("corrupt_length", after=2)
+    assert _ask(board, 1, p.Type.STATE).type == p.Type.ACK
+    assert p.unpack_nak(_ask(board, 2, p.Type.STATE).payload)["error"] == "BAD_CRC"
+    assert board.receive(p.encode(3, p.Type.STATE), 0.0) == b""  # no frame start: nothing to answer
+    assert _ask(board, 4, p.Type.STATE).seq == 4
+    assert [e["kind"] for e in board.events if e["event"] == "fault"] == ["corrupt_request", "corrupt_length"]
