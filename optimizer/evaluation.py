@@ -22,8 +22,10 @@ from __future__ import annotations
 import concurrent.futures
 import json
 import math
+import multiprocessing
 import os
 import pickle
+import select
 import threading
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -35,6 +37,7 @@ import numpy as np
 LOG_VERSION = 1
 
 OK, FAILED, TIMEOUT = "ok", "failed", "timeout"
+STATUSES = (OK, FAILED, TIMEOUT)
 
 
 class ExecutorError(RuntimeError):
@@ -116,13 +119,18 @@ class SerialExecutor:
 
 
 class ProcessExecutor:
-    """A local process pool of `workers` processes; the objective must be picklable."""
+    """A local process pool of `workers` processes; the objective must be picklable.
+
+    The workers are started by a fork server (spawned where there is none), not forked from this process:
+    a forked worker inherits the run log's lock, and one left behind by a main process killed alone
+    (`kill -9`, the OOM killer) held it, so that `--resume` was refused as "another run"."""
 
     def __init__(self, workers: int):
         if workers < 1:
             raise ValueError(f"workers = {workers} is outside the valid range [1, inf)")
         self.workers = workers
-        self._pool = concurrent.futures.ProcessPoolExecutor(max_workers=workers)
+        self._pool = concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=_pool_context(),
+                                                            initializer=_end_with, initargs=(os.getpid(),))
 
     def map_unordered(self, objective, xs, timeout):
         _check_picklable(objective)
@@ -149,8 +157,11 @@ class DaskExecutor:
         self.client = distributed.Client(client) if self._own else client
 
     def map_unordered(self, objective, xs, timeout):
-        _check_picklable(objective)
-        futures = [self.client.submit(evaluate_one, objective, x, timeout, pure=False) for x in xs]
+        # The objective goes as pickle's own bytes: Dask's serialisation sends a numpy array out of band and
+        # rebuilds it unaligned (at an address 22 bytes past 64), where a matrix-vector product sums in
+        # another order, and 28-67 of a paper run's 257 values differed from serial in their last bits.
+        blob = _check_picklable(objective)
+        futures = [self.client.submit(_evaluate_pickled, blob, x, timeout, pure=False) for x in xs]
         index = {fut.key: k for k, fut in enumerate(futures)}
         for fut in self._distributed.as_completed(futures):
             yield index[fut.key], _result_of(fut, index[fut.key])
@@ -158,6 +169,36 @@ class DaskExecutor:
     def close(self) -> None:
         if self._own:
             self.client.close()
+
+
+def _end_with(parent: int) -> None:
+    """Pool-worker initializer: end this worker when the process that made the pool has ended, so that a
+    run killed alone leaves no worker behind (it would finish its solve on a core no one reads)."""
+    def watch():
+        try:
+            fd = os.pidfd_open(parent)  # readable once the process has exited (Linux 5.3+)
+            select.select([fd], [], [])
+        except (AttributeError, OSError):  # no pidfd here, or the parent has gone already
+            while _alive(parent):
+                time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="puzzlebot-end-with-parent", daemon=True).start()
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        pass
+    return True
+
+
+def _pool_context():
+    methods = multiprocessing.get_all_start_methods()
+    return multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
 
 
 def _result_of(fut, index: int) -> EvalResult:
@@ -172,11 +213,15 @@ def _result_of(fut, index: int) -> EvalResult:
                             "and --resume (resume=True) evaluates the rest once the workers are sound") from exc
 
 
-def _check_picklable(objective: Callable) -> None:
+def _evaluate_pickled(blob: bytes, x: np.ndarray, timeout: float | None) -> EvalResult:
+    return evaluate_one(pickle.loads(blob), x, timeout)
+
+
+def _check_picklable(objective: Callable) -> bytes:
     # Workers in other processes get the objective pickled; one that does not pickle would fail every
     # evaluation, each looking like the candidate's failure.
     try:
-        pickle.dumps(objective)
+        return pickle.dumps(objective)
     except Exception as exc:
         raise ExecutorError(f"objective {objective!r} cannot be sent to worker processes: it does not pickle "
                             f"({type(exc).__name__}: {exc}); valid: a module-level function or a picklable "
@@ -271,6 +316,7 @@ class RunLog:
         for number, rec in enumerate(records[1:], 2):
             if not {"generation", "index", "x", "status"} <= set(rec):
                 raise ValueError(f"log {self.path}:{number} is not an evaluation record: {rec}")
+            _check_record(rec, f"log {self.path}:{number}")
             key = (rec["generation"], rec["index"])
             if key in done:
                 raise ValueError(f"log {self.path} holds evaluation {key} twice")
@@ -296,6 +342,23 @@ class RunLog:
         data = self.path.read_bytes()
         with open(self.path, "r+b") as fh:
             fh.truncate(data.rfind(b"\n") + 1)
+
+
+def _check_record(rec: dict, where: str) -> None:
+    """An evaluation record as `RunLog.append` writes it, or a ValueError naming the field, its value and what
+    is valid (a record damaged by hand or by a disk would otherwise fail later as a KeyError or be taken as
+    another candidate's)."""
+    for name in ("generation", "index"):
+        if not (isinstance(rec[name], int) and not isinstance(rec[name], bool) and rec[name] >= 0):
+            raise ValueError(f"{where}: {name} = {rec[name]!r} is invalid; valid: an integer >= 0")
+    if rec["status"] not in STATUSES:
+        raise ValueError(f"{where}: status = {rec['status']!r} is invalid; valid: {', '.join(STATUSES)}")
+    value = rec.get("value")
+    if rec["status"] == OK and not (isinstance(value, (int, float)) and not isinstance(value, bool)
+                                    and math.isfinite(value)):
+        raise ValueError(f"{where}: value = {value!r} is invalid for status 'ok'; valid: a finite number")
+    if not (isinstance(rec["x"], list) and all(isinstance(v, (int, float)) for v in rec["x"])):
+        raise ValueError(f"{where}: x = {rec['x']!r} is invalid; valid: a list of numbers")
 
 
 def result_from_record(rec: dict) -> EvalResult:

@@ -89,7 +89,7 @@ def run(args: argparse.Namespace) -> dict:
     from optimizer.constraints import paper_constraints
     from optimizer.evaluation import ExecutorError, make_executor
     from optimizer.objectives import make_objective
-    from optimizer.random_search import RandomSearchConfig, minimize
+    from optimizer.random_search import RandomSearchConfig, check_seed, minimize
     from puzzlebot.io import software_record, write_json_atomic
 
     _check_finite(args)
@@ -98,6 +98,7 @@ def run(args: argparse.Namespace) -> dict:
                                 squared_radius=args.squared_radius, evaluate_x0=not args.no_x0)
     if args.timeout is not None and not args.timeout > 0:
         raise ValueError(f"timeout = {args.timeout} is outside the valid range (0, inf)")
+    check_seed(args.seed)  # before the output directory and the progress bar
     bounds = {k: v for k, v in (("h_lower", args.h_lower), ("h_upper", args.h_upper),
                                 ("w_lower", args.w_lower), ("w_upper", args.w_upper)) if v is not None}
     constraints = paper_constraints(**bounds)
@@ -113,10 +114,10 @@ def run(args: argparse.Namespace) -> dict:
     objective = make_objective(args.objective, position=args.position, constraints=constraints,
                                sleep=args.sleep, docking_options=docking_options, timeout=args.timeout)
     out = args.out
-    out.mkdir(parents=True, exist_ok=True)
     run_info = {"objective": args.objective, "position": args.position, "sleep": args.sleep, **run_info}
-    executor = make_executor(args.workers, args.scheduler)
+    executor = make_executor(args.workers, args.scheduler)  # refuses bad --workers before anything is made
     try:
+        out.mkdir(parents=True, exist_ok=True)
         try:
             with tqdm(total=config.evaluations, desc="optimize", unit="eval", file=sys.stderr) as bar:
                 res = minimize(objective, constraints, config, seed=args.seed, executor=executor,

@@ -83,6 +83,30 @@ def test_resume_after_sigkill_mid_generation_gives_the_same_run(tmp_path):
     assert after[: len(before)] == before
 
 
+def test_a_main_process_killed_alone_leaves_no_worker_holding_the_log(tmp_path):
+    """`kill -9` of the optimiser alone (the OOM killer does that), not of its process group: its pool workers
+    must not keep the run log's lock, or the resume is refused as another run's (forked workers had held it)."""
+    slow = [*RUN, "--sleep", "0.2", "--workers", "2"]
+    out = tmp_path / "killed"
+    log = out / "evaluations.jsonl"
+    proc = subprocess.Popen([sys.executable, "-m", "puzzlebot", "optimize", *slow, "--out", str(out)],
+                            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and not (log.exists() and len(log.read_text().splitlines()) >= 1 + 6):
+            time.sleep(0.01)
+        os.kill(proc.pid, signal.SIGKILL)  # the main process only
+        proc.wait(timeout=30)
+        resumed = _cli(*slow, "--out", str(out), "--resume", check=False)
+        assert resumed.returncode == 0, resumed.stderr
+        assert json.loads(resumed.stdout)["evaluations"] == 1 + 3 * 8
+    finally:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)  # whatever is left of the killed run's session
+        except ProcessLookupError:
+            pass
+
+
 def test_the_scheduler_option_runs_on_a_dask_cluster_with_the_same_result(tmp_path, capsys):
     from dask import distributed  # a dependency of the package: no skip
     assert main(["optimize", *RUN, "--out", str(tmp_path / "pool"), "--workers", "2"]) == 0
@@ -101,6 +125,7 @@ def test_the_scheduler_option_runs_on_a_dask_cluster_with_the_same_result(tmp_pa
     (["--generations", "0"], ["generations = 0", "[1, inf)"]),
     (["--children", "0"], ["children = 0", "[1, inf)"]),
     (["--workers", "0"], ["workers = 0", "[1, inf)"]),
+    (["--seed", "-1"], ["seed = -1"]),
     (["--objective", "sphere"], ["objective = 'sphere'", "'quadratic', 'rastrigin', 'rosenbrock', 'docking'"]),
     (["--position", "side"], ["position = 'side'", "('upper', 'lower')"]),
     (["--timeout", "0"], ["timeout = 0.0", "(0, inf)"]),
@@ -116,12 +141,14 @@ def test_the_scheduler_option_runs_on_a_dask_cluster_with_the_same_result(tmp_pa
     (["--w-lower", "3.0", "--w-upper", "4.5"], ["'w'", "upper = 4.5", "[5.0, inf)", "infeasible bounds"]),
 ])
 def test_bad_input_is_one_clear_error_line(tmp_path, capsys, args, words):
-    argv = ["optimize", "--objective", "quadratic", "--out", str(tmp_path), "--workers", "1", *args]
+    out = tmp_path / "run"
+    argv = ["optimize", "--objective", "quadratic", "--out", str(out), "--workers", "1", *args]
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert "puzzlebot optimize: error:" in err and "Traceback" not in err
     for word in words:
         assert word in err
+    assert not out.exists() and "optimize: " not in err.replace("puzzlebot optimize: error", "")  # nor the bar
 
 
 def test_bounds_wider_than_the_docking_lattice_takes_are_refused_with_the_docking_objective(tmp_path, capsys):

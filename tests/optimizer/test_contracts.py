@@ -42,7 +42,6 @@ def _fake_evaluate(x, position):
 def test_a_models_docking_with_evaluate_plugs_in_without_changes(monkeypatch, tmp_path, capsys):
     fake = types.ModuleType("models.docking")
     fake.evaluate = _fake_evaluate
-    _fake_evaluate.__module__ = "models.docking"
     monkeypatch.setitem(sys.modules, "models.docking", fake)
     f = make_objective("docking", position="lower")
     assert f(np.full(8, 5.0)) == _fake_evaluate(np.full(8, 5.0), "lower")
@@ -84,9 +83,8 @@ def test_the_timeout_reaches_a_docking_model_that_takes_a_budget_and_spares_one_
 def test_bench_runs_a_docking_model_when_there_is_one(monkeypatch, tmp_path, capsys):
     fake = types.ModuleType("models.docking")
     fake.evaluate = _fake_evaluate
-    # The bench's paper-size run goes through a process pool: the objective must pickle, by reference
-    # to the module its workers (forked with it) find it in.
-    fake._fake_evaluate, _fake_evaluate.__module__ = _fake_evaluate, "models.docking"
+    # The bench's paper-size run goes through a process pool, whose workers start afresh (a fork server):
+    # the objective pickles by reference to this test module, which they import from the same sys.path.
     monkeypatch.setitem(sys.modules, "models.docking", fake)
     argv = ["bench", "optimizer", "--objectives", "docking", "--docking-seeds", "2", "--repeats", "1",
             "--skip-executor-timings",
@@ -128,7 +126,6 @@ def test_the_docking_model_options_reach_evaluate_and_identify_the_run(monkeypat
     fake = types.ModuleType("models.docking")
     fake.evaluate, fake.DockingParams, fake.check_samples, fake.REVISION = (_fake_evaluate_with_options, DockingParams,
                                                                            check_samples, REVISION)
-    _fake_evaluate_with_options.__module__ = "models.docking"
     monkeypatch.setitem(sys.modules, "models.docking", fake)
     run = ["optimize", "--objective", "docking", "--position", "lower", "--generations", "1", "--children", "4",
            "--population", "2", "--workers", "1", "--json"]

@@ -40,8 +40,10 @@ def test_process_pool_matches_serial(serial_run):
 
 
 def test_dask_local_cluster_matches_the_process_pool(serial_run):
+    """On worker processes, so that the objective is serialised as it is to a remote cluster (in-process
+    workers share it): to the last bit, which an unaligned copy of its arrays had cost."""
     from dask import distributed  # a dependency of the package: no skip
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   dashboard_address=":0") as cluster, distributed.Client(cluster) as client:
         dask_run = _run(DaskExecutor(client))
     pool = ProcessExecutor(2)
@@ -138,6 +140,37 @@ def test_a_log_line_that_no_run_wrote_is_named_by_its_number(tmp_path, line, wor
     lines = log.read_text().splitlines(keepends=True)
     log.write_text("".join(lines[:3] + [line] + lines[3:]))
     with pytest.raises(ValueError, match=f"log.jsonl:4 {words}"):
+        _run(SerialExecutor(), log_path=log, resume=True)
+
+
+@pytest.mark.parametrize("edit, words", [
+    (lambda r: r.pop("value"), "value = None is invalid for status 'ok'; valid: a finite number"),
+    (lambda r: r.update(value=None), "value = None is invalid for status 'ok'"),
+    (lambda r: r.update(status="weird"), "status = 'weird' is invalid; valid: ok, failed, timeout"),
+    (lambda r: r.update(generation="1"), "generation = '1' is invalid; valid: an integer >= 0"),
+    (lambda r: r.update(index=-1), "index = -1 is invalid"),
+    (lambda r: r.update(x="5,5,5"), "x = '5,5,5' is invalid; valid: a list of numbers"),
+])
+def test_a_damaged_record_is_named_by_its_line_and_field(tmp_path, edit, words):
+    log = tmp_path / "log.jsonl"
+    _run(SerialExecutor(), log_path=log)
+    lines = log.read_text().splitlines()
+    rec = json.loads(lines[3])
+    assert rec["status"] == "ok"
+    edit(rec)
+    lines[3] = json.dumps(rec)
+    log.write_text("\n".join(lines) + "\n")
+    with pytest.raises(ValueError, match=f"log.jsonl:4: {words}".replace("(", r"\(").replace(")", r"\)")):
+        _run(SerialExecutor(), log_path=log, resume=True)
+
+
+def test_a_log_that_holds_one_evaluation_twice_is_refused(tmp_path):
+    log = tmp_path / "log.jsonl"
+    _run(SerialExecutor(), log_path=log)
+    lines = log.read_text().splitlines()
+    log.write_text("\n".join(lines[:4] + [lines[3]] + lines[4:]) + "\n")
+    rec = json.loads(lines[3])
+    with pytest.raises(ValueError, match=rf"holds evaluation \({rec['generation']}, {rec['index']}\) twice"):
         _run(SerialExecutor(), log_path=log, resume=True)
 
 

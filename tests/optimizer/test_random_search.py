@@ -47,6 +47,36 @@ def test_a_candidate_stays_within_its_radius_and_moves():
     assert np.median(d) > 0.2 * radius  # the target is radius * U(0, 1), most are reached
 
 
+def test_the_distance_walked_is_the_radius_times_a_uniform_draw():
+    """Algorithm 2 line 4: the target distance is radius * Uniform(0, 1), reached to within its last 5 %
+    (`target_fraction`), so distance / radius is distributed close to U(0, 1). Kolmogorov-Smirnov against
+    U(0, 1): the largest gap between the two distribution functions, measured 0.055 over 400 walks (about
+    0.03 from the last 5 % and 0.068 from sampling at 5 %); walking to the radius itself gives 0.95."""
+    from scipy.stats import kstest
+
+    c = paper_constraints()
+    rng = np.random.default_rng(5)
+    radius = 0.7 * c.r_max()
+    ratios = [np.linalg.norm(generate_candidate(c, c.x0(), radius, rng) - c.x0()) / radius for _ in range(400)]
+    assert kstest(ratios, "uniform").statistic < 0.12
+
+
+def test_the_children_left_over_go_to_the_best_survivors():
+    """Algorithm 1 line 12: `children` over the survivors, the first `children mod |P|` (the best ones) one
+    more. Parents far apart and a small radius tell whose child each candidate is."""
+    from optimizer.random_search import candidates_of_generation
+
+    c = paper_constraints()
+    config = RandomSearchConfig(generations=6, children=8, population=3)
+    rng = np.random.default_rng(0)
+    parents = [generate_candidate(c, c.x0(), c.r_max(), rng) for _ in range(3)]
+    radius = config.radius(c.r_max(), 6)
+    assert min(np.linalg.norm(a - b) for i, a in enumerate(parents) for b in parents[i + 1:]) > 2 * radius
+    children = candidates_of_generation(c, config, 0, 6, parents, c.r_max())
+    whose = [int(np.argmin([np.linalg.norm(x - p) for p in parents])) for x in children]
+    assert np.bincount(whose, minlength=3).tolist() == [3, 3, 2]
+
+
 @pytest.mark.parametrize("config", [SMALL, RandomSearchConfig(generations=3, children=10, population=3,
                                                               decay="algorithm", squared_radius=True,
                                                               evaluate_x0=False)])
