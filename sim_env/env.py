@@ -48,7 +48,10 @@ class PuzzleDockEnv(gym.Env):
     it before they reach the physics (`info["action_clipped"]`); NaN or infinite values and a wrong
     shape raise `ParameterError` naming the action and the valid range. Every wire, the docked limbs'
     included, carries what it is given; `sim_env.wrappers.LimbStates` maps on/off limb states to
-    currents with the gait's rules (docked limbs idle).
+    currents with the gait's rules (docked limbs idle). The hardware bridge holds the docked limbs at 0
+    whatever it is sent (`sim_env.hardware.ChannelMap.idle`): a policy meant for the hardware should
+    leave them at 0 or act through `LimbStates`, since 1 A on them moves the simulated limb tips by up to
+    1.45 mm in a second (the env/hardware review).
 
     ## Observation space
     `Dict` of float32 arrays:
@@ -266,8 +269,10 @@ class PuzzleDockEnv(gym.Env):
             raise ParameterError("action shape", a.shape, valid)
         if not np.isfinite(a).all():
             raise ParameterError("action", a.tolist(), valid)
-        clipped = np.clip(a, 0.0, top)
-        return clipped, bool((clipped != a).any())
+        # Clipped to the SMA's maximum itself; flagged only outside the float32 box the policy sees (its
+        # high, float32(max_current), may lie above max_current: 0.30000001 for 0.3).
+        outside = (a < self.action_space.low) | (a > self.action_space.high)
+        return np.clip(a, 0.0, top), bool(outside.any())
 
     def _task_term(self, pose: np.ndarray) -> float:
         if self.task == "move":

@@ -234,3 +234,97 @@ def test_module_velocity_is_recovered_from_a_rigid_velocity_field():
         d.qvel[sc.dofadr[i][:, 0]] = vx - w * r[:, 1]
         d.qvel[sc.dofadr[i][:, 1]] = vy + w * r[:, 0]
     np.testing.assert_allclose(velocities(sc, d), truth, rtol=1e-10, atol=1e-12)
+
+
+# -- the reward terms, the pushes, the noise and termination on known states (each had survived a mutation) --
+
+def test_energy_counts_the_lead_resistance_of_every_wire():
+    from models.sma import SMAParams
+    from sim_env.actuation import WireParams
+
+    params = GaitParams(settle=0.0, wires=WireParams(sma=SMAParams(lead_resistance=0.5)))
+    env = PuzzleDockEnv(params=params, control_period=0.04)
+    env.reset(seed=0)
+    a = np.linspace(0.1, 0.8, 8)
+    info = env.step(a)[4]
+    sma, lengths = params.wires.sma, np.array([w.length_mm for w in env.runner.actuator.wires])
+    joules = float(np.sum(a ** 2 * (sma.resistance_per_length * lengths + 0.5)) * 0.04)
+    assert info["energy"] == pytest.approx(joules, rel=1e-12) and 0.5 * 0.04 * np.sum(a ** 2) > 0.1 * joules
+
+
+def test_hold_measures_the_drift_from_the_reset_pose_at_every_step():
+    env = PuzzleDockEnv(task="hold", disturbance=0.0, pose_noise=0.0, heading_noise=0.0, slip_weight=0.0, **CHEAP)
+    env.reset(seed=0)
+    _displace(env, (1e-3, 0.0))
+    first = env.step(np.zeros(8))[4]["reward_task"]
+    second = env.step(np.zeros(8))[4]["reward_task"]  # no motion in between: still 1 mm from the reset pose
+    assert first == pytest.approx(-1.0, abs=0.01) and second == pytest.approx(-1.0, abs=0.01)
+
+
+def test_rotation_across_half_a_turn_counts_the_short_way():
+    from sim_env.metrics import assembly_pose
+
+    env = PuzzleDockEnv(task="rotate", pose_noise=0.0, heading_noise=0.0, slip_weight=0.0, **CHEAP)
+    env.reset(seed=0)
+    _displace(env, degrees=179.0)
+    env._last = assembly_pose(env.scene, env.runner.data)  # the step before ended at 179 degrees
+    _displace(env, degrees=181.0)
+    assert env.step(np.zeros(8))[4]["reward_task"] == pytest.approx(2.0, abs=0.01)  # not -358
+
+
+def test_each_module_is_pushed_by_the_documented_normal_draw():
+    import copy
+
+    env = PuzzleDockEnv(task="hold", disturbance=0.3, **CHEAP)
+    env.reset(seed=5)
+    draw = copy.deepcopy(env.np_random).normal(0.0, 0.3, (2, 2))
+    env.step(np.zeros(8))
+    total = np.array([env.runner.data.xfrc_applied[bodies, :2].sum(axis=0) for bodies in env._bodies])
+    np.testing.assert_allclose(total, draw, rtol=1e-12, atol=1e-15)
+
+
+def test_the_initial_pose_is_displaced_by_the_documented_noise():
+    import copy
+
+    env = PuzzleDockEnv(pose_noise=0.002, heading_noise=0.1, params=GaitParams(settle=0.0), control_period=0.04)
+    env.reset(seed=3)
+    rng = copy.deepcopy(env.np_random)
+    env.reset()  # the next episode's draws: shift, then turn
+    shift, turn = rng.normal(0.0, 0.002, 2), rng.normal(0.0, 0.1)
+    from sim_env.metrics import assembly_pose
+
+    pose = assembly_pose(env.scene, env.runner.data)
+    c = np.vstack([m.points for m in env.scene.modules]).mean(axis=0)
+    rot = np.array([[np.cos(turn), -np.sin(turn)], [np.sin(turn), np.cos(turn)]])
+    assert pose[2] == pytest.approx(turn, abs=1e-6)  # no settling: the displaced rest pose itself
+    np.testing.assert_allclose(pose[:2], rot @ c + shift - c, atol=1e-6)
+
+
+def test_one_disconnected_position_terminates_and_a_tab_pushed_in_costs_nothing(monkeypatch):
+    import sim_env.env
+
+    env = PuzzleDockEnv(**CHEAP)
+    env.reset(seed=0)
+    first = env.scene.positions[0]
+    monkeypatch.setattr(sim_env.env, "disconnected", lambda s, h, pos, r: pos is first)
+    _, _, terminated, truncated, info = env.step(np.zeros(8))
+    assert info["disconnected"].tolist() == [True, False, False, False] and terminated and not truncated
+    monkeypatch.undo()
+    env.reset(seed=0)
+    monkeypatch.setattr(env.runner, "measure", lambda: (np.array([-1e-3, -1e-3, 0.0, 0.0]), np.zeros(4),
+                                                         np.zeros((2, 3))))
+    assert env.step(np.zeros(8))[4]["reward_slip"] == 0.0
+
+
+def test_an_action_at_the_box_top_is_not_reported_clipped_when_the_maximum_is_no_float32():
+    from models.sma import SMAParams
+    from sim_env.actuation import WireParams
+
+    params = GaitParams(settle=0.0, wires=WireParams(sma=SMAParams(max_current=0.3), current=0.2))
+    env = PuzzleDockEnv(params=params, control_period=0.04)
+    env.reset(seed=0)
+    top = env.action_space.high
+    assert float(top[0]) > 0.3 and env.action_space.contains(top)  # float32(0.3) = 0.30000001
+    info = env.step(top)[4]
+    assert not info["action_clipped"] and info["current"].max() == 0.3
+    assert env.step(top * 1.01)[4]["action_clipped"]
