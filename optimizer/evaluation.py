@@ -11,10 +11,14 @@ process pool, the default of the CLI) and `DaskExecutor` (a
 when a `DaskExecutor` is made.
 
 A failure of the objective is a result (`EvalResult`, status `"failed"`), logged
-and ranked last. A failure of the executor (a worker process that died, a lost
-Dask worker, an objective that does not pickle) is not the design's: it raises
+and ranked last. A failure of the executor (a lost Dask worker, an objective
+that does not pickle, a pool that cannot start) is not the design's: it raises
 `ExecutorError`, nothing of it is logged, and `--resume` evaluates those
-candidates again once the workers are sound.
+candidates again once the workers are sound. A worker process of the local pool
+that dies (a native crash, the OOM killer) takes the evaluations beside it
+down too: `ProcessExecutor` evaluates each of those again alone, in a pool of
+its own, and one that kills that worker as well is the design's failure, status
+`"crashed"` (without it, such a design ended the run on every resume).
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ import select
 import threading
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -36,8 +41,8 @@ import numpy as np
 
 LOG_VERSION = 1
 
-OK, FAILED, TIMEOUT = "ok", "failed", "timeout"
-STATUSES = (OK, FAILED, TIMEOUT)
+OK, FAILED, TIMEOUT, CRASHED = "ok", "failed", "timeout", "crashed"
+STATUSES = (OK, FAILED, TIMEOUT, CRASHED)
 
 
 class ExecutorError(RuntimeError):
@@ -50,7 +55,7 @@ class EvalResult:
 
     value: float
     status: str = OK
-    """`"ok"`, `"failed"` or `"timeout"`."""
+    """`"ok"`, `"failed"`, `"timeout"` or `"crashed"` (it killed the worker evaluating it)."""
     reason: str = ""
     """Why it failed (exception text, NaN, timeout), empty if it did not."""
     seconds: float = 0.0
@@ -129,14 +134,25 @@ class ProcessExecutor:
         if workers < 1:
             raise ValueError(f"workers = {workers} is outside the valid range [1, inf)")
         self.workers = workers
-        self._pool = concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=_pool_context(),
-                                                            initializer=_end_with, initargs=(os.getpid(),))
+        self._pool = _process_pool(workers)
 
     def map_unordered(self, objective, xs, timeout):
         _check_picklable(objective)
         futures = {self._pool.submit(evaluate_one, objective, x, timeout): k for k, x in enumerate(xs)}
+        lost = []
         for fut in concurrent.futures.as_completed(futures):
-            yield futures[fut], _result_of(fut, futures[fut])
+            try:
+                result = fut.result()
+            except BrokenProcessPool:
+                lost.append(futures[fut])  # a worker died: this one's, or a neighbour's
+                continue
+            except Exception as exc:
+                raise _executor_error(futures[fut], exc) from exc
+            yield futures[fut], result
+        if lost:
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            self._pool = _process_pool(self.workers)
+            yield from _one_at_a_time(objective, {k: xs[k] for k in sorted(lost)}, timeout)
 
     def close(self) -> None:
         self._pool.shutdown(wait=True, cancel_futures=True)
@@ -169,6 +185,32 @@ class DaskExecutor:
     def close(self) -> None:
         if self._own:
             self.client.close()
+
+
+def _process_pool(workers: int) -> concurrent.futures.ProcessPoolExecutor:
+    return concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=_pool_context(),
+                                                  initializer=_end_with, initargs=(os.getpid(),))
+
+
+def _one_at_a_time(objective: Callable, xs: dict[int, np.ndarray],
+                   timeout: float | None) -> Iterator[tuple[int, EvalResult]]:
+    """Each candidate alone in a one-worker pool: a worker that dies now was killed by the candidate it
+    was evaluating, which is that candidate's failure (status "crashed"); the next one gets a new pool."""
+    pool = None
+    try:
+        for k, x in xs.items():
+            pool = pool or _process_pool(1)
+            start = time.perf_counter()
+            try:
+                yield k, pool.submit(evaluate_one, objective, x, timeout).result()
+            except BrokenProcessPool as exc:
+                yield k, EvalResult(math.inf, CRASHED, f"the worker evaluating it died ({exc})",
+                                    time.perf_counter() - start)
+                pool.shutdown(wait=True)
+                pool = None
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=True)
 
 
 def _end_with(parent: int) -> None:
@@ -208,9 +250,13 @@ def _result_of(fut, index: int) -> EvalResult:
     try:
         return fut.result()
     except Exception as exc:
-        raise ExecutorError(f"candidate {index} of this generation could not be evaluated: "
-                            f"{type(exc).__name__}: {exc}; the log keeps the evaluations that completed, "
-                            "and --resume (resume=True) evaluates the rest once the workers are sound") from exc
+        raise _executor_error(index, exc) from exc
+
+
+def _executor_error(index: int, exc: Exception) -> ExecutorError:
+    return ExecutorError(f"candidate {index} of this generation could not be evaluated: {type(exc).__name__}: "
+                         f"{exc}; the log keeps the evaluations that completed, and --resume (resume=True) "
+                         "evaluates the rest once the workers are sound")
 
 
 def _evaluate_pickled(blob: bytes, x: np.ndarray, timeout: float | None) -> EvalResult:

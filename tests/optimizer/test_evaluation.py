@@ -219,22 +219,44 @@ class _KillsItsWorkerOnce:
         return self.f(x)
 
 
-def test_a_worker_that_dies_stops_the_run_and_a_resume_evaluates_what_it_took_down(tmp_path, serial_run):
+def test_a_worker_that_dies_once_takes_nothing_down_with_it(tmp_path, serial_run):
     # A dead worker breaks the pool and every evaluation pending in it: none of that is the candidates'
-    # failure, so none of it may be logged as one (a resume would then skip them).
+    # failure, so each is evaluated again alone, and the run is the serial run, every record "ok".
     log = tmp_path / "log.jsonl"
     pool = ProcessExecutor(2)
     try:
-        with pytest.raises(ExecutorError, match="could not be evaluated: BrokenProcessPool"):
-            _run(pool, log_path=log, objective=_KillsItsWorkerOnce(tmp_path / "died"))
+        res = _run(pool, log_path=log, objective=_KillsItsWorkerOnce(tmp_path / "died"))
     finally:
         pool.close()
     assert (tmp_path / "died").exists()
-    records = [json.loads(s) for s in log.read_text().splitlines()[1:]]
-    assert records and all(r["status"] == "ok" for r in records), records
-    res = _run(SerialExecutor(), log_path=log, resume=True)
     _same(res, serial_run)
-    assert res.evaluated == serial_run.evaluations - len(records) and res.failed == 0
+    records = [json.loads(s) for s in log.read_text().splitlines()[1:]]
+    assert len(records) == serial_run.evaluations and all(r["status"] == "ok" for r in records)
+
+
+def _kills_its_worker_above(x):
+    """Rastrigin, but a design with x[0] > 5.3 kills the process it is evaluated in, every time (a native
+    crash of the solver on that geometry)."""
+    if x[0] > 5.3:
+        os._exit(11)
+    return make_objective("rastrigin")(x)
+
+
+def test_a_design_that_kills_its_worker_is_its_failure_and_the_run_goes_on(tmp_path, serial_run):
+    log = tmp_path / "log.jsonl"
+    pool = ProcessExecutor(2)
+    try:
+        res = _run(pool, log_path=log, objective=_kills_its_worker_above)
+    finally:
+        pool.close()
+    crashed = {(f["generation"], f["index"]) for f in res.failures if f["status"] == "crashed"}
+    above = {(p.generation, p.index) for p in res.history if p.x[0] > 5.3}
+    assert crashed == above and len(above) >= 2 and res.failed == len(above)
+    assert all(p.value == make_objective("rastrigin")(p.x) for p in res.history if p.x[0] <= 5.3)
+    records = [json.loads(s) for s in log.read_text().splitlines()[1:]]
+    assert len(records) == res.evaluations and {r["status"] for r in records} == {"ok", "crashed"}
+    resumed = _run(SerialExecutor(), log_path=log, resume=True, objective=_kills_its_worker_above)
+    assert resumed.evaluated == 0 and resumed.failed == res.failed  # read back from the log, not run again
 
 
 def test_an_objective_that_does_not_pickle_is_refused_before_any_evaluation(tmp_path):
