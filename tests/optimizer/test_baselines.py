@@ -51,6 +51,21 @@ def test_nelder_mead_finds_the_quadratic_optimum():
     assert np.linalg.norm(trace.best_x - np.array(PAPER_OPTIMUM)) < 1e-3
 
 
+def test_nelder_mead_restarts_from_uniform_draws_not_from_x0():
+    """Once a simplex has converged (here on |x - X0|^2, the optimum at X0 itself), the next starts at a
+    uniform draw from the feasible set: points half of r_max and more from X0 get evaluated (7 in 3000
+    evaluations, measured; restarts from X0 each time never go past 2.4 mm of r_max = 7.65)."""
+    c = paper_constraints()
+    x0, seen = c.x0(), []
+
+    def distance_squared(x):
+        seen.append(np.linalg.norm(x - x0))
+        return float(np.sum((x - x0) ** 2))
+
+    baselines.nelder_mead(distance_squared, c, 3000, seed=0)
+    assert len(seen) == 3000 and sum(d > c.r_max() / 2 for d in seen) >= 3
+
+
 def test_uniform_sampler_has_the_marginals_of_a_uniform_simplex():
     # With the paper's bounds the upper bounds do not cut the scaled simplices,
     # so (h1 - 3.5) / 4.5 ~ Beta(1, 2) and (w1 - 3.5) / 7.5 ~ Beta(1, 4).

@@ -61,6 +61,26 @@ def test_the_distance_walked_is_the_radius_times_a_uniform_draw():
     assert kstest(ratios, "uniform").statistic < 0.12
 
 
+def test_a_pivot_picks_its_group_and_its_variable_uniformly():
+    """Algorithm 2 lines 13-14: the group and the variable of each pivot uniform. One pivot a walk, toward a
+    radius no pivot can overshoot: the group whose variables moved, and in it the one that moved most (by
+    the step, the others by the step / (size - 1)), are the pivot's choices; chi-square against uniform."""
+    from scipy.stats import chisquare
+
+    c = paper_constraints()
+    rng = np.random.default_rng(0)
+    groups, variables = [], [[] for _ in c.slices]
+    for _ in range(4000):
+        dx = generate_candidate(c, c.x0(), 1e6, rng, max_pivots=1) - c.x0()
+        moved = [j for j, s in enumerate(c.slices) if np.abs(dx[s]).max() > 0]
+        assert len(moved) == 1
+        groups.append(moved[0])
+        variables[moved[0]].append(int(np.argmax(np.abs(dx[c.slices[moved[0]]]))))
+    assert chisquare(np.bincount(groups)).pvalue > 1e-3
+    for j, chosen in enumerate(variables):
+        assert chisquare(np.bincount(chosen, minlength=c.groups[j].size)).pvalue > 1e-3
+
+
 def test_the_children_left_over_go_to_the_best_survivors():
     """Algorithm 1 line 12: `children` over the survivors, the first `children mod |P|` (the best ones) one
     more. Parents far apart and a small radius tell whose child each candidate is."""
