@@ -46,12 +46,13 @@ class PuzzleDockEnv(gym.Env):
     4 i + k is limb slot k of module i for the pair: 8 wires); `max_current` is the SMA model's safe
     maximum (`models.sma.SMAParams.max_current`, 1 A by default). Values outside the box are clipped to
     it before they reach the physics (`info["action_clipped"]`); NaN or infinite values and a wrong
-    shape raise `ParameterError` naming the action and the valid range. Every wire, the docked limbs'
-    included, carries what it is given; `sim_env.wrappers.LimbStates` maps on/off limb states to
-    currents with the gait's rules (docked limbs idle). The hardware bridge holds the docked limbs at 0
-    whatever it is sent (`sim_env.hardware.ChannelMap.idle`): a policy meant for the hardware should
-    leave them at 0 or act through `LimbStates`, since 1 A on them moves the simulated limb tips by up to
-    1.45 mm in a second (the env/hardware review).
+    shape raise `ParameterError` naming the action and the valid range. The docked limbs' wires carry
+    no current (`docked_limbs="idle"`, the default), as on the hardware, whose bridge holds them at 0
+    whatever it is sent (`sim_env.hardware.ChannelMap.idle`), and as in the gait; their action entries
+    are then ignored (`info["current"]` shows 0 there). `docked_limbs="driven"` lets them carry what
+    they are given, for studies of actuating across the interlock (1 A on them moves the limb tips up to
+    1.45 mm in a second). `sim_env.wrappers.LimbStates` maps on/off limb states to currents with the
+    gait's rules.
 
     ## Observation space
     `Dict` of float32 arrays:
@@ -99,14 +100,15 @@ class PuzzleDockEnv(gym.Env):
     - `disturbance` (None: `HOLD_DISTURBANCE` = 0.1 N for "hold", 0 otherwise), N.
     - `task_weight` (1), `slip_weight` (1), `energy_weight` (0.01 per J).
     - `terminate_on_disconnect` (True).
+    - `docked_limbs` ("idle": the docked limbs' wires carry no current, as on the hardware; or "driven").
     - `render_mode` (None, "rgb_array": offscreen `mujoco.Renderer` frames (height, width, 3) uint8;
       "human": the passive MuJoCo viewer), `width` (320), `height` (240). A mode this machine cannot run
       raises RuntimeError with the reason at construction.
 
     ## Info
     The reward terms; `slip`, `lift` (m per position), `disconnected` (bool per position), `assembly_pose`
-    (x, y m, heading rad), `time` (simulated s since reset, the settle included); after a step also `current` (A per wire, as applied),
-    `energy` (J) and `action_clipped`.
+    (x, y m, heading rad), `time` (simulated s since reset, the settle included); after a step also
+    `current` (A per wire, as applied), `energy` (J) and `action_clipped`.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 5}
@@ -115,7 +117,7 @@ class PuzzleDockEnv(gym.Env):
                  direction: float = 0.0, spin: int = 1, control_period: float = 0.2, pose_noise: float = 0.005,
                  heading_noise: float = 0.05, disturbance: float | None = None, task_weight: float = 1.0,
                  slip_weight: float = 1.0, energy_weight: float = 0.01, terminate_on_disconnect: bool = True,
-                 render_mode: str | None = None, width: int = 320, height: int = 240):
+                 render_mode: str | None = None, width: int = 320, height: int = 240, docked_limbs: str = "idle"):
         if n_modules not in MODULE_COUNTS:
             raise ParameterError("n_modules", n_modules, " or ".join(map(str, MODULE_COUNTS)),
                                  why="the scene builder makes a docked pair only")
@@ -123,6 +125,8 @@ class PuzzleDockEnv(gym.Env):
             raise ParameterError("task", task, ", ".join(TASKS))
         if spin not in (1, -1):
             raise ParameterError("spin", spin, "1 (counter-clockwise) or -1 (clockwise)")
+        if docked_limbs not in ("idle", "driven"):
+            raise ParameterError("docked_limbs", docked_limbs, "'idle' or 'driven'")
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ParameterError("render_mode", render_mode, "None, " + ", ".join(self.metadata["render_modes"]))
         disturbance = (HOLD_DISTURBANCE if task == "hold" else 0.0) if disturbance is None else disturbance
@@ -155,6 +159,8 @@ class PuzzleDockEnv(gym.Env):
         self._tips = [(w.module, _tip_vertex(sc.modules[w.module], w.slot)) for w in act.wires]
         self._bodies = [sc.model.dof_bodyid[d[:, 0]] for d in sc.dofadr]
         self._push_share = [m / m.sum() for m in sc.vertex_mass]
+        self._driven = np.array([docked_limbs == "driven" or sc.modules[w.module].docked_slot != w.slot
+                                 for w in act.wires])
 
         self.action_space = spaces.Box(0.0, sma.max_current, (n_wires,), np.float32)
         inf = np.inf
@@ -261,7 +267,8 @@ class PuzzleDockEnv(gym.Env):
             self._renderer = mujoco.Renderer(self.scene.model, self.height, self.width)
 
     def _currents(self, action) -> tuple[np.ndarray, bool]:
-        """The action as float64 currents within the box, and whether any was clipped."""
+        """The action as float64 currents within the box (the docked limbs' 0 unless driven), and whether any
+        was outside the box."""
         a = np.asarray(action, dtype=float)
         top, shape = self.params.wires.sma.max_current, self.action_space.shape
         valid = f"finite currents in [0, {top:g}] A, shape {shape}"
@@ -272,7 +279,7 @@ class PuzzleDockEnv(gym.Env):
         # Clipped to the SMA's maximum itself; flagged only outside the float32 box the policy sees (its
         # high, float32(max_current), may lie above max_current: 0.30000001 for 0.3).
         outside = (a < self.action_space.low) | (a > self.action_space.high)
-        return np.clip(a, 0.0, top), bool(outside.any())
+        return np.where(self._driven, np.clip(a, 0.0, top), 0.0), bool(outside.any())
 
     def _task_term(self, pose: np.ndarray) -> float:
         if self.task == "move":

@@ -245,8 +245,8 @@ def test_energy_counts_the_lead_resistance_of_every_wire():
     params = GaitParams(settle=0.0, wires=WireParams(sma=SMAParams(lead_resistance=0.5)))
     env = PuzzleDockEnv(params=params, control_period=0.04)
     env.reset(seed=0)
-    a = np.linspace(0.1, 0.8, 8)
-    info = env.step(a)[4]
+    info = env.step(np.linspace(0.1, 0.8, 8))[4]
+    a = info["current"]  # the docked limbs' 0
     sma, lengths = params.wires.sma, np.array([w.length_mm for w in env.runner.actuator.wires])
     joules = float(np.sum(a ** 2 * (sma.resistance_per_length * lengths + 0.5)) * 0.04)
     assert info["energy"] == pytest.approx(joules, rel=1e-12) and 0.5 * 0.04 * np.sum(a ** 2) > 0.1 * joules
@@ -328,3 +328,28 @@ def test_an_action_at_the_box_top_is_not_reported_clipped_when_the_maximum_is_no
     info = env.step(top)[4]
     assert not info["action_clipped"] and info["current"].max() == 0.3
     assert env.step(top * 1.01)[4]["action_clipped"]
+
+
+def test_the_docked_limbs_carry_no_current_unless_driven_as_on_the_hardware():
+    """The bridge holds the docked limbs at 0 (`ChannelMap.idle`): by default so does the env, whatever the
+    action; `docked_limbs="driven"` lets them pull (the tips move by about a millimetre in a second)."""
+    from sim_env.hardware.bridge import ChannelMap
+
+    docked = np.flatnonzero(ChannelMap().idle)  # module 0's limb 0 and module 1's limb 1: 0 and 5
+    action = np.zeros(8, np.float32)
+    action[docked] = 1.0
+    tips = {}
+    for mode in ("idle", "driven"):
+        env = PuzzleDockEnv(docked_limbs=mode, pose_noise=0.0, heading_noise=0.0, params=GaitParams(settle=0.0),
+                            control_period=0.2)
+        for a in (action, np.zeros(8, np.float32)):
+            env.reset(seed=0)
+            for _ in range(5):
+                obs, _, _, _, info = env.step(a)
+            tips[mode, a.any()] = obs["tips"]
+            if mode == "idle":
+                assert not info["current"].any() and info["energy"] == 0.0
+    np.testing.assert_array_equal(tips["idle", True], tips["idle", False])  # the action changed nothing
+    assert np.abs(tips["driven", True] - tips["driven", False]).max() > 5e-4  # m
+    with pytest.raises(ParameterError, match="docked_limbs = 'on'"):
+        PuzzleDockEnv(docked_limbs="on", **CHEAP)
