@@ -9,9 +9,9 @@ objective), seconds per run, and the wall time of one generation through each
 executor with a slow objective.
 
 Each seed of a synthetic function is its own instance: the optimum `x_opt` is
-drawn uniformly from the feasible set and pulled 20 % toward X0 (so it is
-strictly inside), because one fixed optimum would favour whichever method
-happens to start near it. Seed `s` of every method meets the same instance.
+drawn uniformly from the feasible set, because one fixed optimum would favour
+whichever method happens to start near it (and so did a pull of it toward X0,
+used until 2026-12-22). Seed `s` of every method meets the same instance.
 
 `random_search` is the paper's method with the defaults of
 `RandomSearchConfig` (8 survivors, radius `r_max phi^-(g-1)`);
@@ -171,9 +171,11 @@ def _instance(name: str, constraints, seed: int):
     f = make_objective(name, constraints=constraints)
     if not isinstance(f, Synthetic):
         return f
-    x0 = constraints.x0()
+    # The optimum drawn uniformly from the feasible set. It had been pulled 20 % toward X0, which favoured
+    # the methods that start there (random search, CMA-ES, Nelder-Mead): on rastrigin random search went
+    # from 3rd to last without the pull (the optimizer review, 10 seeds).
     u = sample_uniform(constraints, np.random.default_rng([20261213, seed]))
-    return replace(f, x_opt=tuple(constraints.repair(x0 + 0.8 * (u - x0)).tolist()))
+    return replace(f, x_opt=tuple(constraints.repair(u).tolist()))
 
 
 def _stats(rows: np.ndarray) -> dict:
