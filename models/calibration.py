@@ -78,8 +78,12 @@ class Observations:
         for name in ("sigma", "site", "condition", "component", "auxiliary"):
             if len(getattr(self, name)) != n:
                 raise ValueError(f"Observations.{name} has {len(getattr(self, name))} entries; need {n}")
-        if not np.all(np.asarray(self.sigma) > 0):
-            raise ValueError("Observations.sigma must be > 0 everywhere")
+        for name, ok, valid in (("values", np.isfinite(np.asarray(self.values, float)), "finite numbers"),
+                                ("sigma", np.isfinite(self.sigma) & (np.asarray(self.sigma) > 0), "(0, inf)")):
+            if not ok.all():
+                i = int(np.flatnonzero(~ok)[0])
+                raise ValueError(f"Observations.{name}[{i}] = {getattr(self, name)[i]} is invalid "
+                                 f"({self.site[i]}, {self.condition[i]}, {self.component[i]}); valid: {valid}")
         if np.all(self.auxiliary):
             raise ValueError("Observations: every value is auxiliary; the error metrics need at least one")
 
@@ -206,9 +210,12 @@ class Calibration:
         known = self._known.pop(_key(values), None)
         if known is None:
             self.evaluations += 1
-            return np.asarray(self.model.predict(values), float)
+            known = np.asarray(self.model.predict(values), float)
         if isinstance(known, str):
             raise RuntimeError(known)
+        if not np.isfinite(known).all():  # a solve that diverged without saying so: a failed evaluation
+            raise RuntimeError(f"the model's prediction at {values} has {int(np.sum(~np.isfinite(known)))} "
+                               "values that are not finite")
         return known
 
     def prefetch(self, points: list[dict]) -> None:
@@ -351,6 +358,7 @@ class Calibration:
     def fit(self, names, refine: bool = True) -> Fit:
         """Fit the parameters of the named effects together: linearised, then (refine) on the model."""
         names = tuple(names)
+        self._check_names(names)
         keys = [k for n in names for k in self.effects[n].keys()]
         disc = [k for k in keys if self.params[k].discrete]
         best = None
@@ -451,6 +459,11 @@ class Calibration:
                 values[i] = x[j]
                 ci[i] = (x[j] - half[j], x[j] + half[j])
         return Fit(names, tuple(keys), values, ci, chi2, k, n, pred, refine, nfev)
+
+    def _check_names(self, names) -> None:
+        unknown = [n for n in names if n not in self.effects]
+        if unknown:
+            raise ValueError(f"effect {unknown[0]!r} is not one of this model's; valid: {', '.join(self.effects)}")
 
     def _failed(self, names, keys) -> Fit:
         """A candidate whose model evaluations all failed: ranked last, never claimed."""
@@ -579,6 +592,7 @@ class Calibration:
         only together explain the data, e.g. one that cancels part of the other); a pair is entered as two
         rungs, the stronger one first. A step whose alternative is within TIE_BIC names it.
         """
+        self._check_names(order or ())  # before any evaluation
         self.prefetch(self._independent())
         steps = [{"added": None, "effects": [], **self._step(self.none())}]
         chosen, current = [], self.none()

@@ -18,6 +18,8 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 
 @dataclass(frozen=True)
 class Param:
@@ -35,6 +37,15 @@ class Param:
     scan: int = 0
     """Points of a scan across the bounds before the local fit (0: none), for a response that is not
     monotone: geometry that moves the lattice's features past markers that stay where they are."""
+
+    def __post_init__(self):
+        lo, hi = self.bounds
+        if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
+            raise ValueError(f"parameter {self.name!r}: bounds = {self.bounds} is invalid; valid: finite, lower < upper")
+        if not lo <= self.off <= hi:
+            raise ValueError(f"parameter {self.name!r}: off = {self.off} is invalid; valid range: [{lo}, {hi}]")
+        if not (np.isfinite(self.step) and self.step > 0):
+            raise ValueError(f"parameter {self.name!r}: step = {self.step} is invalid; valid range: (0, inf)")
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,108 @@
+"""The calibration engine's statistics by Monte Carlo on the cheap `Toy` model (independent Gaussian noise):
+interval coverage, the interval's chi2 scaling, the false-claim rate under the null, the fitted fit's
+goodness-of-fit p-value; and its refusals of bad input. Each check fails a one-line change of the engine
+that the engine tests passed (runs/review/calibration.md, finding 6: 68 % intervals labelled 95 %, no
+Bonferroni correction, no chi2 scaling, the fitted parameters not subtracted from the degrees of freedom).
+
+Monte Carlo error: about +-1.5 % on a coverage near 95 % with 250 draws.
+"""
+
+import numpy as np
+import pytest
+from scipy import stats
+from test_calibration_engine import Toy  # tests/models/test_calibration_engine.py
+
+from models.calibration import ALPHA, Calibration, Observations
+from models.effects import Param
+
+SIGMA = 0.01
+TRUTH = {"shift.dx": 0.05, "shift.dy": -0.03}
+
+
+def _noisy(truth, rng, noise=SIGMA, declared=SIGMA):
+    m = Toy()
+    return Toy(m.predict(truth) + rng.normal(0.0, noise, len(m.observations.values)), declared)
+
+
+def _coverage(noise, declared, draws=250):
+    rng, covered = np.random.default_rng(7), 0
+    for _ in range(draws):
+        fit = Calibration(_noisy(TRUTH, rng, noise, declared), workers=1).fit(["shift"], refine=False)
+        covered += all(lo <= TRUTH[k] <= hi for k, (lo, hi) in zip(fit.keys, fit.ci95))
+    return covered / draws
+
+
+def test_the_95_percent_intervals_cover_the_truth_95_percent_of_the_time():
+    # both parameters of the frame shift at once: 0.95^2 = 0.90 if they were independent (they nearly are)
+    assert 0.86 <= _coverage(SIGMA, SIGMA) <= 0.95
+
+
+def test_intervals_widen_with_a_fit_worse_than_the_declared_noise():
+    # noise twice the declared sigma: chi2 / (n - k) near 4 scales the covariance, and the intervals keep
+    # their coverage (without the scaling they would cover about 0.68^2 of the time)
+    assert _coverage(2 * SIGMA, SIGMA) >= 0.84
+
+
+def test_under_the_null_the_false_claims_stay_within_the_family_wise_alpha():
+    """Noise alone, 300 draws: a claim needs its chi2 drop past the Bonferroni-corrected likelihood-ratio
+    threshold. Measured 0.003 (the review, 1000 draws); without the correction it is several times alpha."""
+    rng, claims, p_values = np.random.default_rng(123), 0, []
+    for _ in range(300):
+        d = Calibration(_noisy({}, rng), workers=1).diagnose()
+        claims += d["claimed"] is not None
+        p_values.append(d["baseline"]["fit_p"])
+    assert claims <= 2 * ALPHA * 300
+    assert stats.kstest(p_values, "uniform").pvalue > 1e-3  # the baseline's chi2 p-value is uniform
+
+
+def test_a_right_fits_goodness_of_fit_counts_its_parameters():
+    """A fit of the true effect's two parameters leaves chi2 with n - 2 degrees of freedom: its p-values
+    are uniform (with n degrees of freedom they would bunch toward 1)."""
+    rng = np.random.default_rng(3)
+    p_values = [Calibration(_noisy(TRUTH, rng), workers=1).fit(["shift"], refine=False).fit_p for _ in range(400)]
+    assert stats.kstest(p_values, "uniform").pvalue > 1e-3
+
+
+# -- bad input: refused naming it (runs/review/calibration.md, finding 5) -------------------------------------
+
+def test_a_measured_value_or_sigma_that_is_not_finite_is_refused_naming_it():
+    obs = Toy().observations
+    values = obs.values.copy()
+    values[3] = np.nan
+    with pytest.raises(ValueError, match=r"Observations.values\[3\] = nan is invalid \(m1, 1, y\)"):
+        Observations(values, obs.sigma, obs.site, obs.condition, obs.component)
+    sigma = obs.sigma.copy()
+    sigma[5] = np.inf
+    with pytest.raises(ValueError, match=r"Observations.sigma\[5\] = inf is invalid .*valid: \(0, inf\)"):
+        Observations(obs.values, sigma, obs.site, obs.condition, obs.component)
+
+
+def test_a_model_that_returns_nan_fails_that_candidate_not_the_diagnosis():
+    class NaNTip(Toy):
+        def predict(self, v):
+            out = super().predict(v)
+            return np.full_like(out, np.nan) if v.get("tip.f", 0.0) else out
+
+    rng = np.random.default_rng(0)
+    data = _noisy({"soft.k": 0.1}, rng)
+    d = Calibration(NaNTip(data.observations.values), workers=1).diagnose()
+    assert d["verdict"] == "soft" and "tip.f" in d["failed"]
+
+
+@pytest.mark.parametrize("kwargs, words", [
+    (dict(step=0.0), "step = 0.0 is invalid; valid range: (0, inf)"),
+    (dict(off=2.0), "off = 2.0 is invalid; valid range: [-0.5, 0.5]"),
+    (dict(bounds=(0.5, -0.5)), "bounds = (0.5, -0.5) is invalid"),
+])
+def test_a_parameter_with_no_step_or_outside_its_bounds_is_refused(kwargs, words):
+    args = dict(name="k", unit="1", off=0.0, bounds=(-0.5, 0.5), step=0.05) | kwargs
+    with pytest.raises(ValueError, match=f"parameter 'k': {words}".replace("(", r"\(").replace(")", r"\)")
+                       .replace("[", r"\[").replace("]", r"\]")):
+        Param(**args)
+
+
+def test_an_unknown_effect_is_named_with_the_valid_ones():
+    cal = Calibration(Toy(), workers=1)
+    for call in (lambda: cal.fit(["nosuch"]), lambda: cal.ladder(order=["nosuch"])):
+        with pytest.raises(ValueError, match="effect 'nosuch' is not one of this model's; valid: soft, tip, shift"):
+            call()
