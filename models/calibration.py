@@ -14,7 +14,9 @@ extra measurements that could separate two effects. The docking markers are one 
 (`models.docking_calibration.DockingMarkerModel`), the gait's slip series another
 (`sim_env.slip_calibration.GaitSlipModel`).
 
-Statistics: residuals are weighted by the observations' sigma, chi2 = sum(((y - f) / sigma)^2).
+Statistics: residuals are weighted by the observations' sigma, chi2 = sum(((y - f) / sigma)^2), or, where values
+share noise (`Observations.shared`: one reference reading in all of a marker's displacements), whitened with
+their covariance.
 Effects are ranked by BIC = chi2 + k ln n (k fitted parameters). An effect is claimed only if its
 chi2 drop passes a likelihood-ratio test at the family-wise level `ALPHA` (Bonferroni over the
 candidates) and what is left is consistent with the noise (chi2 goodness of fit at `FIT_ALPHA`).
@@ -70,6 +72,12 @@ class Observations:
     auxiliary: np.ndarray | None = None
     """(n,) bool, True for values that enter the fit but not the error metrics (a scale bar beside the
     specimen: it measures the camera, it is not a marker); None = none."""
+    shared: np.ndarray | None = None
+    """(n,) the variance (unit^2) of a value's noise that it shares with every other value of its `site` and
+    `component`: a displacement is measured minus one reference reading, so the displacements of one
+    marker coordinate at every level share that reading's noise. None: every value's noise independent.
+    The fit's chi2 then whitens each such group with its covariance, diag(sigma^2) plus the shared
+    variance off the diagonal; the error metrics (mm) stay on the values themselves."""
 
     def __post_init__(self):
         n = len(self.values)
@@ -86,6 +94,39 @@ class Observations:
                                  f"({self.site[i]}, {self.condition[i]}, {self.component[i]}); valid: {valid}")
         if np.all(self.auxiliary):
             raise ValueError("Observations: every value is auxiliary; the error metrics need at least one")
+        if self.shared is not None:
+            shared = np.asarray(self.shared, float)
+            if len(shared) != n:
+                raise ValueError(f"Observations.shared has {len(shared)} entries; need {n}")
+            bad = ~(np.isfinite(shared) & (shared >= 0) & (shared < np.asarray(self.sigma) ** 2))
+            if bad.any():
+                i = int(np.flatnonzero(bad)[0])
+                raise ValueError(f"Observations.shared[{i}] = {shared[i]} is invalid; valid range: [0, sigma^2 = "
+                                 f"{self.sigma[i] ** 2}) (a part of the value's own variance)")
+        object.__setattr__(self, "_whitener", None)
+
+    def white(self, r: np.ndarray) -> np.ndarray:
+        """Residuals (n,) or columns (n, k) in units of their noise, decorrelated: chi2 = sum(white(r)^2)."""
+        r = np.asarray(r, float)
+        if self.shared is None:
+            return r / (self.sigma if r.ndim == 1 else self.sigma[:, None])
+        if self._whitener is None:
+            object.__setattr__(self, "_whitener", self._whitening())
+        return self._whitener @ r
+
+    def _whitening(self) -> np.ndarray:
+        # Per group of one (site, component): covariance diag(sigma^2) + sqrt(c_i c_j) off the diagonal, whitened
+        # by the inverse of its Cholesky factor.
+        n, sigma, shared = len(self.values), np.asarray(self.sigma, float), np.asarray(self.shared, float)
+        out = np.zeros((n, n))
+        groups: dict[tuple, list[int]] = {}
+        for i, key in enumerate(zip(self.site.tolist(), self.component.tolist())):
+            groups.setdefault(key, []).append(i)
+        for idx in groups.values():
+            c = np.sqrt(np.outer(shared[idx], shared[idx]))
+            cov = c + np.diag(sigma[idx] ** 2 - shared[idx])
+            out[np.ix_(idx, idx)] = np.linalg.inv(np.linalg.cholesky(cov))
+        return out
 
     @property
     def points(self) -> list[tuple[str, str]]:
@@ -127,7 +168,7 @@ def error_summary(obs: Observations, pred: np.ndarray) -> dict:
     k = int(np.searchsorted(np.cumsum(share[order]), 0.8) + 1)
     return {"mean_error_mm": float(np.mean(e)), "rms_error_mm": float(np.sqrt(np.mean(e**2))),
             "max_error_mm": float(np.max(e)), "noise_floor_mm": obs.noise_floor(),
-            "chi2": float(np.sum((r / obs.sigma) ** 2)), "n": len(r),
+            "chi2": float(np.sum(obs.white(r) ** 2)), "n": len(r),
             "per_site_mm": per_site, "per_condition_mm": per_cond,
             "concentrated_at": [{"site": pts[i][0], "condition": pts[i][1], "error_mm": float(e[i]),
                                  "share": float(share[i])} for i in order[:k]]}
@@ -348,7 +389,7 @@ class Calibration:
         return np.array([best]), seen[best], slope[:, None], int(res.nfev)
 
     def chi2(self, pred) -> float:
-        return float(np.sum(((self.obs.values - pred) / self.obs.sigma) ** 2))
+        return float(np.sum(self.obs.white(self.obs.values - pred) ** 2))
 
     # -- fits --------------------------------------------------------------------------------------
     def none(self) -> Fit:
@@ -373,7 +414,7 @@ class Calibration:
 
     def _fit_continuous(self, names, keys, fixed, refine) -> Fit:
         free = [k for k in keys if k not in fixed]
-        w = 1.0 / self.obs.sigma
+        white = self.obs.white
         base = self.f0 + sum((self.column(k) * (v - self.params[k].off) for k, v in fixed.items()),
                              np.zeros_like(self.f0))
         off = np.array([self.params[k].off for k in free])
@@ -381,7 +422,7 @@ class Calibration:
         hi = np.array([self.params[k].bounds[1] for k in free])
         J = np.column_stack([self.column(k) for k in free]) if free else np.zeros((len(base), 0))
         if free:
-            lin = optimize.lsq_linear((w[:, None] * J), w * (self.obs.values - base), bounds=(lo - off, hi - off))
+            lin = optimize.lsq_linear(white(J), white(self.obs.values - base), bounds=(lo - off, hi - off))
             x = off + lin.x
             pred = base + J @ lin.x
         else:
@@ -404,7 +445,7 @@ class Calibration:
                 try:
                     f = self.predict(vals(xx))
                 except RuntimeError:  # a solve the model cannot carry: steer away, and learn no slope from it
-                    return w * (self.obs.values - self.f0) + 1e3
+                    return white(self.obs.values - self.f0) + 1e3
                 if state["x"] is not None:
                     dx = xx - state["x"]
                     # Secants shorter than a tenth of the steps would measure the remeshing noise, not the slope.
@@ -414,10 +455,10 @@ class Calibration:
                 c2 = self.chi2(f)
                 if state["best"] is None or c2 < state["best"][0]:
                     state["best"] = (c2, xx.copy(), f)
-                return w * (self.obs.values - f)
+                return white(self.obs.values - f)
 
             if free:
-                optimize.least_squares(fun, np.clip(x, lo, hi), jac=lambda xx: -w[:, None] * state["J"],
+                optimize.least_squares(fun, np.clip(x, lo, hi), jac=lambda xx: -white(state["J"]),
                                        bounds=(lo, hi), x_scale=scale, max_nfev=MAX_NFEV, method="trf")
                 if state["best"] is None:  # every point tried failed: the effect cannot be evaluated here
                     return self._failed(names, keys)
@@ -442,7 +483,7 @@ class Calibration:
             if key in fixed:
                 ci[i] = fixed[key]
         if free:
-            jw = w[:, None] * J
+            jw = white(J)
             cov = np.linalg.pinv(jw.T @ jw) * max(1.0, chi2 / max(n - k, 1))
             half = Z95 * np.sqrt(np.maximum(np.diag(cov), 0))
             sysv = getattr(self.model, "systematic", None)
@@ -450,7 +491,7 @@ class Calibration:
                 # The model's own systematic error moves the fitted values by J+ (its weighted vector); rows
                 # of a 2D one are equally likely draws of it, whose shifts' RMS is a standard deviation.
                 sysv = np.asarray(sysv)
-                shifts = np.linalg.pinv(jw) @ (w[:, None] * np.atleast_2d(sysv).T)
+                shifts = np.linalg.pinv(jw) @ white(np.atleast_2d(sysv).T)
                 shift = shifts[:, 0] if sysv.ndim == 1 else Z95 * np.sqrt(np.mean(shifts**2, axis=1))
                 half = np.sqrt(half**2 + shift**2)
             half[np.all(jw == 0, axis=0)] = np.inf

@@ -351,7 +351,10 @@ class DockingMarkerModel:
                             else float(np.sqrt(np.mean(self.systematic**2))))
         sigma = np.sqrt(np.broadcast_to(data.sigma[None, :, None], (lv, m, 2)) ** 2 + self.model_error**2)
         levels = level_labels(data.currents)
-        values, sig = [data.displacement.ravel()], [sigma.ravel()]
+        # Each displacement is a reading minus the marker's one reference reading: half its measured variance
+        # (two equally sharp readings, measurement.py) is the reference's, shared by all its levels.
+        reference = np.broadcast_to(data.sigma[None, :, None], (lv, m, 2)) ** 2 / 2
+        values, sig, shared = [data.displacement.ravel()], [sigma.ravel()], [reference.ravel()]
         site = [np.repeat(np.tile(np.array(data.marker_ids), lv), 2)]
         cond = [np.repeat(np.repeat(levels, m), 2)]
         bar = data.scale_bar
@@ -362,13 +365,17 @@ class DockingMarkerModel:
                                    (bar.measured - bar.reference).ravel()])
             values.append(read)
             sig.append(np.full(len(read), bar.sigma))
+            # the rest vector's own readings (its cross-terms with the ends' motion are left out), then each
+            # end's motion at every level, sharing that end's reference reading
+            shared.append(np.concatenate([np.zeros(2), np.full(len(read) - 2, bar.sigma**2 / 2)]))
             site.append(np.array(["scale_bar"] * 2 + [f"scale_bar_{e}" for _ in levels for e in (0, 0, 1, 1)]))
             cond.append(np.array(["rest"] * 2 + [c for c in levels for _ in range(4)]))
             self.systematic = np.concatenate([self.systematic, np.zeros(len(read))])
         values = np.concatenate(values)
         self.observations = Observations(
             values=values, sigma=np.concatenate(sig), site=np.concatenate(site), condition=np.concatenate(cond),
-            component=np.tile(["x", "y"], len(values) // 2), auxiliary=np.arange(len(values)) >= lv * m * 2)
+            component=np.tile(["x", "y"], len(values) // 2), auxiliary=np.arange(len(values)) >= lv * m * 2,
+            shared=np.concatenate(shared))
         self.noise = float(np.sqrt(np.mean(data.sigma**2)))
 
     def _physics(self, values, currents=None, mesh_size=None):

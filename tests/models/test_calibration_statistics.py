@@ -106,3 +106,53 @@ def test_an_unknown_effect_is_named_with_the_valid_ones():
     for call in (lambda: cal.fit(["nosuch"]), lambda: cal.ladder(order=["nosuch"])):
         with pytest.raises(ValueError, match="effect 'nosuch' is not one of this model's; valid: soft, tip, shift"):
             call()
+
+
+# -- displacements that share one reference reading (runs/review/calibration.md, finding 1) -------------------
+
+LOOP = (0.5, 1.0, 1.5, 1.0, 0.5)  # five levels, as the benchmark's loading loop
+
+
+def _shared_reference_data(truth, rng, declare_shared=True):
+    """The marker format's noise: every level's displacement is a reading minus one reference reading, each
+    reading of noise sigma / sqrt(2), so that a displacement has sigma and two levels share half of it."""
+    m = Toy(levels=LOOP)
+    n_sites = len(m.s)
+    readings = rng.normal(0.0, SIGMA / np.sqrt(2), (len(LOOP) + 1, n_sites, 2))
+    y = m.predict(truth) + (readings[1:] - readings[0]).ravel()
+    data = Toy(y, SIGMA, LOOP)
+    if declare_shared:
+        o = data.observations
+        data.observations = Observations(o.values, o.sigma, o.site, o.condition, o.component,
+                                         shared=np.full(len(o.values), SIGMA**2 / 2))
+    return data
+
+
+def test_the_shared_reference_reading_is_whitened_out_of_the_claims_and_the_intervals():
+    """Noise alone on a 5-level loop: treated as independent, 48 of 200 false claims (most of them a
+    level-independent frame shift) and the frame shift's two intervals both covering it 57 % of the time.
+    With `Observations.shared`: 1 of 200 and 91.5 % (measured)."""
+    rng = np.random.default_rng(11)
+    claims = sum(Calibration(_shared_reference_data({}, rng), workers=1).diagnose()["claimed"] is not None
+                 for _ in range(200))
+    assert claims <= 2 * ALPHA * 200 + 1
+    rng, covered = np.random.default_rng(12), 0
+    for _ in range(200):
+        fit = Calibration(_shared_reference_data(TRUTH, rng), workers=1).fit(["shift"], refine=False)
+        covered += all(lo <= TRUTH[k] <= hi for k, (lo, hi) in zip(fit.keys, fit.ci95))
+    assert covered / 200 >= 0.85  # 0.95^2 for two nearly independent parameters
+
+
+def test_without_the_shared_variance_the_same_data_make_false_claims():
+    """The test above fails without the whitening: the same noise, declared independent."""
+    rng = np.random.default_rng(11)
+    claims = sum(Calibration(_shared_reference_data({}, rng, declare_shared=False), workers=1)
+                 .diagnose()["claimed"] is not None for _ in range(200))
+    assert claims > 5 * ALPHA * 200
+
+
+def test_a_shared_variance_beyond_the_values_own_is_refused():
+    obs = Toy().observations
+    with pytest.raises(ValueError, match=r"Observations.shared\[0\] = 0.0002 is invalid; valid range: \[0, sigma"):
+        Observations(obs.values, obs.sigma, obs.site, obs.condition, obs.component,
+                     shared=np.full(len(obs.values), 2 * SIGMA**2))
