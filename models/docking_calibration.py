@@ -349,12 +349,12 @@ class DockingMarkerModel:
         self.systematic = self._discretisation()
         self.model_error = (config.model_error_mm if config.model_error_mm is not None
                             else float(np.sqrt(np.mean(self.systematic**2))))
-        sigma = np.sqrt(np.broadcast_to(data.sigma[None, :, None], (lv, m, 2)) ** 2 + self.model_error**2)
+        measured = np.broadcast_to(data.sigma[None, :, None], (lv, m, 2)) ** 2  # variance of each displacement
+        sigma = np.sqrt(measured + self.model_error**2)
         levels = level_labels(data.currents)
         # Each displacement is a reading minus the marker's one reference reading: half its measured variance
         # (two equally sharp readings, measurement.py) is the reference's, shared by all its levels.
-        reference = np.broadcast_to(data.sigma[None, :, None], (lv, m, 2)) ** 2 / 2
-        values, sig, shared = [data.displacement.ravel()], [sigma.ravel()], [reference.ravel()]
+        values, sig, shared = [data.displacement.ravel()], [sigma.ravel()], [(measured / 2).ravel()]
         site = [np.repeat(np.tile(np.array(data.marker_ids), lv), 2)]
         cond = [np.repeat(np.repeat(levels, m), 2)]
         bar = data.scale_bar

@@ -41,7 +41,8 @@ class Param:
     def __post_init__(self):
         lo, hi = self.bounds
         if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
-            raise ValueError(f"parameter {self.name!r}: bounds = {self.bounds} is invalid; valid: finite, lower < upper")
+            raise ValueError(f"parameter {self.name!r}: bounds = {self.bounds} is invalid; "
+                             "valid: finite, lower < upper")
         if not lo <= self.off <= hi:
             raise ValueError(f"parameter {self.name!r}: off = {self.off} is invalid; valid range: [{lo}, {hi}]")
         if not (np.isfinite(self.step) and self.step > 0):

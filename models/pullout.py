@@ -151,5 +151,5 @@ def pullout(params: PulloutParams = PulloutParams()) -> Pullout:
     # The clamp's reaction on the male side, along the pull: what holds the tab back.
     force = res.reactions[:, clamp, :].sum(axis=1) @ g["axis"]
     return Pullout(params=params, pull=res.times * params.pull * g["lock_height"], force=force,
-                   energy=res.energies, lock_height=g["lock_height"], axis=g["axis"], converged=res.converged, reason=res.reason,
-                   mesh=mesh)
+                   energy=res.energies, lock_height=g["lock_height"], axis=g["axis"], converged=res.converged,
+                   reason=res.reason, mesh=mesh)

@@ -22,8 +22,8 @@ contact time constant of 0.2 s instead of 0.04 s gave 0.16 N at 0.22 N/s.
 matches the FEM (0.191 N, -2 %). With MuJoCo's pyramidal cone, the default
 until 2026-12-22, the same match needed a 64 s ramp (0.189 N), although on
 the ground its friction creeps more (`sim_env.scene`); why the interlock
-holds longer under it was not traced. A gait cycle loads the interlock for about a second at a
-time, and sustained loads creep further.
+holds longer under it was not traced. A gait cycle loads the interlock for
+about a second at a time, and sustained loads creep further.
 """
 
 from __future__ import annotations

@@ -42,6 +42,7 @@ unexpected: an INFO frame instead of the reply; silent: no reply to anything fro
 Host frames, on their way in: corrupt_request: one bit of the CRC flipped (answered NAK BAD_CRC);
 corrupt_length: bit 7 of LEN flipped (no frame start: no answer)."""
 _REQUEST_FAULTS = ("corrupt_request", "corrupt_length")
+_REPLY_FAULTS = tuple(k for k in FAULTS if k not in _REQUEST_FAULTS)
 
 
 @dataclass
@@ -218,7 +219,7 @@ class SimulatedBoard:
         return bytes(flipped)
 
     def _fault(self, reply: bytes) -> bytes:
-        hit = self._hit([k for k in FAULTS if k not in _REQUEST_FAULTS])
+        hit = self._hit(_REPLY_FAULTS)
         for f in self._faults:
             if f.after > 0:
                 f.after -= 1
@@ -282,9 +283,7 @@ def serve_pty(board: SimulatedBoard, poll: float = 0.005, unplug: threading.Even
         raise ValueError("a board served on a pty runs in real time: give it a WallClock")
     master, slave = os.openpty()
     tty.setraw(slave)
-    stop = threading.Event()
-
-    closed = threading.Event()
+    stop, closed = threading.Event(), threading.Event()
 
     def serve():
         while not stop.is_set():

@@ -33,6 +33,7 @@ KeyboardInterrupt inside it, and the context manager's `__exit__`.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 from dataclasses import dataclass
@@ -459,20 +460,20 @@ class Bridge:
         if self._closed:
             return
         self._closed = True
-        try:
+        # Whatever stop-all does, the close event, the port and the log follow it (callbacks run last first).
+        with contextlib.ExitStack() as after:
+            after.callback(self.log.close)
+            after.callback(self._close_port)
+            after.callback(lambda: self.log.event("close", **self.summary()))
             if not self._stopped:
                 self.stop_all("close")
-        finally:
-            try:
-                self.log.event("close", **self.summary())
-            finally:
-                try:
-                    if self.port is not None:
-                        self.port.close()
-                except _PORT_ERRORS as exc:
-                    log.warning("closing %s: %s", self.name, exc)
-                finally:
-                    self.log.close()
+
+    def _close_port(self) -> None:
+        try:
+            if self.port is not None:
+                self.port.close()
+        except _PORT_ERRORS as exc:
+            log.warning("closing %s: %s", self.name, exc)
 
     def summary(self) -> dict:
         return {"port": self.name, "dry_run": self.dry_run, **self.counts, "final_all_off": self.final_all_off,
