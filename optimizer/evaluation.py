@@ -11,13 +11,15 @@ process pool, the default of the CLI) and `DaskExecutor` (a
 when a `DaskExecutor` is made.
 
 A failure of the objective is a result (`EvalResult`, status `"failed"`), logged
-and ranked last. A failure of the executor (a lost Dask worker, an objective
+and ranked last. A failure of the executor (a lost scheduler, an objective
 that does not pickle, a pool that cannot start) is not the design's: it raises
 `ExecutorError`, nothing of it is logged, and `--resume` evaluates those
-candidates again once the workers are sound. A worker process of the local pool
-that dies (a native crash, the OOM killer) takes the evaluations beside it
-down too: `ProcessExecutor` evaluates each of those again alone, in a pool of
-its own, and one that kills that worker as well is the design's failure, status
+candidates again once the workers are sound. A worker process that dies (a
+native crash, the OOM killer) takes the evaluations beside it down too: the
+local pool marks them all broken, and Dask gives up on every task its worker
+held once it has lost `distributed.scheduler.allowed-failures` + 1 workers
+under it (`KilledWorker`). Both executors then evaluate each of those again
+alone, and one that kills its worker as well is the design's failure, status
 `"crashed"` (without it, such a design ended the run on every resume).
 """
 
@@ -179,8 +181,29 @@ class DaskExecutor:
         blob = _check_picklable(objective)
         futures = [self.client.submit(_evaluate_pickled, blob, x, timeout, pure=False) for x in xs]
         index = {fut.key: k for k, fut in enumerate(futures)}
+        lost = []
         for fut in self._distributed.as_completed(futures):
-            yield index[fut.key], _result_of(fut, index[fut.key])
+            try:
+                result = fut.result()
+            except self._distributed.KilledWorker:
+                # Dask counts a worker's death against every task it was processing (a worker holds
+                # more than the one it runs), so a neighbour of the culprit can be named too.
+                lost.append(index[fut.key])
+                continue
+            except Exception as exc:
+                raise _executor_error(index[fut.key], exc) from exc
+            yield index[fut.key], result
+        for k in sorted(lost):
+            # Alone on the cluster, a task that kills its workers again is the design's crash.
+            start = time.perf_counter()
+            fut = self.client.submit(_evaluate_pickled, blob, xs[k], timeout, pure=False)
+            try:
+                yield k, fut.result()
+            except self._distributed.KilledWorker as exc:
+                yield k, EvalResult(math.inf, CRASHED, f"the Dask workers evaluating it died ({exc})",
+                                    time.perf_counter() - start)
+            except Exception as exc:
+                raise _executor_error(k, exc) from exc
 
     def close(self) -> None:
         if self._own:
@@ -241,16 +264,6 @@ def _alive(pid: int) -> bool:
 def _pool_context():
     methods = multiprocessing.get_all_start_methods()
     return multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
-
-
-def _result_of(fut, index: int) -> EvalResult:
-    # evaluate_one never raises, so what does is the executor's: a worker that died takes the
-    # evaluations pending beside it down with it (a process pool marks them all broken), and logging
-    # those as the candidates' failures would make a resume skip them.
-    try:
-        return fut.result()
-    except Exception as exc:
-        raise _executor_error(index, exc) from exc
 
 
 def _executor_error(index: int, exc: Exception) -> ExecutorError:

@@ -259,6 +259,45 @@ def test_a_design_that_kills_its_worker_is_its_failure_and_the_run_goes_on(tmp_p
     assert resumed.evaluated == 0 and resumed.failed == res.failed  # read back from the log, not run again
 
 
+class _KillsItsWorkerAt:
+    """Rastrigin, but the design `at` kills the process it is evaluated in, every time."""
+
+    def __init__(self, at):
+        self.at, self.f = np.asarray(at), make_objective("rastrigin")
+
+    def __call__(self, x):
+        if np.array_equal(x, self.at):
+            os._exit(11)
+        return self.f(x)
+
+
+@pytest.mark.parametrize("crashes", [True, False])
+def test_on_dask_a_design_that_kills_its_workers_is_its_failure_and_one_that_killed_one_is_not(
+        tmp_path, serial_run, crashes):
+    # Dask gives up on every task a dying worker held (KilledWorker; with allowed-failures 0, at the first
+    # death), the culprit's neighbour too: each is run again alone, and only the culprit crashes. One
+    # culprit, one death or two: a nanny can miss the restart of a worker that dies as it starts, and a
+    # design that kills worker after worker can leave a local cluster with none (README, optimize).
+    import dask
+    from dask import distributed
+
+    culprit = serial_run.history[len(serial_run.history) // 2]
+    f = _KillsItsWorkerAt(culprit.x) if crashes else _KillsItsWorkerOnce(tmp_path / "died")
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}), \
+            distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                     dashboard_address=":0") as cluster, distributed.Client(cluster) as client:
+        res = _run(DaskExecutor(client), objective=f)
+    if not crashes:
+        assert (tmp_path / "died").exists()
+        _same(res, serial_run)
+        return
+    crashed = [(f["generation"], f["index"]) for f in res.failures if f["status"] == "crashed"]
+    assert crashed == [(culprit.generation, culprit.index)] and res.failed == 1
+    others = [p for p in res.history if (p.generation, p.index) != crashed[0]]
+    assert len(others) == len(res.history) - 1
+    assert all(p.value == make_objective("rastrigin")(p.x) for p in others)
+
+
 def test_an_objective_that_does_not_pickle_is_refused_before_any_evaluation(tmp_path):
     log = tmp_path / "log.jsonl"
     pool = ProcessExecutor(2)
