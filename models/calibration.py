@@ -7,9 +7,11 @@ The engine knows nothing of the FEM. A *model* is any object with
     predict(values: dict) -> (n,) predictions, values keyed "effect.param" (missing = the model's baseline),
 
 and optionally `systematic` ((n,) the model's own error, or (draws, n) equally likely draws of it, which
-widen the fitted intervals: the parameters' shift under one known error vector is a bias and is added to
-the 95 % half-width as it is, in quadrature; the shifts of draws are a spread, whose RMS is one sigma and
-enters as 1.96 of it), `probes()`, `predict_probe(values, probe)`, `describe_probe(probe)` for the
+widen the fitted intervals: the parameters' shift under one known error vector is a bias, of either sign
+as far as the interval knows, and is added to the 95 % half-width linearly (in quadrature an interval
+centred on the biased value covers 0.88 / 0.79 / 0.64 at a bias of 1 / 2 / 5 sigma); the shifts of draws
+are a spread, whose RMS is one sigma and enters in quadrature as 1.96 of it), `probes()`,
+`predict_probe(values, probe)`, `describe_probe(probe)` for the
 extra measurements that could separate two effects. The docking markers are one such model
 (`models.docking_calibration.DockingMarkerModel`), the gait's slip series another
 (`sim_env.slip_calibration.GaitSlipModel`).
@@ -488,12 +490,15 @@ class Calibration:
             half = Z95 * np.sqrt(np.maximum(np.diag(cov), 0))
             sysv = getattr(self.model, "systematic", None)
             if sysv is not None:
-                # The model's own systematic error moves the fitted values by J+ (its weighted vector); rows
-                # of a 2D one are equally likely draws of it, whose shifts' RMS is a standard deviation.
+                # The model's own systematic error moves the fitted values by J+ (its weighted vector): one
+                # vector is a bias, added linearly; rows of a 2D one are equally likely draws of it, whose
+                # shifts' RMS is a standard deviation, added in quadrature.
                 sysv = np.asarray(sysv)
                 shifts = np.linalg.pinv(jw) @ white(np.atleast_2d(sysv).T)
-                shift = shifts[:, 0] if sysv.ndim == 1 else Z95 * np.sqrt(np.mean(shifts**2, axis=1))
-                half = np.sqrt(half**2 + shift**2)
+                if sysv.ndim == 1:
+                    half = half + np.abs(shifts[:, 0])
+                else:
+                    half = np.hypot(half, Z95 * np.sqrt(np.mean(shifts**2, axis=1)))
             half[np.all(jw == 0, axis=0)] = np.inf
             for j, key in enumerate(free):
                 i = keys.index(key)

@@ -247,8 +247,9 @@ def test_an_effect_the_model_cannot_evaluate_is_ranked_last_and_never_claimed():
 
 
 def test_draws_of_the_models_own_error_widen_the_interval_by_their_rms_shift():
-    # a line y = a x; the model's own error is 0.05 x: as one vector it shifts a by 0.05, as equally likely
-    # draws (+-0.05 x) it is a standard deviation of 0.05 in a, i.e. 1.96 x 0.05 at 95%
+    # a line y = a x; the model's own error is 0.05 x: as one vector it shifts a by 0.05, a bias added to
+    # the half-width; as equally likely draws (+-0.05 x) it is a standard deviation of 0.05 in a, i.e.
+    # 1.96 x 0.05 at 95 % in quadrature
     x = np.linspace(0.1, 1.0, 8)
 
     class Line:
@@ -269,7 +270,7 @@ def test_draws_of_the_models_own_error_widen_the_interval_by_their_rms_shift():
         return (hi - lo) / 2
 
     h0 = half(Line())
-    assert half(Line(0.05 * x)) == pytest.approx(np.hypot(h0, 0.05))
+    assert half(Line(0.05 * x)) == pytest.approx(h0 + 0.05)
     assert half(Line(np.stack([0.05 * x, -0.05 * x]))) == pytest.approx(np.hypot(h0, 1.959964 * 0.05))
 
 

@@ -43,6 +43,35 @@ def test_intervals_widen_with_a_fit_worse_than_the_declared_noise():
     assert _coverage(2 * SIGMA, SIGMA) >= 0.84
 
 
+@pytest.mark.parametrize("bias_sd", [1.0, 5.0])
+def test_an_interval_keeps_its_coverage_when_the_model_carries_a_known_error(bias_sd):
+    """A line y = a x whose model carries the error vector b, declared as its `systematic`: the fit is
+    biased by bias_sd standard deviations of a, and its 95 % interval still covers the truth at least
+    95 % of the time. Added in quadrature instead, it covers 0.88 at 1 SD and 0.64 at 5 (the review,
+    2000 draws); linearly about 0.98."""
+    from models.effects import Effect
+
+    x, sig, truth = np.linspace(0.1, 1.0, 8), 0.1, 2.0
+    b = -bias_sd * sig / np.sqrt(np.sum(x**2)) * x  # moves the fitted slope up by bias_sd of its SD
+
+    class Line:
+        effects = (Effect("slope", "a line's slope", (Param("a", "1", 0.0, (-10.0, 10.0), 0.1),)),)
+        systematic = b
+
+        def __init__(self, y):
+            self.observations = Observations(values=y, sigma=np.full(8, sig), site=np.array([f"s{i}" for i in range(8)]),
+                                             condition=np.full(8, "c"), component=np.full(8, "y"))
+
+        def predict(self, v):
+            return v.get("slope.a", 0.0) * x + b
+
+    rng, covered, draws = np.random.default_rng(5), 0, 400
+    for _ in range(draws):
+        (lo, hi), = Calibration(Line(truth * x + rng.normal(0, sig, 8)), workers=1).fit(["slope"], refine=False).ci95
+        covered += lo <= truth <= hi
+    assert covered / draws >= 0.95
+
+
 def test_under_the_null_the_false_claims_stay_within_the_family_wise_alpha():
     """Noise alone, 300 draws: a claim needs its chi2 drop past the Bonferroni-corrected likelihood-ratio
     threshold. Measured 0.003 (the review, 1000 draws); without the correction it is several times alpha."""
