@@ -113,42 +113,30 @@ def _barycentric(mesh: Mesh, k: np.ndarray, points: np.ndarray) -> np.ndarray:
     return np.column_stack([1 - lam.sum(axis=1), lam])
 
 
-def _nearest(mesh: Mesh, points: np.ndarray, candidates: int = 8):
-    """For each point, the element with the nearest point among the `candidates` elements of nearest centroid:
-    (element, barycentric coordinates of that nearest point, distance to it)."""
-    from scipy.spatial import cKDTree
-
-    corners = mesh.points[mesh.corners]
-    near = cKDTree(corners.mean(axis=1)).query(points, k=min(candidates, len(corners)))[1].reshape(len(points), -1)
-    best_k, best_lam, best_d = np.full(len(points), -1), np.zeros((len(points), 3)), np.full(len(points), np.inf)
-    for j in range(near.shape[1]):
-        k = near[:, j]
-        lam, d = _nearest_in_triangles(corners[k], _barycentric(mesh, k, points), points)
-        better = d < best_d
-        best_k[better], best_lam[better], best_d[better] = k[better], lam[better], d[better]
-    return best_k, best_lam, best_d
-
-
-def _nearest_in_triangles(p: np.ndarray, lam: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The nearest point of each triangle p (k, 3, 2) to each point (k, 2), given the point's barycentric
-    coordinates lam (k, 3) there: its barycentric coordinates and the distance. A point inside is its own
-    nearest point; one outside is nearest to a side, at its foot on that side clipped to the side's ends."""
-    lam, d = lam.copy(), np.zeros(len(points))
-    outside = np.flatnonzero((lam < 0).any(axis=1))
-    if outside.size:
-        x, q = points[outside], p[outside]
-        side_lam, side_d = [], []
-        for i, j in _SIDES:
-            a, edge = q[:, i], q[:, j] - q[:, i]
-            t = np.clip(np.einsum("kd,kd->k", x - a, edge) / np.einsum("kd,kd->k", edge, edge), 0.0, 1.0)
-            on_side = np.zeros((len(x), 3))
-            on_side[:, i], on_side[:, j] = 1 - t, t
-            side_lam.append(on_side)
-            side_d.append(np.linalg.norm(a + t[:, None] * edge - x, axis=1))
-        nearest = np.argmin(side_d, axis=0)
-        lam[outside] = np.stack(side_lam)[nearest, np.arange(len(x))]
-        d[outside] = np.stack(side_d)[nearest, np.arange(len(x))]
-    return lam, d
+def _nearest(mesh: Mesh, points: np.ndarray, chunk: int = 512):
+    """For points outside the mesh: the element holding the mesh's nearest point to each, that point's
+    barycentric coordinates there and the distance to it. Exact at any distance: the nearest point lies on
+    a boundary side of the corner triangles, and every side is tried (in chunks of points, for memory)."""
+    sides = np.concatenate([mesh.corners[:, [i, j]] for i, j in _SIDES])  # side s of element k at s m + k
+    _, inv, counts = np.unique(np.sort(sides, axis=1), axis=0, return_inverse=True, return_counts=True)
+    boundary = np.flatnonzero(counts[inv.ravel()] == 1)
+    a = mesh.points[sides[boundary, 0]]
+    edge = mesh.points[sides[boundary, 1]] - a
+    best, t_best, d_best = (np.zeros(len(points), dtype=np.int64), np.zeros(len(points)), np.zeros(len(points)))
+    for lo in range(0, len(points), chunk):
+        x = points[lo:lo + chunk, None, :] - a  # (c, sides, 2)
+        t = np.clip(np.einsum("csd,sd->cs", x, edge) / np.einsum("sd,sd->s", edge, edge), 0.0, 1.0)
+        d = np.linalg.norm(x - t[..., None] * edge, axis=2)
+        j = np.argmin(d, axis=1)
+        rows = np.arange(len(j))
+        best[lo:lo + chunk], t_best[lo:lo + chunk], d_best[lo:lo + chunk] = j, t[rows, j], d[rows, j]
+    m = len(mesh.corners)
+    k, side = boundary[best] % m, boundary[best] // m
+    lam = np.zeros((len(points), 3))
+    ends = np.array(_SIDES)[side]
+    lam[np.arange(len(points)), ends[:, 0]] = 1.0 - t_best
+    lam[np.arange(len(points)), ends[:, 1]] = t_best
+    return k, lam, d_best
 
 
 def interpolate(mesh: Mesh, field: np.ndarray, points: np.ndarray, tolerance: float = 0.0) -> np.ndarray:

@@ -16,17 +16,12 @@ from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
-import shapely
-import shapely.ops
 
 from fem.elements import locate
 from fem.mesh import Mesh
 from models.errors import check_range
 from models.sma import SMAParams, thermal_step, wire_forces
 from sim_env.scene import MM, Scene
-
-
-_ON_BOUNDARY = 1e-6  # mm: a wire end moved onto the flex's boundary lies on it to this, in `locate`
 
 
 @dataclass(frozen=True)
@@ -68,7 +63,6 @@ def limb_wires(scene: Scene, params: WireParams = WireParams()) -> tuple[Wire, .
     wires = []
     for i, m in enumerate(scene.modules):
         flex = Mesh(m.points / MM, m.triangles)
-        region = shapely.unary_union([shapely.Polygon(p) for p in flex.points[flex.triangles]])
         centre = m.corners.mean(axis=0) / MM
         n = len(m.corners)
         for k in range(n):
@@ -77,12 +71,9 @@ def limb_wires(scene: Scene, params: WireParams = WireParams()) -> tuple[Wire, .
             q0, q1 = (c + params.inset * (centre - c) for c in (c0, c1))
             qm = (q0 + q1) / 2
             e0, e1 = qm + params.span * (q0 - qm), qm + params.span * (q1 - qm)
-            ends = np.array([e0, e1])
-            for j in np.flatnonzero(~shapely.contains_xy(region, ends[:, 0], ends[:, 1])):
-                # The docked limb's inner end falls in a slot of the jigsaw edge, 8.8 mm from the flex:
-                # it is taken at the nearest point of the flex.
-                ends[j] = shapely.ops.nearest_points(region, shapely.Point(ends[j]))[0].coords[0]
-            tri, lam = locate(flex, ends, tolerance=_ON_BOUNDARY)
+            # The docked limb's inner end falls in a slot of the jigsaw edge, 8.8 mm from the flex: it is
+            # taken at the nearest point of the flex.
+            tri, lam = locate(flex, np.array([e0, e1]), tolerance=np.inf)
             wires.append(Wire(module=i, slot=k, ends=tuple(flex.triangles[tri]), weights=tuple(lam),
                               length_mm=float(np.linalg.norm(e1 - e0))))
     return tuple(wires)

@@ -3,6 +3,7 @@
 import meshio
 import numpy as np
 import pytest
+import shapely
 from shapely.geometry import Point, box
 
 from fem import (EdgeTraction, ElasticModel, Fixed, Mesh, MeshError, NeoHookean, SolverOptions, interpolate,
@@ -68,9 +69,10 @@ def test_shape_functions_are_a_partition_of_unity_and_interpolate_quadratics_exa
     assert np.abs(interpolate(plate, field[: plate.n_nodes], pts) - exact).max() > 1e-3
 
 
-def test_a_point_just_outside_the_mesh_is_taken_at_its_exact_nearest_point(plate):
-    """`locate` with a tolerance snaps a point outside to the nearest point of the mesh: shapely's, to
-    rounding, for points beyond the plate's sides, its corners and inside its hole."""
+def test_a_point_outside_the_mesh_is_taken_at_its_exact_nearest_point(plate):
+    """`locate` with a tolerance snaps a point outside to the nearest point of the mesh: on its boundary and
+    as near as shapely's nearest point, to rounding (a point on the hole's axis has two), for points beyond
+    the plate's sides, its corners, inside its hole, and up to 10 mm away."""
     from matplotlib.tri import Triangulation
     from shapely.ops import nearest_points
 
@@ -79,13 +81,16 @@ def test_a_point_just_outside_the_mesh_is_taken_at_its_exact_nearest_point(plate
     region = box(0, 0, 4, 2).difference(Point(2.5, 1).buffer(0.5, 16))  # the plate's
     rng = np.random.default_rng(3)
     outside = np.array([[-0.3, 0.7], [4.2, 1.9], [-0.2, -0.25], [4.1, 2.3], [2.5, 1.05], [1.3, -0.4]])
-    outside = np.vstack([outside, rng.uniform([-0.5, -0.5], [4.5, 2.5], (200, 2))])
+    outside = np.vstack([outside, rng.uniform([-0.5, -0.5], [4.5, 2.5], (200, 2)),
+                         rng.uniform([-10, -10], [14, 12], (100, 2))])
     outside = outside[Triangulation(*plate.points.T, plate.corners).get_trifinder()(*outside.T) < 0]
-    k, lam = locate(plate, outside, tolerance=1.0)
+    k, lam = locate(plate, outside, tolerance=15.0)
     snapped = np.einsum("pi,pid->pd", lam, plate.points[plate.corners[k]])
     exact = np.array([nearest_points(region.boundary, Point(x))[0].coords[0] for x in outside])
-    assert len(outside) > 30
-    np.testing.assert_allclose(snapped, exact, atol=1e-9)
+    assert len(outside) > 120 and np.linalg.norm(outside - exact, axis=1).max() > 5
+    np.testing.assert_allclose(region.boundary.distance(shapely.points(snapped)), 0, atol=1e-9)
+    np.testing.assert_allclose(np.linalg.norm(snapped - outside, axis=1), np.linalg.norm(exact - outside, axis=1),
+                               atol=1e-9)
     # Beyond the tolerance it is refused, naming the point.
     with pytest.raises(MeshError, match=r"-0\.3, 0\.7"):
         locate(plate, outside[:1], tolerance=0.2)
