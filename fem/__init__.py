@@ -12,7 +12,8 @@ Units throughout: mm, N, MPa, s, tonne. A solve in four calls:
 
 Extra energy terms (the contact barrier) go in `solve(..., potentials=[...])`.
 Quadratic (6-node) triangles: `mesh.quadratic()`; everything else is unchanged.
-A solve from a given state, e.g. a solution of another mesh: `solve(..., initial=(t0, transfer(mesh0, u0, mesh.points)))`.
+A solve from a given state, e.g. a solution of another mesh:
+`solve(..., initial=(t0, transfer(mesh0, u0, mesh.points)))`.
 """
 
 from fem.assembly import ElasticModel

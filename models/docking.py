@@ -29,8 +29,9 @@ models in one search: raised whenever a change moves the objectives. 1: contact 
 2: contact through the mid nodes; 3: the wires' patch ends vertices of every mesh (all 2026-12-18);
 4: friction's slip measured from the start of each load step, not from where each contact began
 (2026-12-20); 5: friction's slip carried from step to step, return-mapped to its slip length, and a
-contact formed within a step slipping from where it formed (2026-12-21, `fem.contact.Friction`). Not raised for a change of the arithmetic's last bits, which moves a snapped objective as
-much as another machine does (the closed-form element inverses of 2026-12-21, docs/docking.md)."""
+contact formed within a step slipping from where it formed (2026-12-21, `fem.contact.Friction`). Not
+raised for a change of the arithmetic's last bits, which moves a snapped objective as much as another
+machine does (the closed-form element inverses of 2026-12-21, docs/docking.md)."""
 
 _NODE_TOL = 1e-6  # mm: a node this close to a line lies on it
 _MAP_TOL = 1e-6  # mm: a node of one mesh this close outside another lies on its boundary
@@ -188,7 +189,8 @@ def mesh_mechanism(mech: Mechanism, size: float, order: int = DockingParams.elem
     size_at = None
     if corner_size is not None:
         singular = shapely.MultiPoint(np.concatenate([reentrant_corners(mech.region), mech.patch_ends]))
-        size_at = lambda p: corner_size * size + corner_growth * shapely.distance(singular, shapely.points(p))  # noqa: E731
+        size_at = lambda p: (corner_size * size  # noqa: E731
+                             + corner_growth * shapely.distance(singular, shapely.points(p)))
     mesh = fem.mesh_polygon(mech.region, size, size_at=size_at)
     if order == 2:
         mesh = mesh.quadratic()
@@ -572,8 +574,8 @@ def sampled(design: Design, position: str, params: DockingParams = DockingParams
     17.53 over 5 at 0.4 mm), and the mean over draws converges with the mesh where one solve does not
     (16.69 +- 0.05 at 0.8 mm, 16.45 +- 0.41 at 0.4 mm: 1.4 %, within the standard error; single solves
     16.75 / 17.29, 3.2 %; with revision 4's friction 1.1 % and 2.9 %; docs/docking.md). The upper's mean
-    moves by 2.8 % (12.011 +- 0.007 / 12.35 +- 0.04; revision 4 2.5 %): a mesh error, not a draw. Short of any snap the mean is
-    the nominal objective to within the current's small effect. The currents are
+    moves by 2.8 % (12.011 +- 0.007 / 12.35 +- 0.04; revision 4 2.5 %): a mesh error, not a draw. Short of
+    any snap the mean is the nominal objective to within the current's small effect. The currents are
     `params.current` x (1 + `current_changes(samples, tolerance, seed)`); the first is the nominal one,
     for which `solved` stands in if given.
     Returns `summary` of the nominal solve with 'objective', 'clearance_mm' and 'max_tab_width_mm'

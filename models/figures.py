@@ -106,12 +106,14 @@ def plot_mechanism(sim, path: Path) -> Path:
     axes[0].set_ylabel("y (mm), along the tab from its neck")
     # Target boundary: both sides turned vertical, rising from the fixed neck corners.
     for c in tab.neck:
-        axes[1].plot([c[0], c[0]], [0.0, top], color="tab:green", lw=1.4, label="target boundary" if c is tab.neck[0] else None)
+        axes[1].plot([c[0], c[0]], [0.0, top], color="tab:green", lw=1.4,
+                     label="target boundary" if c is tab.neck[0] else None)
     axes[0].plot(*mech.markers.T, "o", color="tab:red", ms=4, label="interface points (Eq. 4)")
     target = mech.markers + np.column_stack([mech.u_des, np.zeros(len(mech.u_des))])
     axes[1].plot(*(mech.markers + sim.marker_u).T, "o", color="tab:red", ms=4, label="interface points")
     axes[1].plot(*target.T, "x", color="tab:green", ms=6, label="desired (u_des)")
-    axes[1].add_collection(LineCollection(np.stack([mech.markers + sim.marker_u, target], axis=1), colors="tab:red", lw=0.8))
+    axes[1].add_collection(LineCollection(np.stack([mech.markers + sim.marker_u, target], axis=1),
+                                          colors="tab:red", lw=0.8))
     axes[0].legend(fontsize=7, loc="lower center")
     axes[1].legend(fontsize=7, loc="lower center")
     fig.suptitle(f"{tab.position} docking position, design {mech.design}: objective {sim.objective:.3g} mm^2, "

@@ -34,8 +34,8 @@ SOFTWARE_PACKAGES = ("puzzlebot", "numpy", "scipy", "warp-lang", "qdldl", "ipctk
 
 def software_record(extra_packages: tuple[str, ...] = ()) -> dict:
     """What made a result file: Python, the platform and CPU, the versions of `SOFTWARE_PACKAGES` and of
-    `extra_packages` (None for one not installed), the BLAS libraries loaded with the kernels each picked for this CPU, and the SIMD
-    code numpy picked for its ufuncs.
+    `extra_packages` (None for one not installed), the BLAS libraries loaded with the kernels each picked
+    for this CPU, and the SIMD code numpy picked for its ufuncs.
 
     A result past a snap is one machine's draw, and what told the machines apart was OpenBLAS' choice of
     kernels: the uniform lower design at 0.5 A gave 16.812 with its Haswell or Zen kernels and 16.715 with
@@ -54,7 +54,8 @@ def software_record(extra_packages: tuple[str, ...] = ()) -> dict:
             return None
 
     return {"python": platform.python_version(), "platform": platform.platform(), "cpu": _cpu_model(),
-            "cpu_count": os.cpu_count(), "packages": {name: installed(name) for name in (*SOFTWARE_PACKAGES, *extra_packages)},
+            "cpu_count": os.cpu_count(),
+            "packages": {name: installed(name) for name in (*SOFTWARE_PACKAGES, *extra_packages)},
             "blas": [{"library": Path(lib["filepath"]).name, "api": lib["internal_api"], "version": lib["version"],
                       "kernels": lib.get("architecture"), "threads": lib["num_threads"]}
                      for lib in threadpool_info() if lib["user_api"] == "blas"],

@@ -369,8 +369,8 @@ def compile_scene(modules: tuple[ModuleMesh, ...], positions: tuple[DockPosition
 <option timestep="{p.timestep:g}" gravity="0 0 {-g:g}" integrator="discrete" cone="{p.cone}" impratio="{p.impratio:g}"/>
 <size memory="200M"/>
 <worldbody>
-<geom name="ground" type="plane" size="2 2 0.1" rgba="0.85 0.85 0.8 1" contype="3" conaffinity="3" condim="3" priority="1"
- friction="{p.ground_friction:g}" solref="{p.solref_timeconst:g} {p.solref_dampratio:g}"/>
+<geom name="ground" type="plane" size="2 2 0.1" rgba="0.85 0.85 0.8 1" contype="3" conaffinity="3" condim="3"
+ priority="1" friction="{p.ground_friction:g}" solref="{p.solref_timeconst:g} {p.solref_dampratio:g}"/>
 {chr(10).join(bodies)}
 </worldbody>
 <deformable>

@@ -18,9 +18,11 @@ KINDS = ("docking", "slip")
 def _data_args(p) -> None:
     from puzzlebot.cli import input_file
 
-    p.add_argument("--data", required=True, type=input_file("--data"), help="measurement file (JSON, format puzzlebot-measurement v1 "
-                                                 "for markers or puzzlebot-slip v1 for gait slip)")
-    p.add_argument("--config", default=None, type=input_file("--config"), help="model configuration (TOML: [model], [effects.NAME])")
+    p.add_argument("--data", required=True, type=input_file("--data"),
+                   help="measurement file (JSON, format puzzlebot-measurement v1 for markers or puzzlebot-slip v1 "
+                        "for gait slip)")
+    p.add_argument("--config", default=None, type=input_file("--config"),
+                   help="model configuration (TOML: [model], [effects.NAME])")
 
 
 def _kind_arg(p) -> None:

@@ -199,7 +199,8 @@ def _gait_row(result: dict | None) -> str | None:
         return None
     pos = result["positions"]
     slips = ", ".join(f"{p['name']} {p['slip_fraction']:.2f}" for p in pos)
-    broke = [f"{p['name']} at cycle {p['disconnected_at_cycle']}" for p in pos if p["disconnected_at_cycle"] is not None]
+    broke = [f"{p['name']} at cycle {p['disconnected_at_cycle']}" for p in pos
+             if p["disconnected_at_cycle"] is not None]
     return f"slip/lock after {result['cycles']} cycles: {slips}; disconnected: {', '.join(broke) or 'none'}"
 
 

@@ -17,7 +17,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--curve", default="jigsaw", help="MT curve family: jigsaw or sinusoidal (default jigsaw)")
     p.add_argument("--edge", type=float, default=150.0, help="edge length a of the base solid, mm (default 150)")
     p.add_argument("--A", type=float, default=None, help="relative sine amplitude in [0, 1] (default 0.3)")
-    p.add_argument("--C", type=float, default=None, help="jigsaw lock height, fraction of a/2, in (0, 1] (default 0.14)")
+    p.add_argument("--C", type=float, default=None,
+                   help="jigsaw lock height, fraction of a/2, in (0, 1] (default 0.14)")
     p.add_argument("--theta", type=float, default=None, help="jigsaw slant angle, degrees in (0, 90) (default 70)")
     p.add_argument("--n", type=int, default=None, help="jigsaw tabs per module per edge, >= 1 (default 2)")
     p.add_argument("--construction", choices=CONSTRUCTIONS, default=None,

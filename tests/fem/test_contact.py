@@ -54,7 +54,8 @@ def _squeezed_comb(rng, close):
 
 
 def _ipctk(points, edges, x, dhat, kappa):
-    mesh = ipctk.CollisionMesh.build_from_full_mesh(np.asfortranarray(points), np.asfortranarray(edges.astype(np.int32)))
+    mesh = ipctk.CollisionMesh.build_from_full_mesh(np.asfortranarray(points),
+                                                    np.asfortranarray(edges.astype(np.int32)))
     xv = np.asfortranarray(mesh.vertices(x))
     col = ipctk.NormalCollisions()
     col.build(mesh, xv, dhat)

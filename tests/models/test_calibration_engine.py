@@ -280,7 +280,8 @@ class Wavy:
     offset moving the lattice past the markers does this)."""
 
     def __init__(self, truth=None, scan=11, sigma=0.01, seed=0):
-        self.effects = (Effect("wave", "a non-monotone response", (Param("x", "1", 0.0, (-1.0, 1.0), 0.1, scan=scan),)),)
+        self.effects = (Effect("wave", "a non-monotone response",
+                               (Param("x", "1", 0.0, (-1.0, 1.0), 0.1, scan=scan),)),)
         self.w = np.linspace(0.5, 1.5, 6)
         n = 12
         y = np.zeros(n) if truth is None else self.predict({"wave.x": truth})

@@ -59,7 +59,8 @@ def test_an_interval_keeps_its_coverage_when_the_model_carries_a_known_error(bia
         systematic = b
 
         def __init__(self, y):
-            self.observations = Observations(values=y, sigma=np.full(8, sig), site=np.array([f"s{i}" for i in range(8)]),
+            self.observations = Observations(values=y, sigma=np.full(8, sig),
+                                             site=np.array([f"s{i}" for i in range(8)]),
                                              condition=np.full(8, "c"), component=np.full(8, "y"))
 
         def predict(self, v):

@@ -46,10 +46,11 @@ def test_upper_markers_move_less_than_half_the_papers_error_when_the_element_siz
     with other last bits, 12.005 / 12.200 / 12.321 at 0.8 / 0.6 / 0.4 mm, 2.6 %), nor, in revision 4, with
     more load steps (2.4 % at 40; at 20, 11.980 / 12.007 / 12.762 at 0.8 / 0.4 / 0.2 mm).
     Meshes that resolve the lattice's re-entrant corners better land in another state, 1-1.3 mm away at
-    the markers (measured with revision 3's friction): 17.12 at 0.3 mm, 16.19 at 0.8 mm graded to a quarter of it at the corners and the
-    wires' patch ends (docs/docking.md). Both states are equilibria of every mesh (each persists when
-    mapped onto the other meshes); the path through the snap picks one. With contact on the corner chords
-    the objective met the 2 % (13.89 / 14.12) while bent beams sank up to 0.34 mm into each other.
+    the markers (measured with revision 3's friction): 17.12 at 0.3 mm, 16.19 at 0.8 mm graded to a
+    quarter of it at the corners and the wires' patch ends (docs/docking.md). Both states are equilibria
+    of every mesh (each persists when mapped onto the other meshes); the path through the snap picks one.
+    With contact on the corner chords the objective met the 2 % (13.89 / 14.12) while bent beams sank up
+    to 0.34 mm into each other.
     """
     default, fine = _default_and_halved("upper", DockingParams())
     assert marker_spread([default, fine]) < MARKER_TOLERANCE, marker_spread([default, fine])
@@ -60,10 +61,10 @@ def test_without_friction_the_upper_objective_changes_less_than_2_percent_when_t
     issue's 2 % comes with friction. Frictionless, both ramps land in the same crushed state: 12.61 / 12.66
     mm^2 at 0.8 / 0.4 mm (0.4 %), 0.028 mm apart at the markers (0.055 with friction), and the 0.8 mm
     state mapped onto the 0.4 mm mesh finds the equilibrium 12.68 there. With the paper's friction 1.0
-    (revision 3) the 0.4 mm mesh holds both 12.32 (its own ramp) and 12.65 (the 0.8 mm state mapped): where contacts stick
-    depends on how they were reached. Friction does not make the second crushed state: frictionless, a
-    mesh graded to a quarter at 0.4 mm lands in it (16.07). The lower position does not converge without
-    friction either (7.8 %; docs/docking.md).
+    (revision 3) the 0.4 mm mesh holds both 12.32 (its own ramp) and 12.65 (the 0.8 mm state mapped):
+    where contacts stick depends on how they were reached. Friction does not make the second crushed
+    state: frictionless, a mesh graded to a quarter at 0.4 mm lands in it (16.07). The lower position does
+    not converge without friction either (7.8 %; docs/docking.md).
     """
     default, fine = _default_and_halved("upper", replace(DockingParams(), friction=0.0))
     assert abs(default.objective - fine.objective) < 0.02 * fine.objective, (default.objective, fine.objective)
@@ -104,8 +105,9 @@ def test_past_the_lower_cascade_a_millionth_of_the_current_moves_the_objective_a
     16.82 mm^2 (1.9 %) and 16.717 / 16.715 / 16.605 (0.67 %) with the element gradients of OpenBLAS'
     Haswell and SkylakeX kernels, 16.741 / 16.715 / 16.822 (0.64 %) with them in closed form, and
     16.580 / 16.767 / 16.810 (1.4 %, markers 0.018 mm) with the geometry's arithmetic the same on every
-    CPU too, and 16.561 / 16.749 / 16.778 (1.3 %, 0.019 mm) with revision 5's friction (docs/docking.md). Asserted: more than a thousand times the
-    smooth branch's response, which is what makes single solves unfit for a 2 % comparison.
+    CPU too, and 16.561 / 16.749 / 16.778 (1.3 %, 0.019 mm) with revision 5's friction (docs/docking.md).
+    Asserted: more than a thousand times the smooth branch's response, which is what makes single solves
+    unfit for a 2 % comparison.
     """
     spread = current_spread(Design.uniform(), "lower", DockingParams(), changes=(-1e-6, 0.0, 1e-6),
                             solved=_solved("lower", DockingParams()))

@@ -4,7 +4,8 @@ import json
 
 from puzzlebot.cli import main
 
-METHODS = {"random_search", "random_search_pop1", "random_search_phi_g", "cmaes", "differential_evolution", "uniform_sampling", "nelder_mead"}
+METHODS = {"random_search", "random_search_pop1", "random_search_phi_g", "cmaes", "differential_evolution",
+           "uniform_sampling", "nelder_mead"}
 
 
 def test_bench_optimizer_smoke(tmp_path, capsys):

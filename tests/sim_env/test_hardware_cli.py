@@ -134,7 +134,8 @@ def test_replay_writes_the_series(tmp_path, capsys):
     capsys.readouterr()
     assert main(["hardware", "replay", "--log", str(log), "--out", str(tmp_path), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert out["drive_effects"] == {"current": 0.5, "period": 4.0, "cycles": 2} and out["commands"] == 8 + 2, "sets and stop-alls"
+    assert out["drive_effects"] == {"current": 0.5, "period": 4.0, "cycles": 2}
+    assert out["commands"] == 8 + 2, "sets and stop-alls"
     lines = (tmp_path / "replay_currents.csv").read_text().splitlines()
     assert lines[0].startswith("t_s,ch0_a,") and len(lines) == out["samples"] + 1
 
@@ -160,5 +161,5 @@ def test_python_m_puzzlebot_hardware_bad_port_exits_2(tmp_path):
                            "--out", str(tmp_path)], cwd=ROOT, capture_output=True, text=True)
     assert proc.returncode == 2
     errors = [line for line in proc.stderr.splitlines() if "error" in line]
-    assert errors == ["puzzlebot hardware play: error: cannot open port '/dev/puzzlebot-nope': [Errno 2] could not open "
-                      "port /dev/puzzlebot-nope: [Errno 2] No such file or directory: '/dev/puzzlebot-nope'"]
+    assert errors == ["puzzlebot hardware play: error: cannot open port '/dev/puzzlebot-nope': [Errno 2] could not "
+                      "open port /dev/puzzlebot-nope: [Errno 2] No such file or directory: '/dev/puzzlebot-nope'"]
