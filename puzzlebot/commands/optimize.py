@@ -73,7 +73,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "placement in a specimen (docs/docking.md)")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
     parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
-                        help="local worker processes; 1 evaluates in this process (default: %(default)s)")
+                        help="local worker processes; 1 evaluates in this process, where a design that crashes "
+                             "it (a native crash) ends the run and every resume; with 2 or more such a design is "
+                             "logged 'crashed' and the run goes on (default: %(default)s)")
     parser.add_argument("--scheduler", default=None,
                         help="Dask scheduler address (tcp://host:8786): evaluate on that cluster instead")
     parser.add_argument("--timeout", type=float, default=None,
