@@ -17,7 +17,7 @@ A solve from a given state, e.g. a solution of another mesh:
 """
 
 from fem.assembly import ElasticModel
-from fem.elements import interpolate, transfer
+from fem.elements import interpolate, min_jacobian, transfer
 from fem.io import plot_deformed, write_result, write_vtu
 from fem.loads import (BodyForce, Displacement, EdgeTraction, Fixed, Gravity, LoadError, NodalForce, Path,
                        RigidPatch, SMAWire, smooth_step)
@@ -30,6 +30,6 @@ __all__ = [
     "BodyForce", "Displacement", "EdgeTraction", "ElasticModel", "Fixed", "Gravity", "LoadError",
     "MaterialError", "Mesh", "MeshError", "MooneyRivlin", "NeoHookean", "NodalForce", "Path", "Potential",
     "REASONS", "Result", "RigidPatch", "SMAWire", "SolverOptions", "Yeoh", "interpolate", "map_mesh",
-    "mesh_polygon", "plot_deformed", "rectangle_mesh", "signed_areas", "smooth_step", "solve", "transfer",
+    "mesh_polygon", "min_jacobian", "plot_deformed", "rectangle_mesh", "signed_areas", "smooth_step", "solve", "transfer",
     "write_result", "write_vtu",
 ]

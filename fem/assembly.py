@@ -20,6 +20,7 @@ from fem.materials import Material, MaterialError
 from fem.mesh import Mesh, MeshError
 
 _DEVICE = "cpu"
+INVERSION_RULES = ("quadrature", "exact")
 
 
 def element_dofs(triangles: np.ndarray) -> np.ndarray:
@@ -52,6 +53,11 @@ class ElasticModel:
     material: one material, or element-set name -> material (every element
         covered exactly once).
     thickness: out-of-plane thickness, mm (for plane strain, the depth).
+    inversion: which states count as inverted, so that `energy` is inf there and the solver rejects
+        them: "quadrature" (default), det F <= 0 at a quadrature point, as Abaqus' and ANSYS' element
+        distortion checks read it; "exact", det F <= 0 anywhere in an element. The two differ for
+        quadratic triangles only, whose det F is a quadratic polynomial that can dip below zero along a
+        side while every quadrature point stays positive (`fem.elements.min_jacobian`).
 
     Derived, read-only: area (m,) mm^2, shear_modulus (largest initial mu,
     MPa), pattern (the CSR sparsity of the Hessian), element_mass (m,) t, lumped_mass (n,) t. The
@@ -59,10 +65,14 @@ class ElasticModel:
     so one model serves one solve at a time.
     """
 
-    def __init__(self, mesh: Mesh, material: Material | Mapping[str, Material], thickness: float = 1.0):
+    def __init__(self, mesh: Mesh, material: Material | Mapping[str, Material], thickness: float = 1.0,
+                 inversion: str = "quadrature"):
         if not (np.isfinite(thickness) and thickness > 0):
             raise MaterialError(f"thickness = {thickness} is outside the valid range (0, inf) mm")
+        if inversion not in INVERSION_RULES:
+            raise ValueError(f"inversion = {inversion!r} is not a rule; valid: {', '.join(INVERSION_RULES)}")
         self.mesh, self.material, self.thickness = mesh, material, float(thickness)
+        self.inversion = inversion
         m = mesh.n_elements
         mode = np.full(m, -1, np.int32)
         prm = np.zeros((m, 5))
@@ -109,14 +119,21 @@ class ElasticModel:
         wp.launch(kernels._energy, dim=self.mesh.n_elements,
                   inputs=[self._x, self._tri, self._grads, self._weights, self._mode, self._prm],
                   outputs=[self._energy, self._inverted], device=_DEVICE)
-        if self._inverted.numpy().any():
+        if self._inverted_now(x).any():
             return np.inf
         return float(self._energy.numpy().sum())
 
     def inverted(self, x: np.ndarray) -> np.ndarray:
-        """Indices of the elements with det F <= 0 at positions x."""
+        """Indices of the elements inverted at positions x, by the model's `inversion` rule."""
         self.energy(x)
-        return np.flatnonzero(self._inverted.numpy())
+        return np.flatnonzero(self._inverted_now(x))
+
+    def _inverted_now(self, x: np.ndarray) -> np.ndarray:
+        # The kernels flag det F <= 0 at the quadrature points of the positions they were just given.
+        flags = self._inverted.numpy().astype(bool)
+        if self.inversion == "exact" and self.mesh.order == 2:
+            flags = flags | (elements.min_jacobian(self.mesh, x) <= 0)
+        return flags
 
     def assemble(self, x: np.ndarray, project: bool = False) -> tuple[float, np.ndarray, sp.csr_matrix]:
         """Energy, gradient (n, 2) and Hessian (2n, 2n) CSR at positions x.
@@ -132,7 +149,7 @@ class ElasticModel:
                   inputs=[self._x, self._tri, self._grads, self._weights, self._mode, self._prm,
                           self._slots, int(project)],
                   outputs=[self._energy, self._inverted, self._grad, self._hess], device=_DEVICE)
-        e = np.inf if self._inverted.numpy().any() else float(self._energy.numpy().sum())
+        e = np.inf if self._inverted_now(x).any() else float(self._energy.numpy().sum())
         h = sp.csr_matrix((self._hess.numpy().copy(), self.pattern.indices, self.pattern.indptr),
                           shape=self.pattern.shape)
         return e, self._grad.numpy().copy(), h

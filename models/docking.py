@@ -362,6 +362,9 @@ def summary(sim: Simulation) -> dict:
         # still converges with the mesh; through a cascade of them (the uniform lower design at 0.5 A) each
         # mesh lands in its own crushed state, +-4 % apart (docs/docking.md).
         "snap_throughs": int(r.stats["stabilized_steps"]),
+        # The smallest det F anywhere in the last state. The solver rejects det F <= 0 at quadrature points
+        # only; the default crushed states dip to -0.004 along a few sides (docs/docking.md).
+        "min_det_f": float(fem.min_jacobian(sim.mesh, r.positions).min()),
         "dofs": 2 * sim.mesh.n_nodes,
         "seconds": sim.seconds["total"],
         "timings": sim.seconds,

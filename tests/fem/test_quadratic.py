@@ -100,6 +100,67 @@ def q_area(mesh):
     return signed_areas(mesh.points, mesh.corners).sum()
 
 
+def _p2_det_by_sampling(mesh, x, n=120):
+    """det F over each quadratic triangle on a dense grid of its reference coordinates (the truth to n^-2)."""
+    grid_r, grid_s = np.meshgrid(np.linspace(0, 1, n), np.linspace(0, 1, n))
+    inside = grid_r + grid_s <= 1
+    r, s = grid_r[inside], grid_s[inside]
+    lam = 1 - r - s
+    dr = np.stack([-(4 * lam - 1), 4 * r - 1, 0 * r, 4 * (lam - r), 4 * s, -4 * s], -1)
+    ds = np.stack([-(4 * lam - 1), 0 * r, 4 * s - 1, -4 * r, 4 * r, 4 * (lam - s)], -1)
+    xr, xs = np.einsum("pa,mad->mpd", dr, x[mesh.triangles]), np.einsum("pa,mad->mpd", ds, x[mesh.triangles])
+    ref = mesh.points[mesh.triangles[:, :3]]
+    jac = (ref[:, 1, 0] - ref[:, 0, 0]) * (ref[:, 2, 1] - ref[:, 0, 1]) - (ref[:, 1, 1] - ref[:, 0, 1]) * (
+        ref[:, 2, 0] - ref[:, 0, 0])
+    return (xr[..., 0] * xs[..., 1] - xr[..., 1] * xs[..., 0]) / jac[:, None]
+
+
+def test_a_quadratic_triangles_smallest_det_f_is_found_exactly():
+    """`min_jacobian`: the mid node of side 1-2 moved by (-c, -c) gives det F = 1 - 4 c (l1 + l2), whose
+    minimum 1 - 4 c lies along that whole side; on randomly distorted meshes the exact minimum is never
+    above a dense sampling's and within its grid error of it."""
+    from fem import min_jacobian
+
+    X = np.array([[0, 0], [1, 0], [0, 1], [0.5, 0], [0.5, 0.5], [0, 0.5]], float)
+    one = Mesh(X, np.array([[0, 1, 2, 3, 4, 5]]))
+    for c in (0.1, 0.26, 0.28):
+        x = X.copy()
+        x[4] -= c
+        assert min_jacobian(one, x)[0] == pytest.approx(1 - 4 * c, abs=1e-12)
+    mesh = rectangle_mesh(3.0, 2.0, 3, 2).quadratic()
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        x = mesh.points + rng.normal(0, 0.15, mesh.points.shape)
+        exact, sampled = min_jacobian(mesh, x), _p2_det_by_sampling(mesh, x).min(axis=1)
+        assert np.all(exact <= sampled + 1e-12) and np.max(sampled - exact) < 1e-3
+        assert (exact <= 0).any() and (exact > 0).any()  # the distortion folds some elements, not all
+    lin = rectangle_mesh(3.0, 2.0, 3, 2)
+    x = lin.points * [2.0, 0.5]
+    np.testing.assert_allclose(min_jacobian(lin, x), 1.0)  # a linear element's area ratio
+
+
+def test_an_element_folded_between_its_quadrature_points_is_inverted_only_by_the_exact_rule():
+    """At c = 0.28 det F is 0.627 and 0.067 at the quadrature points and -0.12 along side 1-2: inverted by
+    the exact rule, not by the quadrature points' (Abaqus' and ANSYS' distortion check). Pushing that mid
+    node with 100 N, the quadrature rule converges to a folded state; the exact one does not reach it."""
+    from fem import NodalForce, min_jacobian
+
+    X = np.array([[0, 0], [1, 0], [0, 1], [0.5, 0], [0.5, 0.5], [0, 0.5]], float)
+    one = Mesh(X, np.array([[0, 1, 2, 3, 4, 5]]))
+    x = X.copy()
+    x[4] -= 0.28
+    quadrature, exact = ElasticModel(one, NeoHookean(), 1.0), ElasticModel(one, NeoHookean(), 1.0, "exact")
+    assert quadrature.inverted(x).tolist() == [] and np.isfinite(quadrature.energy(x))
+    assert exact.inverted(x).tolist() == [0] and exact.energy(x) == np.inf
+    loads = [Fixed([0, 1, 2, 3, 5]), NodalForce([4], (-100 / 2**0.5, -100 / 2**0.5))]
+    folded = solve(quadrature, loads, options=SolverOptions(steps=10))
+    assert folded.converged and min_jacobian(one, folded.positions)[0] < 0
+    kept = solve(exact, loads, options=SolverOptions(steps=10))
+    assert all(min_jacobian(one, X + u)[0] > 0 for u in kept.displacements)
+    with pytest.raises(ValueError, match="inversion = 'gauss' is not a rule; valid: quadrature, exact"):
+        ElasticModel(one, NeoHookean(), 1.0, "gauss")
+
+
 def test_lumping_is_positive_and_conserves_the_total(plate):
     q = plate.quadratic()
     v = np.random.default_rng(2).uniform(1, 2, q.n_elements)

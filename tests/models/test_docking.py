@@ -379,6 +379,10 @@ def test_simulate_cli_contract_and_its_spreads(tmp_path, capsys):
     res = json.loads(capsys.readouterr().out)
     assert {"objective", "clearance_mm", "max_tab_width_mm", "converged", "seconds", "dofs"} <= set(res)
     assert res["converged"] and res["objective"] > 0 and res["dofs"] > 10_000  # the default resolution
+    # The crushed state folds a few elements slightly between their quadrature points, which the solver's
+    # inversion check does not see (docs/docking.md, "A fold between quadrature points"); short of the snap,
+    # below, nothing folds.
+    assert -0.01 < res["min_det_f"] < 0
     assert (out / "mechanism_upper.png").stat().st_size > 0 and (out / "mechanism_upper.vtu").stat().st_size > 0
     # the result file names the model that made it, and rebuilds it
     saved = json.loads((out / "simulate_upper.json").read_text())
@@ -394,6 +398,7 @@ def test_simulate_cli_contract_and_its_spreads(tmp_path, capsys):
                  "--wire-spread", "--samples", "3", "--out", str(out), "--json"]) == 0
     res = json.loads(capsys.readouterr().out)
     assert params_from_record(res["model"]) == DockingParams(current=0.3)
+    assert res["min_det_f"] > 0.3
     assert len(res["wire_spread_offsets_mm"]) == 9 and res["wire_spread_objectives"][0] == res["objective"]
     # A 0.3 mm move of one wire anchor moves it by far more than the mesh or the current do: 12.4 %, 0.133 mm
     # at the markers (38.47-43.50 mm^2 about 40.53), still one state.
