@@ -200,9 +200,11 @@ class Mesh:
         """The same mesh with quadratic elements: a node at the middle of every edge.
 
         Element sets are kept. A node set takes the mid node of an edge whose
-        ends are both in it if that edge lies on the boundary or belongs to an
-        element whose three corners are in the set (so a line set does not
-        grow across an interior edge that joins two of its nodes).
+        ends are both in it if that edge lies on the boundary, belongs to an
+        element whose three corners are in the set, or has an end inside the
+        body (an interior line set's own edges); not that of an interior edge
+        between two boundary nodes (a chord across a thin part or a corner of
+        a boundary set).
         """
         if self.order == 2:
             return self
@@ -214,6 +216,9 @@ class Mesh:
         points = np.concatenate([self.points, 0.5 * (self.points[uniq[:, 0]] + self.points[uniq[:, 1]])])
         counts = np.bincount(inv, minlength=len(uniq))
         on_boundary = counts == 1
+        boundary_node = np.zeros(self.n_nodes, bool)
+        boundary_node[uniq[on_boundary]] = True
+        reaches_inside = ~boundary_node[uniq].all(axis=1)
         node_sets = {}
         for name, idx in self.node_sets.items():
             if name == "boundary":
@@ -224,7 +229,7 @@ class Mesh:
             full = inside[t].all(axis=1)
             in_full = np.zeros(len(uniq), bool)
             in_full[inv[np.tile(full, 3)]] = True
-            extra = self.n_nodes + np.flatnonzero(both & (on_boundary | in_full))
+            extra = self.n_nodes + np.flatnonzero(both & (on_boundary | in_full | reaches_inside))
             node_sets[name] = np.concatenate([idx, extra])
         return Mesh(points, np.concatenate([t, mid], axis=1), None, node_sets, self.element_sets)
 

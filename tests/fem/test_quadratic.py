@@ -45,6 +45,24 @@ def test_a_line_set_gains_its_sides_mid_nodes_and_nothing_across_the_interior(pl
     assert set(np.unique(on_left)) == set(left)
 
 
+def test_an_interior_line_set_keeps_the_mid_nodes_along_it_and_holds_them_fixed():
+    """A line set inside the body (mesh_polygon's regions) takes the mid node of each element side along it:
+    held by `Fixed`, every node on the line stays put under a traction on the top edge. Without them the
+    "fixed" line had moved by 15 % of the top edge's displacement (runs/review/fem.md, finding 2)."""
+    from shapely.geometry import LineString, Polygon
+
+    square = Polygon([(0, 0), (4, 0), (4, 4), (0, 4)])
+    mesh = mesh_polygon(square, 0.5, regions={"line": LineString([(1, 2), (3, 2)]),
+                                              "top": LineString([(0, 4), (4, 4)])}).quadratic()
+    on_line = np.flatnonzero(np.isclose(mesh.points[:, 1], 2.0) & (mesh.points[:, 0] > 1 - 1e-9)
+                             & (mesh.points[:, 0] < 3 + 1e-9))
+    assert set(mesh.nodes("line")) == set(on_line) and len(on_line) >= 9
+    res = solve(ElasticModel(mesh, NeoHookean(), 1.0), [Fixed(mesh.nodes("line")),
+                                                         EdgeTraction(mesh.nodes("top"), (0.0, 0.05))])
+    assert res.converged and np.abs(res.displacement[mesh.nodes("top"), 1]).max() > 0.01
+    assert np.abs(res.displacement[on_line]).max() < 1e-12
+
+
 def test_curved_sides_are_rejected():
     q = rectangle_mesh(1.0, 1.0, 1, 1).quadratic()
     pts = q.points.copy()
