@@ -24,6 +24,11 @@ from models import portable as pf
 from models.errors import ParameterError, check_range
 
 CONSTRUCTIONS = ("consistent", "printed")
+MIN_DS_FRACTION = 1e-5  # the smallest sample spacing `ds`, as a fraction of the edge (caps the sample count)
+
+
+def _is_int(value) -> bool:
+    return not isinstance(value, bool) and isinstance(value, (int, np.integer))
 
 
 @dataclass(frozen=True)
@@ -79,7 +84,7 @@ class SinusoidalCurve:
     def __post_init__(self):
         check_range("edge", self.edge, 0.0, math.inf, lo_open=True, hi_open=True)
         check_range("A", self.A, 0.0, 1.0)
-        if self.samples < 3 or self.samples % 2 == 0:
+        if not _is_int(self.samples) or self.samples < 3 or self.samples % 2 == 0:
             raise ParameterError("samples", self.samples, "odd integers >= 3")
 
     @property
@@ -123,7 +128,7 @@ class JigsawCurve:
     `x2 = x1 + l_s/2 + c cot(theta)`, `x3 = x2 - c cot(theta)`; slant angle
     atan(2 tan theta) and not odd, kept for comparison."""
     ds: float = 0.0
-    """Largest sample spacing along straight pieces (mm); 0 means a/400."""
+    """Largest sample spacing along straight pieces (mm); 0 means a/400, else at least 1e-5 a."""
     sine_samples: int = 41
     """Samples on each quarter-sine end piece."""
 
@@ -132,12 +137,15 @@ class JigsawCurve:
         check_range("A", self.A, 0.0, 1.0)
         check_range("C", self.C, 0.0, 1.0, lo_open=True)
         check_range("theta", self.theta, 0.0, 90.0, lo_open=True, hi_open=True)
-        if isinstance(self.n, bool) or not isinstance(self.n, (int, np.integer)) or self.n < 1:
+        if not _is_int(self.n) or self.n < 1:
             raise ParameterError("n", self.n, "integers >= 1")
         if self.construction not in CONSTRUCTIONS:
             raise ParameterError("construction", self.construction, " or ".join(CONSTRUCTIONS))
-        check_range("ds", self.ds, 0.0, math.inf, hi_open=True)
-        if self.sine_samples < 2:
+        ds_min = MIN_DS_FRACTION * self.edge
+        if not (self.ds == 0.0 or ds_min <= self.ds < math.inf):
+            raise ParameterError("ds", self.ds, f"0 (meaning a/400) or [{ds_min:.6g}, inf) mm, "
+                                 f"i.e. at least {MIN_DS_FRACTION:g} a for a = {self.edge:g} mm")
+        if not _is_int(self.sine_samples) or self.sine_samples < 2:
             raise ParameterError("sine_samples", self.sine_samples, "integers >= 2")
         if self.neck_width <= 0.0:
             # A positive neck needs 2c cot(theta) < l_s, i.e. theta above this angle.

@@ -8,8 +8,16 @@ import numpy as np
 import trimesh
 from trimesh.creation import extrude_polygon, triangulate_polygon
 
-from models.errors import check_range
-from models.topology import Module, Topology
+from models.errors import ParameterError, check_range
+from models.topology import Module, Topology, planar_tab_misfit
+
+
+def check_thickness(thickness: float, radius: float) -> float:
+    """`thickness` (mm) if a spherical shell of it fits inside the sphere of `radius`, else ParameterError."""
+    if not 0.0 < thickness < radius:
+        raise ParameterError("thickness", thickness, f"(0, {radius:.6g}) mm, the upper bound being the "
+                             "circumscribed sphere's radius R of this solid (the shell spans R - thickness to R)")
+    return thickness
 
 
 def planar_module_mesh(module: Module, thickness: float) -> trimesh.Trimesh:
@@ -26,7 +34,7 @@ def spherical_module_mesh(module: Module, thickness: float, max_area: float | No
     equidistant projection, so the shell's edge is exactly the module outline.
     """
     R = module.chart.radius
-    check_range("thickness", thickness, 0.0, R, lo_open=True, hi_open=True)
+    check_thickness(thickness, R)
     poly = module.polygon
     area = max_area or poly.area / 400
     v2, faces = triangulate_polygon(poly, engine="triangle", triangle_args=f"pYq20a{area:.6g}")
@@ -52,6 +60,8 @@ def modules_record(topo: Topology) -> dict:
         "edge_mm": topo.solid.edge,
         "sphere_radius_mm": topo.radius,
         "curve": {k: v for k, v in vars(topo.curve).items()},
+        # The planar outlines of neighbours are not complements (one chart per module): see planar_tab_misfit.
+        "planar_tab_misfit": planar_tab_misfit(topo),
         "modules": [
             {
                 "index": m.index,
@@ -72,18 +82,35 @@ def modules_record(topo: Topology) -> dict:
     }
 
 
-def write_meshes(topo: Topology, out: Path, thickness: float, formats=("stl", "obj")) -> list[Path]:
-    """Write the first module of each type, planar and spherical, in each format; return the paths."""
-    out.mkdir(parents=True, exist_ok=True)
-    written, seen = [], set()
+def module_meshes(topo: Topology, thickness: float) -> list[tuple[str, trimesh.Trimesh]]:
+    """The first module of each type, planar and spherical: (file stem, mesh) pairs, built in memory."""
+    check_thickness(thickness, topo.radius)
+    meshes, seen = [], set()
     for m in topo.modules:
         if m.n_limbs in seen:
             continue
         seen.add(m.n_limbs)
         for kind, mesh in (("planar", planar_module_mesh(m, thickness)),
                            ("spherical", spherical_module_mesh(m, thickness))):
-            for fmt in formats:
-                path = out / f"module{m.index}_{m.n_limbs}limb_{kind}.{fmt}"
-                mesh.export(path)
-                written.append(path)
+            meshes.append((f"module{m.index}_{m.n_limbs}limb_{kind}", mesh))
+    return meshes
+
+
+def save_meshes(meshes: list[tuple[str, trimesh.Trimesh]], out: Path, formats=("stl", "obj")) -> list[Path]:
+    """Write meshes from `module_meshes` under `out` in each format; return the paths."""
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for stem, mesh in meshes:
+        for fmt in formats:
+            path = out / f"{stem}.{fmt}"
+            mesh.export(path)
+            written.append(path)
     return written
+
+
+def write_meshes(topo: Topology, out: Path, thickness: float, formats=("stl", "obj")) -> list[Path]:
+    """Write the first module of each type, planar and spherical, in each format; return the paths.
+
+    Every mesh is built before any file is written.
+    """
+    return save_meshes(module_meshes(topo, thickness), out, formats)

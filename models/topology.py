@@ -6,6 +6,15 @@ direction onto the circumscribed sphere (the spherical configuration), and
 from there by the azimuthal equidistant projection centred at the face centre
 onto the module's plane (the planar configuration). One module per face, one
 limb per face edge.
+
+The planar outlines of two neighbours are not complements. Each module is
+flattened by its own chart, centred at its own face centre, so a shared edge
+is distorted differently in the two planes: on the sphere a male tab is exactly
+its neighbour's female slot, in the planes it is not (on the cube at the
+default parameters the male tab's bottom is about 2 mm wider than the slot's,
+and the planar vertex-to-vertex chord is 175.5 mm for a = 150, as the chart
+does not keep lengths). `planar_tab_misfit` measures this; the simulator
+(sim_env/scene.py) reuses one module's planar edge for both sides instead.
 """
 
 from __future__ import annotations
@@ -24,6 +33,8 @@ from models.errors import ParameterError
 from models.solids import Solid
 
 _TOL = 1e-12  # relative round-off allowance in projections
+_AREA_TOL = 1e-6  # relative area of a tab allowed on the wrong side of its module's outline
+CONFIGS = ("spherical", "planar")
 
 
 @dataclass(frozen=True)
@@ -153,6 +164,8 @@ class Module:
 
     def edge_points(self, slot: int, config: str = "spherical") -> np.ndarray:
         """The curve of edge `slot`, vertex to vertex, in the 'spherical' or 'planar' outline."""
+        if config not in CONFIGS:
+            raise ParameterError("config", config, " or ".join(repr(c) for c in CONFIGS))
         pts = self.spherical if config == "spherical" else self.planar
         start = self.edge_start[slot]
         stop = self.edge_start[slot + 1] if slot + 1 < self.n_limbs else len(pts)
@@ -191,8 +204,10 @@ def _features(curve, sites: tuple[LockSite, ...], slot: int, planar_edge: np.nda
 def build_topology(solid: Solid, curve: JigsawCurve | SinusoidalCurve, *, check: bool = True) -> Topology:
     """Project `curve` onto every edge of `solid` and assemble one module per face.
 
-    With `check`, every planar outline must be a simple polygon and every tab
-    must have a positive neck; otherwise a ParameterError says which module failed.
+    With `check`, every planar outline must be a simple polygon, every tab
+    must have a positive neck, every male tab must lie inside its module and
+    every female slot outside it (to a relative area of 1e-6); otherwise a
+    ParameterError says which module failed.
     """
     if abs(curve.edge - solid.edge) > _TOL * solid.edge:
         raise ParameterError("curve.edge", curve.edge, f"equal to the solid's edge {solid.edge}")
@@ -226,10 +241,26 @@ def _check_module(module: Module, curve) -> None:
             "curve parameters", params, "values whose module outline is a simple polygon",
             why=f"module {module.index}'s planar outline intersects itself "
                 f"({explain_validity(module.polygon)}); lower C or A, or raise n")
+    body = module.polygon
     for feat in module.features:
+        where = f"module {module.index}, edge {feat.slot}, position {feat.k}"
         if feat.neck_width <= 0:
             raise ParameterError("curve parameters", params, "values giving every tab a positive neck",
-                                 why=f"module {module.index}, edge {feat.slot}, position {feat.k}")
+                                 why=where)
+        tab = Polygon(feat.outline)
+        if not tab.is_valid:
+            raise ParameterError(
+                "curve parameters", params, "values whose tabs are simple polygons closed by their neck",
+                why=f"{where}: the {feat.kind} tab's neck line crosses its outline "
+                    f"({explain_validity(tab)}); lower C or A, or raise theta or n")
+        wrong = tab.difference(body).area if feat.kind == "male" else tab.intersection(body).area
+        if wrong > _AREA_TOL * tab.area:
+            place = "outside its module" if feat.kind == "male" else "inside the module"
+            raise ParameterError(
+                "curve parameters", params,
+                "values whose male tabs lie inside their module and female slots outside it",
+                why=f"{where}: {wrong:.3g} of the {feat.kind} tab's {tab.area:.4g} mm^2 lies {place} "
+                    "(the next edge's curve cuts its neck); lower C or A, or raise n")
 
 
 def spherical_area(points: np.ndarray, centre: np.ndarray, radius: float) -> float:
@@ -277,7 +308,88 @@ def max_neighbour_gap(topo: Topology) -> float:
 
 
 def sphere_area_rel_error(topo: Topology) -> float:
-    """|sum of module areas on the sphere - 4 pi R^2| / (4 pi R^2)."""
+    """|sum of module areas on the sphere - 4 pi R^2| / (4 pi R^2): an orientation check only.
+
+    The signed areas of a closed, consistently oriented decomposition sum to
+    4 pi R^2 whatever the module shapes, so this stays at round-off even when
+    modules intersect themselves or overlap; it detects only a broken shared
+    boundary (which `max_neighbour_gap` measures directly) or a module wound the
+    wrong way. It is not a coverage check: `sphere_coverage_error` is.
+    """
     total = sum(spherical_area(m.spherical, m.chart.f, topo.radius) for m in topo.modules)
     full = 4 * np.pi * topo.radius**2
     return abs(total - full) / full
+
+
+def _rigid_fit(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """`p` (N, 2) moved by the proper rigid motion that best fits it onto `q` point by point (Kabsch)."""
+    pc, qc = p.mean(axis=0), q.mean(axis=0)
+    u, _, vt = np.linalg.svd((p - pc).T @ (q - qc))
+    d = np.sign(np.linalg.det(vt.T @ u.T))
+    rot = vt.T @ np.diag([1.0, d]) @ u.T
+    return (p - pc) @ rot.T + qc
+
+
+def planar_tab_misfit(topo: Topology) -> dict:
+    """How far each male tab's planar outline is from fitting its neighbour's planar female slot.
+
+    The two outlines are the same points on the sphere (one per module chart,
+    see the module docstring), so they would dock only if the charts agreed.
+    Over every male tab of every module, against the mating slot of the
+    neighbour across the same edge:
+
+    - `bottom_width_excess_mm`: the largest male bottom width minus the slot's
+      bottom width (positive: the tab's wide end is wider than the slot's);
+    - `neck_width_excess_mm`: the same for the neck widths;
+    - `penetration_mm`: the largest distance by which a point of the male
+      outline lies outside the slot after the rigid motion that best fits the
+      male outline onto the slot outline, point by point (Kabsch);
+    - `worst`: the module, edge and position of the tab with the largest
+      penetration.
+
+    The widths' excesses may be negative (a tab narrower than its slot). All
+    are 0, and `worst` None, for a curve without tabs.
+    """
+    bottom, neck, pen, worst = -np.inf, -np.inf, -np.inf, None
+    for m in topo.modules:
+        for f in (f for f in m.features if f.kind == "male"):
+            nb, nb_slot = m.neighbours[f.slot]
+            k = 2 * topo.curve.n + 1 - f.k
+            (g,) = [g for g in topo.modules[nb].features if g.slot == nb_slot and g.k == k]
+            fitted = _rigid_fit(f.outline, g.outline[::-1])  # the same sphere points, in the male's order
+            slot = Polygon(g.outline)
+            out = ~shapely.contains_xy(slot, fitted[:, 0], fitted[:, 1])
+            depth = float(shapely.distance(slot.exterior, shapely.points(fitted[out])).max()) if out.any() else 0.0
+            if depth > pen:
+                pen, worst = depth, {"module": m.index, "edge": f.slot, "position": f.k}
+            bottom = max(bottom, f.bottom_width - g.bottom_width)
+            neck = max(neck, f.neck_width - g.neck_width)
+    if worst is None:
+        return {"bottom_width_excess_mm": 0.0, "neck_width_excess_mm": 0.0, "penetration_mm": 0.0, "worst": None}
+    return {"bottom_width_excess_mm": float(bottom), "neck_width_excess_mm": float(neck),
+            "penetration_mm": float(pen), "worst": worst}
+
+
+def sphere_coverage_error(topo: Topology, samples: int = 2000, seed: int = 0) -> float:
+    """Fraction of random points on the sphere, clear of every module outline, not in exactly one module.
+
+    0 when the spherical modules tile the sphere without overlap or hole. Each
+    point is tested in the plane of every module whose centre is within about
+    154 degrees of it (the chart is singular only at the antipode); points
+    within 1e-3 R of an outline are left out, as a sampled outline decides them
+    by round-off.
+    """
+    R = topo.radius
+    pts = np.random.default_rng(seed).normal(size=(samples, 3))
+    pts = R * pts / pf.norm(pts)[:, None]
+    clear = np.ones(samples, bool)
+    counts = np.zeros(samples, int)
+    for m in topo.modules:
+        ring = np.vstack([m.spherical, m.spherical[:1]])
+        clear &= point_polyline_distance(pts, ring) > 1e-3 * R
+        near = pf.dot(pts, m.chart.f) > -0.9 * R
+        q = m.chart.forward(pts[near])
+        counts[np.flatnonzero(near)] += shapely.contains_xy(m.polygon, q[:, 0], q[:, 1])
+    if not clear.any():
+        return 1.0
+    return float(np.mean(counts[clear] != 1))

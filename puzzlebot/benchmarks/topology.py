@@ -11,7 +11,8 @@ from __future__ import annotations
 import argparse
 import logging
 
-HELP = "build the modules of every solid; seconds, area error, neighbour gap; against the sine curve in turns"
+HELP = ("build the modules of every solid; seconds, area and coverage errors, neighbour gap; "
+        "against the sine curve in turns")
 
 log = logging.getLogger("puzzlebot")
 
@@ -21,7 +22,7 @@ def run(args: argparse.Namespace) -> dict:
 
     from models.curves import JigsawCurve, SinusoidalCurve
     from models.solids import SOLIDS, make_solid
-    from models.topology import build_topology, max_neighbour_gap, sphere_area_rel_error
+    from models.topology import build_topology, max_neighbour_gap, sphere_area_rel_error, sphere_coverage_error
     from puzzlebot.timing import interleaved_medians
 
     cases = []
@@ -42,7 +43,8 @@ def run(args: argparse.Namespace) -> dict:
                 "sine_seconds": times["sine"], "jigsaw_over_sine": times["jigsaw"] / times["sine"],
                 "repeats": args.repeats, "warmup": 1,
                 "points_per_module": len(topo.modules[0].planar),
-                "sphere_area_rel_error": sphere_area_rel_error(topo),
+                "sphere_area_rel_error": sphere_area_rel_error(topo),  # orientation only; coverage is the tiling
+                "sphere_coverage_error": sphere_coverage_error(topo),
                 "max_neighbour_gap_rel": max_neighbour_gap(topo) / topo.radius}
         cases.append(case)
         log.info("%s: %d modules, %.4f s (sine %.4f s, ratio %.2f), area error %.2e, gap %.2e", name,

@@ -30,10 +30,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def compute(args: argparse.Namespace) -> dict:
     """Build the topology, write its files under args.out, return the summary."""
     from models.curves import make_curve
-    from models.export import modules_record, write_meshes
+    from models.export import check_thickness, module_meshes, modules_record, save_meshes
     from models.figures import plot_topology
     from models.solids import make_solid
-    from models.topology import build_topology, max_neighbour_gap, sphere_area_rel_error
+    from models.topology import build_topology, max_neighbour_gap, sphere_area_rel_error, sphere_coverage_error
     from puzzlebot.io import write_json_atomic
 
     names = ("A", "C", "theta", "n", "construction") if args.curve == "jigsaw" else ("A",)
@@ -45,12 +45,16 @@ def compute(args: argparse.Namespace) -> dict:
                          "lock; valid: --curve jigsaw, or leave out --C, --theta, --n and --construction")
     params = {k: getattr(args, k) for k in names if getattr(args, k, None) is not None}
     solid = make_solid(args.solid, args.edge)
+    check_thickness(args.thickness, solid.radius)
     curve = make_curve(args.curve, args.edge, **params)
     topo = build_topology(solid, curve)
+    # Everything that can be refused is checked, and every mesh built, before the first file is written.
+    meshes = module_meshes(topo, args.thickness)
+    record = modules_record(topo)
     out = args.out
-    files = [write_json_atomic(out / "modules.json", modules_record(topo)),
+    files = [write_json_atomic(out / "modules.json", record),
              plot_topology(topo, out / "topology.png"),
-             *write_meshes(topo, out / "meshes", args.thickness)]
+             *save_meshes(meshes, out / "meshes")]
     limbs = sorted({m.n_limbs for m in topo.modules})
     males = [f for f in topo.modules[0].features if f.kind == "male"]
     return {
@@ -60,8 +64,13 @@ def compute(args: argparse.Namespace) -> dict:
         "limbs_per_module": limbs[0] if len(limbs) == 1 else
         {str(n): sum(m.n_limbs == n for m in topo.modules) for n in limbs},
         "sphere_radius": solid.radius,
+        # An orientation check only (see its docstring); the coverage error is the tiling check.
         "sphere_area_rel_error": sphere_area_rel_error(topo),
+        "sphere_coverage_error": sphere_coverage_error(topo),
         "max_neighbour_gap": max_neighbour_gap(topo),
+        # The planar outlines of neighbours are not complements: a male tab's excess over its planar slot
+        # (models.topology.planar_tab_misfit; modules.json also names the worst tab).
+        **{f"planar_tab_{k}": v for k, v in record["planar_tab_misfit"].items() if k != "worst"},
         "curve_is_odd": curve.odd,
         "male_tabs_per_edge": len(males) // max(1, topo.modules[0].n_limbs),
         "min_neck_width_mm": min((f.neck_width for m in topo.modules for f in m.features), default=None),
