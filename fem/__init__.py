@@ -30,6 +30,6 @@ __all__ = [
     "BodyForce", "Displacement", "EdgeTraction", "ElasticModel", "Fixed", "Gravity", "LoadError",
     "MaterialError", "Mesh", "MeshError", "MooneyRivlin", "NeoHookean", "NodalForce", "Path", "Potential",
     "REASONS", "Result", "RigidPatch", "SMAWire", "SolverOptions", "Yeoh", "interpolate", "map_mesh",
-    "mesh_polygon", "min_jacobian", "plot_deformed", "rectangle_mesh", "signed_areas", "smooth_step", "solve", "transfer",
-    "write_result", "write_vtu",
+    "mesh_polygon", "min_jacobian", "plot_deformed", "rectangle_mesh", "signed_areas", "smooth_step", "solve",
+    "transfer", "write_result", "write_vtu",
 ]
