@@ -207,7 +207,8 @@ def build_topology(solid: Solid, curve: JigsawCurve | SinusoidalCurve, *, check:
     With `check`, every planar outline must be a simple polygon, every tab
     must have a positive neck, every male tab must lie inside its module and
     every female slot outside it (to a relative area of 1e-6); otherwise a
-    ParameterError says which module failed.
+    ParameterError says which module failed. One module of each kind is
+    checked: the modules of one kind are congruent.
     """
     if abs(curve.edge - solid.edge) > _TOL * solid.edge:
         raise ParameterError("curve.edge", curve.edge, f"equal to the solid's edge {solid.edge}")
@@ -228,7 +229,9 @@ def build_topology(solid: Solid, curve: JigsawCurve | SinusoidalCurve, *, check:
         module = Module(index=f, n_limbs=len(face), spherical=spherical, planar=chart.forward(spherical),
                         edge_start=tuple(starts), neighbours=tuple(neighbours[(f, k)] for k in range(len(face))),
                         features=tuple(feats), chart=chart)
-        if check:
+        if check and all(m.n_limbs != module.n_limbs for m in modules):
+            # The solids' rotations carry any face to any other of its kind, so the modules of one kind are
+            # congruent in their charts: checking the first of each kind checks them all.
             _check_module(module, curve)
         modules.append(module)
     return Topology(solid=solid, curve=curve, modules=tuple(modules))

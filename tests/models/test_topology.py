@@ -455,6 +455,25 @@ def test_default_parameters_pass_the_outline_checks_on_every_solid(name):
     assert _area_outside(topo, "male") < 1e-6 and _area_outside(topo, "female") < 1e-6
 
 
+@pytest.mark.parametrize("name", SOLIDS)
+def test_the_modules_of_one_kind_are_congruent_so_one_of_each_is_checked(name):
+    """`build_topology` checks the first module of each kind only: each kind's planar outlines have one area,
+    one perimeter, one validity and the same tabs' wrong-side areas, also for parameters that fail the check."""
+    def wrong_side(m):
+        if not m.polygon.is_valid:  # a self-intersecting outline, refused before the tabs are looked at
+            return [np.nan] * len(m.features)
+        return sorted(Polygon(f.outline).difference(m.polygon).area for f in m.features)
+
+    for curve in (JigsawCurve(A_EDGE), JigsawCurve(A_EDGE, A=0.1, C=0.35, theta=85.0, n=2)):
+        topo = build_topology(make_solid(name, A_EDGE), curve, check=False)
+        for n in {m.n_limbs for m in topo.modules}:
+            kind = [m for m in topo.modules if m.n_limbs == n]
+            for measure in (lambda m: m.polygon.area, lambda m: m.polygon.length, lambda m: m.polygon.is_valid,
+                            wrong_side):
+                np.testing.assert_allclose([measure(m) for m in kind], [measure(kind[0])] * len(kind),
+                                           rtol=1e-9, atol=1e-9 * A_EDGE**2)
+
+
 def test_edge_points_refuses_an_unknown_configuration(cube):
     m = cube.modules[0]
     assert m.edge_points(1, "planar").shape[1] == 2 and m.edge_points(1, "spherical").shape[1] == 3
