@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from fem.mesh import Mesh, MeshError, signed_areas
+from fem.mesh import Mesh, MeshError, boundary_side_mask, signed_areas
 
 # Barycentric quadrature points (q, 3) and weights (q,) summing to 1.
 _QUADRATURE = {
@@ -83,9 +83,10 @@ def shape_gradients(mesh: Mesh) -> tuple[np.ndarray, np.ndarray]:
     return np.einsum("qai,mid->mqad", d, grad_lam), area[:, None] * weights[None, :]
 
 
-# The six nodes of a quadratic triangle in its reference coordinates (r, s), and the monomials
-# 1, r, s, r^2, r s, s^2 there: a quadratic's coefficients from its six nodal values.
+# The six nodes of a quadratic triangle in its reference coordinates (r, s), their barycentric coordinates,
+# and the monomials 1, r, s, r^2, r s, s^2 there: a quadratic's coefficients from its six nodal values.
 _P2_NODES = np.array([[0, 0], [1, 0], [0, 1], [0.5, 0], [0.5, 0.5], [0, 0.5]])
+_P2_NODE_LAMBDAS = np.column_stack([1 - _P2_NODES.sum(axis=1), _P2_NODES])
 _P2_FIT = np.linalg.inv(np.column_stack([np.ones(6), _P2_NODES[:, 0], _P2_NODES[:, 1], _P2_NODES[:, 0] ** 2,
                                          _P2_NODES[:, 0] * _P2_NODES[:, 1], _P2_NODES[:, 1] ** 2]))
 
@@ -93,21 +94,17 @@ _P2_FIT = np.linalg.inv(np.column_stack([np.ones(6), _P2_NODES[:, 0], _P2_NODES[
 def min_jacobian(mesh: Mesh, x: np.ndarray) -> np.ndarray:
     """(m,) the smallest det F over each element at node positions x (n, 2), exactly.
 
-    A linear triangle's det F is its area ratio. A quadratic one's reference is straight-sided, so det F
-    is det(dx/d(r, s)) over a constant, a quadratic polynomial in (r, s): its minimum over the triangle is
-    at a corner, at a side's stationary point or at the interior one.
+    A linear triangle's det F is its area ratio. A quadratic one's reference is straight-sided, so F is
+    linear over it and det F a quadratic polynomial in the reference coordinates (r, s), fixed by its values
+    at the six nodes: its minimum over the triangle is at a corner, at a side's stationary point or at the
+    interior one.
     """
     if mesh.order == 1:
         return signed_areas(np.asarray(x), mesh.triangles) / signed_areas(mesh.points, mesh.triangles)
-    t = mesh.triangles
-    xe = np.asarray(x)[t]  # (m, 6, 2)
-    r, s = _P2_NODES[:, 0][None, :], _P2_NODES[:, 1][None, :]
-    l0 = 1 - r - s
-    # dN_a / dr and dN_a / ds at the six nodes (rows: evaluation node, columns: shape function)
-    dr = np.stack([-(4 * l0 - 1), 4 * r - 1, 0 * r, 4 * (l0 - r), 4 * s, -4 * s], axis=-1)[0]
-    ds = np.stack([-(4 * l0 - 1), 0 * r, 4 * s - 1, -4 * r, 4 * r, 4 * (l0 - s)], axis=-1)[0]
-    xr, xs = np.einsum("pa,mad->mpd", dr, xe), np.einsum("pa,mad->mpd", ds, xe)
-    q = xr[..., 0] * xs[..., 1] - xr[..., 1] * xs[..., 0]  # (m, 6) det(dx/d(r, s)) at the nodes
+    grad_lam, _ = barycentric_gradients(mesh)
+    grad = np.einsum("pai,mid->mpad", barycentric_derivatives(2, _P2_NODE_LAMBDAS), grad_lam)  # (m, 6, 6, 2)
+    f = np.einsum("mad,mpae->mpde", np.asarray(x)[mesh.triangles], grad)  # F at the six nodes
+    q = f[..., 0, 0] * f[..., 1, 1] - f[..., 0, 1] * f[..., 1, 0]  # (m, 6)
     c0, c1, c2, c3, c4, c5 = (q @ _P2_FIT.T).T
     candidates = [q[:, 0], q[:, 1], q[:, 2]]
     # the sides s = 0, r = 0 and r + s = 1 (r = 1 - u, s = u) as a + b u + c u^2 over u in [0, 1]
@@ -123,10 +120,7 @@ def min_jacobian(mesh: Mesh, x: np.ndarray) -> np.ndarray:
         inside = (det > 0) & (c3 > 0) & (ri > 0) & (si > 0) & (ri + si < 1)
         candidates.append(np.where(inside, c0 + c1 * ri + c2 * si + c3 * ri**2 + c4 * ri * si + c5 * si**2,
                                    np.inf))
-    ref = mesh.points[t[:, :3]]
-    area2 = ((ref[:, 1, 0] - ref[:, 0, 0]) * (ref[:, 2, 1] - ref[:, 0, 1])
-             - (ref[:, 1, 1] - ref[:, 0, 1]) * (ref[:, 2, 0] - ref[:, 0, 0]))
-    return np.min(candidates, axis=0) / area2
+    return np.min(candidates, axis=0)
 
 
 def locate(mesh: Mesh, points: np.ndarray, tolerance: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
@@ -164,8 +158,7 @@ def _nearest(mesh: Mesh, points: np.ndarray, chunk: int = 512):
     barycentric coordinates there and the distance to it. Exact at any distance: the nearest point lies on
     a boundary side of the corner triangles, and every side is tried (in chunks of points, for memory)."""
     sides = np.concatenate([mesh.corners[:, [i, j]] for i, j in _SIDES])  # side s of element k at s m + k
-    _, inv, counts = np.unique(np.sort(sides, axis=1), axis=0, return_inverse=True, return_counts=True)
-    boundary = np.flatnonzero(counts[inv.ravel()] == 1)
+    boundary = np.flatnonzero(boundary_side_mask(mesh.corners))
     a = mesh.points[sides[boundary, 0]]
     edge = mesh.points[sides[boundary, 1]] - a
     best, t_best, d_best = (np.zeros(len(points), dtype=np.int64), np.zeros(len(points)), np.zeros(len(points)))
