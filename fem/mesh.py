@@ -260,14 +260,21 @@ def signed_areas(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     return 0.5 * ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
 
 
+def boundary_side_mask(tri: np.ndarray) -> np.ndarray:
+    """(3m,) whether each corner side of the triangles (m, 3 or 6) is on the boundary, the sides in the order
+    of `np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]])`: side s of triangle k at s m + k.
+    A side used by one triangle only is a boundary side."""
+    key = np.sort(np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]]), axis=1)
+    _, inv, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    return counts[inv.ravel()] == 1
+
+
 def _boundary_edges(tri: np.ndarray) -> np.ndarray:
     # Edges of CCW triangles taken in their own order have the triangle on the
     # left; an edge used by one triangle only is a boundary edge. A quadratic
     # side becomes two segments through its mid node, in the same order.
     e = np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]])
-    key = np.sort(e, axis=1)
-    _, inv, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
-    boundary = counts[inv.ravel()] == 1
+    boundary = boundary_side_mask(tri)
     if tri.shape[1] == 6:
         mid = np.concatenate([tri[:, 3], tri[:, 4], tri[:, 5]])[boundary]
         a, b = e[boundary].T
