@@ -324,13 +324,13 @@ def sphere_area_rel_error(topo: Topology) -> float:
     return abs(total - full) / full
 
 
-def _rigid_fit(p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """`p` (N, 2) moved by the proper rigid motion that best fits it onto `q` point by point (Kabsch)."""
-    pc, qc = p.mean(axis=0), q.mean(axis=0)
-    u, _, vt = np.linalg.svd((p - pc).T @ (q - qc))
+def rigid_fit(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """2D rotation R and translation t minimising |src R^T + t - dst| point by point (Kabsch)."""
+    cs, cd = src.mean(axis=0), dst.mean(axis=0)
+    u, _, vt = np.linalg.svd((src - cs).T @ (dst - cd))
     d = np.sign(np.linalg.det(vt.T @ u.T))
-    rot = vt.T @ np.diag([1.0, d]) @ u.T
-    return (p - pc) @ rot.T + qc
+    r = vt.T @ np.diag([1.0, d]) @ u.T
+    return r, cd - cs @ r.T
 
 
 def planar_tab_misfit(topo: Topology) -> dict:
@@ -359,7 +359,8 @@ def planar_tab_misfit(topo: Topology) -> dict:
             nb, nb_slot = m.neighbours[f.slot]
             k = 2 * topo.curve.n + 1 - f.k
             (g,) = [g for g in topo.modules[nb].features if g.slot == nb_slot and g.k == k]
-            fitted = _rigid_fit(f.outline, g.outline[::-1])  # the same sphere points, in the male's order
+            r, t = rigid_fit(f.outline, g.outline[::-1])  # the same sphere points, in the male's order
+            fitted = f.outline @ r.T + t
             slot = Polygon(g.outline)
             out = ~shapely.contains_xy(slot, fitted[:, 0], fitted[:, 1])
             depth = float(shapely.distance(slot.exterior, shapely.points(fitted[out])).max()) if out.any() else 0.0

@@ -14,7 +14,8 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from sim_env.scene import DockPosition, Scene, rigid_fit
+from models.topology import rigid_fit
+from sim_env.scene import DockPosition, Scene
 
 DISCONNECT_FRACTION = 0.9
 """A position counts as disconnected once its slip exceeds this fraction of the lock height

@@ -58,7 +58,7 @@ from models.curves import JigsawCurve
 from models.errors import ParameterError, check_range
 from models.mechanism import TopologyParams
 from models.solids import make_solid
-from models.topology import Topology, build_topology
+from models.topology import Topology, build_topology, rigid_fit
 
 MM = 1e-3  # m per mm
 DRAGON_SKIN_MU = 2 * 0.0778e6  # Pa, mu = 2 C10 (NOTES.md 3)
@@ -204,15 +204,6 @@ def topology(params: TopologyParams = TopologyParams()) -> Topology:
     """The project's topology for `params` (the docking model's default module)."""
     t = params
     return build_topology(make_solid(t.solid, t.edge), JigsawCurve(t.edge, A=t.A, C=t.C, theta=t.theta, n=t.n))
-
-
-def rigid_fit(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """2D rotation R and translation t minimising |src R^T + t - dst| (Kabsch)."""
-    cs, cd = src.mean(axis=0), dst.mean(axis=0)
-    u, _, vt = np.linalg.svd((src - cs).T @ (dst - cd))
-    d = np.sign(np.linalg.det(vt.T @ u.T))
-    r = vt.T @ np.diag([1.0, d]) @ u.T
-    return r, cd - cs @ r.T
 
 
 def _resample(ring: np.ndarray, spacing) -> np.ndarray:
