@@ -141,16 +141,9 @@ class ProcessExecutor:
     def map_unordered(self, objective, xs, timeout):
         _check_picklable(objective)
         futures = {self._pool.submit(evaluate_one, objective, x, timeout): k for k, x in enumerate(xs)}
-        lost = []
-        for fut in concurrent.futures.as_completed(futures):
-            try:
-                result = fut.result()
-            except BrokenProcessPool:
-                lost.append(futures[fut])  # a worker died: this one's, or a neighbour's
-                continue
-            except Exception as exc:
-                raise _executor_error(futures[fut], exc) from exc
-            yield futures[fut], result
+        lost = []  # a worker died: this one's, or a neighbour's
+        yield from _completed(((futures[f], f) for f in concurrent.futures.as_completed(futures)),
+                              BrokenProcessPool, lost)
         if lost:
             self._pool.shutdown(wait=False, cancel_futures=True)
             self._pool = _process_pool(self.workers)
@@ -181,18 +174,11 @@ class DaskExecutor:
         blob = _check_picklable(objective)
         futures = [self.client.submit(_evaluate_pickled, blob, x, timeout, pure=False) for x in xs]
         index = {fut.key: k for k, fut in enumerate(futures)}
+        # Dask counts a worker's death against every task it was processing (a worker holds more than the
+        # one it runs), so a neighbour of the culprit can be named too.
         lost = []
-        for fut in self._distributed.as_completed(futures):
-            try:
-                result = fut.result()
-            except self._distributed.KilledWorker:
-                # Dask counts a worker's death against every task it was processing (a worker holds
-                # more than the one it runs), so a neighbour of the culprit can be named too.
-                lost.append(index[fut.key])
-                continue
-            except Exception as exc:
-                raise _executor_error(index[fut.key], exc) from exc
-            yield index[fut.key], result
+        yield from _completed(((index[f.key], f) for f in self._distributed.as_completed(futures)),
+                              self._distributed.KilledWorker, lost)
         for k in sorted(lost):
             # Alone on the cluster, a task that kills its workers again is the design's crash.
             start = time.perf_counter()
@@ -200,8 +186,7 @@ class DaskExecutor:
             try:
                 yield k, fut.result()
             except self._distributed.KilledWorker as exc:
-                yield k, EvalResult(math.inf, CRASHED, f"the Dask workers evaluating it died ({exc})",
-                                    time.perf_counter() - start)
+                yield k, _crashed(exc, start)
             except Exception as exc:
                 raise _executor_error(k, exc) from exc
 
@@ -227,13 +212,32 @@ def _one_at_a_time(objective: Callable, xs: dict[int, np.ndarray],
             try:
                 yield k, pool.submit(evaluate_one, objective, x, timeout).result()
             except BrokenProcessPool as exc:
-                yield k, EvalResult(math.inf, CRASHED, f"the worker evaluating it died ({exc})",
-                                    time.perf_counter() - start)
+                yield k, _crashed(exc, start)
                 pool.shutdown(wait=True)
                 pool = None
     finally:
         if pool is not None:
             pool.shutdown(wait=True)
+
+
+def _completed(done: Iterator, worker_died: type[Exception], lost: list[int]) -> Iterator[tuple[int, EvalResult]]:
+    """(index, result) of each (index, future) in `done`; the index of one whose worker died (`worker_died`)
+    goes to `lost`, for evaluating alone; any other error is the executor's."""
+    for k, fut in done:
+        try:
+            result = fut.result()
+        except worker_died:
+            lost.append(k)
+            continue
+        except Exception as exc:
+            raise _executor_error(k, exc) from exc
+        yield k, result
+
+
+def _crashed(exc: Exception, start: float) -> EvalResult:
+    """A candidate that killed the worker evaluating it alone: the design's failure."""
+    return EvalResult(math.inf, CRASHED, f"the worker evaluating it died ({exc})",
+                      time.perf_counter() - start)
 
 
 def _end_with(parent: int) -> None:
